@@ -1,0 +1,61 @@
+//! Generates our own PETSc bindings with bindgen over Debian's PETSc 3.18 headers.
+//! See DESIGN.md section 3: no crates.io PETSc crate supports 3.18.
+use std::env;
+use std::path::PathBuf;
+
+const INSTALL_HINT: &str = "runout needs PETSc 3.18 and netCDF: run `bash ci/setup.sh` \
+(apt-get install libpetsc-real3.18-dev libnetcdf-dev libclang-dev pkg-config)";
+
+fn main() {
+    println!("cargo:rerun-if-changed=build.rs");
+    println!("cargo:rerun-if-changed=src/petsc/wrapper.h");
+    let petsc = match pkg_config::Config::new().atleast_version("3.18").probe("PETSc") {
+        Ok(lib) => lib,
+        Err(e) => {
+            eprintln!("error: PETSc not found by pkg-config ({e}). {INSTALL_HINT}");
+            std::process::exit(1);
+        }
+    };
+    let mpi = match pkg_config::Config::new().probe("ompi-c") {
+        Ok(lib) => lib,
+        Err(e) => {
+            eprintln!("error: MPI headers (ompi-c) not found by pkg-config ({e}). {INSTALL_HINT}");
+            std::process::exit(1);
+        }
+    };
+    let mut builder = bindgen::Builder::default()
+        .header("src/petsc/wrapper.h")
+        .parse_callbacks(Box::new(bindgen::CargoCallbacks::new()))
+        .allowlist_function(
+            "Petsc(Initialize|Finalize|Initialized|PushErrorHandler|ReturnErrorHandler|ErrorMessage|OptionsSetValue|OptionsHasName|OptionsLeft|OptionsAllUsed|OptionsLeftGet|OptionsLeftRestore|Free|ViewerBinaryOpen|ViewerDestroy)",
+        )
+        .allowlist_function(
+            "Mat(CreateSeqAIJ|SeqAIJSetPreallocationCSR|Destroy|SetNullSpace|NullSpaceCreate|NullSpaceDestroy|NullSpaceRemove|Mult|View|GetSize|IsSymmetric|SetOption)",
+        )
+        .allowlist_function(
+            "Vec(CreateSeq|Destroy|GetArray|RestoreArray|GetArrayRead|RestoreArrayRead|Norm|GetSize|Duplicate|AXPY|View|Set)",
+        )
+        .allowlist_function(
+            "KSP(Create|Destroy|Reset|SetOperators|SetType|GetType|GetPC|SetTolerances|GetTolerances|SetInitialGuessNonzero|SetFromOptions|SetOptionsPrefix|Solve|GetIterationNumber|GetConvergedReason|GetConvergedReasonString|GetResidualNorm|SetReusePreconditioner|SetUp)",
+        )
+        .allowlist_function("PC(SetType|GetType|HYPRESetType|HYPREGetType|FactorSetMatSolverType)")
+        .allowlist_var("ompi_mpi_comm_self")
+        .allowlist_var("PETSC_DECIDE|PETSC_DEFAULT")
+        .allowlist_type("NormType|KSPConvergedReason|MatOption|PetscFileMode|PetscBool")
+        .rustified_enum("NormType|KSPConvergedReason|MatOption|PetscFileMode|PetscBool")
+        .derive_default(true)
+        .layout_tests(false)
+        .generate_comments(false);
+    for p in petsc.include_paths.iter().chain(mpi.include_paths.iter()) {
+        builder = builder.clang_arg(format!("-I{}", p.display()));
+    }
+    let bindings = match builder.generate() {
+        Ok(b) => b,
+        Err(e) => {
+            eprintln!("error: bindgen failed on the PETSc headers ({e}). {INSTALL_HINT}");
+            std::process::exit(1);
+        }
+    };
+    let out = PathBuf::from(env::var("OUT_DIR").unwrap()).join("petsc_bindings.rs");
+    bindings.write_to_file(out).expect("write PETSc bindings");
+}

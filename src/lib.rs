@@ -1,0 +1,10 @@
+//! runout: incompressible SPH (ISPH) for debris flows and other free-surface,
+//! yield-stress flows, with the pressure Poisson equation solved by PETSc.
+#![deny(unsafe_code)]
+
+pub mod output;
+pub mod petsc;
+pub mod run;
+pub mod scene;
+pub mod simulation;
+pub mod sph;

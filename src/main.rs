@@ -1,0 +1,92 @@
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand};
+use runout::scene::{Scene, DEFAULT_SCENE};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// runout: incompressible SPH (ISPH) debris-flow simulator on PETSc + hypre BoomerAMG.
+///
+/// PETSc options pass through after `--` (e.g. `runout run cases/dam_break.toml --
+/// -ksp_type gmres -pc_type gamg -ksp_monitor`) or in the PETSC_OPTIONS environment
+/// variable; they override the scene's [solver] defaults.
+#[derive(Parser)]
+#[command(name = "runout", version, about, long_about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a scene (the built-in small dam break when SCENE is omitted).
+    Run {
+        /// Scene file (TOML); see cases/ for examples.
+        scene: Option<PathBuf>,
+        /// NetCDF output with every frame (CF-1.8).
+        #[arg(long, value_name = "OUT.nc")]
+        out: Option<PathBuf>,
+        /// JSON summary: particle counts, front, run-out, PPE iterations, timings.
+        #[arg(long, value_name = "OUT.json")]
+        summary: Option<PathBuf>,
+        /// No progress bar and no result lines.
+        #[arg(long, short)]
+        quiet: bool,
+        /// PETSc options, after `--`.
+        #[arg(last = true, value_name = "PETSC_OPTIONS")]
+        petsc: Vec<String>,
+    },
+}
+
+fn main() -> ExitCode {
+    match real_main() {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn real_main() -> Result<ExitCode> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Run { scene, out, summary, quiet, petsc } => {
+            let (scene_obj, text, origin) = match &scene {
+                Some(path) => {
+                    let s = Scene::from_file(path)?;
+                    (s, std::fs::read_to_string(path)?, path.display().to_string())
+                }
+                None => (Scene::default_scene(), DEFAULT_SCENE.to_string(), "built-in default scene".to_string()),
+            };
+            runout::petsc::initialize(&petsc)?;
+            let command = std::env::args().collect::<Vec<_>>().join(" ");
+            let opts = runout::run::RunOptions { out: out.clone(), quiet, command, scene_text: text };
+            let (mut sum, failure) = runout::run::run(scene_obj, &opts)?;
+            sum.petsc_options.unused = runout::petsc::unused_options();
+            if let Some(path) = &summary {
+                let json = serde_json::to_string_pretty(&sum)?;
+                std::fs::write(path, json + "\n").with_context(|| format!("cannot write summary {}", path.display()))?;
+            }
+            for o in &sum.petsc_options.unused {
+                eprintln!("warning: PETSc option {o} was given but not used");
+            }
+            if !quiet {
+                println!("scene      {} ({origin})", sum.scene);
+                println!("particles  {} fluid, {} wall", sum.particles.fluid, sum.particles.wall);
+                println!("steps      {} to t = {:.4} s in {:.2} s wall", sum.steps, sum.sim_time_s, sum.wall_time_s);
+                println!("PPE        {} + {}: {:.1} iterations mean, {} max", sum.petsc_options.ksp_type, sum.petsc_options.pc_type, sum.ppe.iterations_mean, sum.ppe.iterations_max);
+                println!("run-out    {:.4} m (front of the fluid at the last frame)", sum.runout_m);
+                if let Some(o) = &out {
+                    println!("output     {}", o.display());
+                }
+            }
+            drop(opts);
+            runout::petsc::finalize()?;
+            if let Some(e) = failure {
+                eprintln!("error: {e}");
+                return Ok(ExitCode::FAILURE);
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+    }
+}

@@ -1,0 +1,2 @@
+pub mod netcdf;
+pub mod summary;

@@ -1,0 +1,452 @@
+//! The safe layer over PETSc: the only module in the crate that contains `unsafe`.
+//!
+//! Facts this layer relies on (DESIGN.md section 3): PetscInt is i32 and PetscScalar f64
+//! in Debian's build; PETSc is not thread-safe, so every type here holds a raw pointer
+//! and is therefore neither `Send` nor `Sync`; PetscInitialize runs once per process
+//! and its argv must outlive PetscFinalize; errors are returned (not printed) because
+//! we push PetscReturnErrorHandler, and every error code becomes a [`PetscError`]
+//! carrying PETSc's own message.
+#![allow(unsafe_code)]
+
+mod ffi;
+
+use std::ffi::{c_char, c_int, CStr, CString};
+use std::ptr;
+use std::sync::Mutex;
+
+/// A PETSc call that failed, with PETSc's own message.
+#[derive(Debug, Clone, thiserror::Error)]
+#[error("PETSc error {code} in {call}: {message}")]
+pub struct PetscError {
+    pub code: i32,
+    pub call: &'static str,
+    pub message: String,
+}
+
+pub type Result<T> = std::result::Result<T, PetscError>;
+
+fn check(code: ffi::PetscErrorCode, call: &'static str) -> Result<()> {
+    if code == 0 {
+        return Ok(());
+    }
+    let mut text: *const c_char = ptr::null();
+    let mut specific: *mut c_char = ptr::null_mut();
+    // SAFETY: PetscErrorMessage only writes the two out-pointers, which point to static strings.
+    unsafe { ffi::PetscErrorMessage(code, &mut text, &mut specific) };
+    let mut message = String::new();
+    for p in [specific as *const c_char, text] {
+        if !p.is_null() {
+            // SAFETY: PETSc returns NUL-terminated static buffers.
+            let s = unsafe { CStr::from_ptr(p) }.to_string_lossy().trim().to_string();
+            if !s.is_empty() && !message.contains(&s) {
+                if !message.is_empty() {
+                    message.push_str(": ");
+                }
+                message.push_str(&s);
+            }
+        }
+    }
+    Err(PetscError { code, call, message })
+}
+
+fn comm_self() -> ffi::MPI_Comm {
+    // PETSC_COMM_SELF is a macro for &ompi_mpi_comm_self, which bindgen cannot see.
+    // Taking the address of an extern static never reads it.
+    ptr::addr_of_mut!(ffi::ompi_mpi_comm_self) as ffi::MPI_Comm
+}
+
+/// Process-wide PETSc state: the argv PETSc keeps pointers into.
+struct Runtime {
+    _args: Vec<CString>,
+    _argv: Vec<*mut c_char>,
+    finalized: bool,
+}
+// SAFETY: the runtime only holds the argv storage; it is touched under the mutex.
+unsafe impl Send for Runtime {}
+
+static RUNTIME: Mutex<Option<Runtime>> = Mutex::new(None);
+
+/// Initialises PETSc once per process with the given PETSc options (e.g. the words after
+/// `--` on runout's command line). PETSC_OPTIONS and ~/.petscrc are read by PETSc itself.
+/// Later calls are no-ops, so tests in one binary share one initialisation; their options
+/// are ignored, which is why tests set options on objects rather than globally.
+pub fn initialize(options: &[String]) -> Result<()> {
+    let mut rt = RUNTIME.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some(r) = rt.as_ref() {
+        if r.finalized {
+            return Err(PetscError {
+                code: -1,
+                call: "PetscInitialize",
+                message: "PETSc cannot be initialised again after PetscFinalize".into(),
+            });
+        }
+        return Ok(());
+    }
+    let mut args: Vec<CString> = vec![CString::new("runout").unwrap()];
+    for o in options {
+        args.push(CString::new(o.as_str()).map_err(|_| PetscError {
+            code: -1,
+            call: "PetscInitialize",
+            message: format!("option {o:?} contains a NUL byte"),
+        })?);
+    }
+    let mut argv: Vec<*mut c_char> = args.iter().map(|a| a.as_ptr() as *mut c_char).collect();
+    argv.push(ptr::null_mut());
+    let mut argc: c_int = args.len() as c_int;
+    let mut argv_ptr = argv.as_mut_ptr();
+    // SAFETY: argc/argv are valid and stay alive in RUNTIME until process exit.
+    unsafe {
+        check(
+            ffi::PetscInitialize(&mut argc, &mut argv_ptr, ptr::null(), ptr::null()),
+            "PetscInitialize",
+        )?;
+        check(
+            ffi::PetscPushErrorHandler(Some(ffi::PetscReturnErrorHandler), ptr::null_mut()),
+            "PetscPushErrorHandler",
+        )?;
+    }
+    *rt = Some(Runtime { _args: args, _argv: argv, finalized: false });
+    Ok(())
+}
+
+/// Finalises PETSc (prints -log_view and the like). Call once, at the end of `main`.
+pub fn finalize() -> Result<()> {
+    let mut rt = RUNTIME.lock().unwrap_or_else(|e| e.into_inner());
+    match rt.as_mut() {
+        Some(r) if !r.finalized => {
+            r.finalized = true;
+            // SAFETY: PETSc was initialised and all objects are expected to be dropped.
+            check(unsafe { ffi::PetscFinalize() }, "PetscFinalize")
+        }
+        _ => Ok(()),
+    }
+}
+
+/// Options given to PETSc that no object read (typos such as `-ksp_tpye`).
+pub fn unused_options() -> Vec<String> {
+    let mut n: ffi::PetscInt = 0;
+    let mut names: *mut *mut c_char = ptr::null_mut();
+    let mut values: *mut *mut c_char = ptr::null_mut();
+    // SAFETY: PetscOptionsLeftGet allocates the arrays; PetscOptionsLeftRestore frees them.
+    unsafe {
+        if ffi::PetscOptionsLeftGet(ptr::null_mut(), &mut n, &mut names, &mut values) != 0 {
+            return Vec::new();
+        }
+        let mut out = Vec::new();
+        for k in 0..n as usize {
+            let name = *names.add(k);
+            if !name.is_null() {
+                out.push(format!("-{}", CStr::from_ptr(name).to_string_lossy()));
+            }
+        }
+        ffi::PetscOptionsLeftRestore(ptr::null_mut(), &mut n, &mut names, &mut values);
+        out
+    }
+}
+
+/// A sequential AIJ (CSR) matrix.
+pub struct Mat {
+    raw: ffi::Mat,
+    n: usize,
+}
+
+impl Mat {
+    /// Builds an n x n matrix from CSR arrays (rows sorted, each row's columns sorted)
+    /// in one call: PETSc preallocates exactly from the row pointer and copies the values.
+    pub fn from_csr(n: usize, row_ptr: &[i32], cols: &[i32], vals: &[f64]) -> Result<Mat> {
+        assert_eq!(row_ptr.len(), n + 1, "CSR row pointer length");
+        assert_eq!(cols.len(), vals.len(), "CSR columns and values");
+        assert_eq!(*row_ptr.last().unwrap() as usize, cols.len(), "CSR row pointer end");
+        let nnz: Vec<i32> = row_ptr.windows(2).map(|w| w[1] - w[0]).collect();
+        let mut raw: ffi::Mat = ptr::null_mut();
+        // SAFETY: the arrays have the lengths asserted above; PETSc copies them.
+        unsafe {
+            check(
+                ffi::MatCreateSeqAIJ(comm_self(), n as i32, n as i32, 0, nnz.as_ptr(), &mut raw),
+                "MatCreateSeqAIJ",
+            )?;
+            let m = Mat { raw, n };
+            check(
+                ffi::MatSeqAIJSetPreallocationCSR(m.raw, row_ptr.as_ptr(), cols.as_ptr(), vals.as_ptr()),
+                "MatSeqAIJSetPreallocationCSR",
+            )?;
+            Ok(m)
+        }
+    }
+
+    pub fn size(&self) -> usize {
+        self.n
+    }
+
+    /// Declares that constants lie in the null space (a closed domain's pure-Neumann PPE).
+    pub fn set_constant_null_space(&mut self) -> Result<()> {
+        let mut nsp: ffi::MatNullSpace = ptr::null_mut();
+        // SAFETY: valid matrix; the null space is reference-counted by PETSc.
+        unsafe {
+            check(
+                ffi::MatNullSpaceCreate(comm_self(), ffi::PetscBool::PETSC_TRUE, 0, ptr::null(), &mut nsp),
+                "MatNullSpaceCreate",
+            )?;
+            let r = check(ffi::MatSetNullSpace(self.raw, nsp), "MatSetNullSpace");
+            ffi::MatNullSpaceDestroy(&mut nsp);
+            r
+        }
+    }
+
+    /// y = A x.
+    pub fn mult(&self, x: &Vector, y: &mut Vector) -> Result<()> {
+        // SAFETY: valid objects of matching size (checked by PETSc).
+        check(unsafe { ffi::MatMult(self.raw, x.raw, y.raw) }, "MatMult")
+    }
+
+    /// Writes the matrix in PETSc binary format (for offline solver studies).
+    pub fn write_binary(&self, path: &str) -> Result<()> {
+        let cpath = CString::new(path).map_err(|_| PetscError {
+            code: -1,
+            call: "PetscViewerBinaryOpen",
+            message: "path contains a NUL byte".into(),
+        })?;
+        let mut viewer: ffi::PetscViewer = ptr::null_mut();
+        // SAFETY: valid path and matrix; the viewer is destroyed on every path.
+        unsafe {
+            check(
+                ffi::PetscViewerBinaryOpen(comm_self(), cpath.as_ptr(), ffi::PetscFileMode::FILE_MODE_WRITE, &mut viewer),
+                "PetscViewerBinaryOpen",
+            )?;
+            let r = check(ffi::MatView(self.raw, viewer), "MatView");
+            ffi::PetscViewerDestroy(&mut viewer);
+            r
+        }
+    }
+}
+
+impl Drop for Mat {
+    fn drop(&mut self) {
+        // SAFETY: raw was created by MatCreateSeqAIJ and is destroyed once.
+        unsafe { ffi::MatDestroy(&mut self.raw) };
+    }
+}
+
+/// A sequential PETSc vector.
+pub struct Vector {
+    raw: ffi::Vec,
+    n: usize,
+}
+
+impl Vector {
+    pub fn new(n: usize) -> Result<Vector> {
+        let mut raw: ffi::Vec = ptr::null_mut();
+        // SAFETY: creates a new vector owned by the returned value.
+        check(unsafe { ffi::VecCreateSeq(comm_self(), n as i32, &mut raw) }, "VecCreateSeq")?;
+        Ok(Vector { raw, n })
+    }
+
+    pub fn from_slice(values: &[f64]) -> Result<Vector> {
+        let mut v = Vector::new(values.len())?;
+        v.copy_from(values)?;
+        Ok(v)
+    }
+
+    pub fn len(&self) -> usize {
+        self.n
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
+    pub fn copy_from(&mut self, values: &[f64]) -> Result<()> {
+        assert_eq!(values.len(), self.n, "vector length");
+        let mut a: *mut f64 = ptr::null_mut();
+        // SAFETY: VecGetArray gives n contiguous scalars until VecRestoreArray.
+        unsafe {
+            check(ffi::VecGetArray(self.raw, &mut a), "VecGetArray")?;
+            if self.n > 0 {
+                std::slice::from_raw_parts_mut(a, self.n).copy_from_slice(values);
+            }
+            check(ffi::VecRestoreArray(self.raw, &mut a), "VecRestoreArray")
+        }
+    }
+
+    pub fn copy_to(&self, out: &mut [f64]) -> Result<()> {
+        assert_eq!(out.len(), self.n, "vector length");
+        let mut a: *const f64 = ptr::null();
+        // SAFETY: VecGetArrayRead gives n contiguous scalars until VecRestoreArrayRead.
+        unsafe {
+            check(ffi::VecGetArrayRead(self.raw, &mut a), "VecGetArrayRead")?;
+            if self.n > 0 {
+                out.copy_from_slice(std::slice::from_raw_parts(a, self.n));
+            }
+            check(ffi::VecRestoreArrayRead(self.raw, &mut a), "VecRestoreArrayRead")
+        }
+    }
+
+    pub fn to_vec(&self) -> Result<Vec<f64>> {
+        let mut out = vec![0.0; self.n];
+        self.copy_to(&mut out)?;
+        Ok(out)
+    }
+
+    pub fn norm2(&self) -> Result<f64> {
+        let mut r = 0.0;
+        // SAFETY: valid vector.
+        check(unsafe { ffi::VecNorm(self.raw, ffi::NormType::NORM_2, &mut r) }, "VecNorm")?;
+        Ok(r)
+    }
+}
+
+impl Drop for Vector {
+    fn drop(&mut self) {
+        // SAFETY: raw was created by VecCreateSeq and is destroyed once.
+        unsafe { ffi::VecDestroy(&mut self.raw) };
+    }
+}
+
+/// Defaults a solver starts from; PETSc options (command line, PETSC_OPTIONS) override them.
+#[derive(Debug, Clone)]
+pub struct KspDefaults {
+    pub ksp_type: String,
+    pub pc_type: String,
+    /// Sub-type for `-pc_type hypre` (boomeramg, ...).
+    pub hypre_type: Option<String>,
+    pub rtol: f64,
+    pub atol: f64,
+    pub max_it: i32,
+}
+
+/// The outcome of one linear solve.
+#[derive(Debug, Clone)]
+pub struct SolveStats {
+    pub iterations: u32,
+    pub residual_norm: f64,
+    pub reason: i32,
+    pub reason_text: String,
+}
+
+impl SolveStats {
+    pub fn converged(&self) -> bool {
+        self.reason > 0
+    }
+}
+
+/// A Krylov solver with its preconditioner.
+pub struct Ksp {
+    raw: ffi::KSP,
+    size: Option<usize>,
+}
+
+fn cstring(s: &str, call: &'static str) -> Result<CString> {
+    CString::new(s).map_err(|_| PetscError { code: -1, call, message: format!("{s:?} contains a NUL byte") })
+}
+
+impl Ksp {
+    /// Creates a solver with the given defaults, then lets PETSc options with `prefix`
+    /// (e.g. "" for `-ksp_type`, "visc_" for `-visc_ksp_type`) override them.
+    pub fn new(prefix: &str, defaults: &KspDefaults) -> Result<Ksp> {
+        let mut raw: ffi::KSP = ptr::null_mut();
+        // SAFETY: creates a KSP owned by the returned value; strings outlive the calls.
+        unsafe {
+            check(ffi::KSPCreate(comm_self(), &mut raw), "KSPCreate")?;
+            let ksp = Ksp { raw, size: None };
+            if !prefix.is_empty() {
+                let p = cstring(prefix, "KSPSetOptionsPrefix")?;
+                check(ffi::KSPSetOptionsPrefix(ksp.raw, p.as_ptr()), "KSPSetOptionsPrefix")?;
+            }
+            let t = cstring(&defaults.ksp_type, "KSPSetType")?;
+            check(ffi::KSPSetType(ksp.raw, t.as_ptr()), "KSPSetType")?;
+            let mut pc: ffi::PC = ptr::null_mut();
+            check(ffi::KSPGetPC(ksp.raw, &mut pc), "KSPGetPC")?;
+            let pt = cstring(&defaults.pc_type, "PCSetType")?;
+            check(ffi::PCSetType(pc, pt.as_ptr()), "PCSetType")?;
+            if let Some(h) = &defaults.hypre_type {
+                let ht = cstring(h, "PCHYPRESetType")?;
+                check(ffi::PCHYPRESetType(pc, ht.as_ptr()), "PCHYPRESetType")?;
+            }
+            check(
+                ffi::KSPSetTolerances(ksp.raw, defaults.rtol, defaults.atol, ffi::PETSC_DEFAULT as f64, defaults.max_it),
+                "KSPSetTolerances",
+            )?;
+            check(ffi::KSPSetInitialGuessNonzero(ksp.raw, ffi::PetscBool::PETSC_TRUE), "KSPSetInitialGuessNonzero")?;
+            check(ffi::KSPSetFromOptions(ksp.raw), "KSPSetFromOptions")?;
+            Ok(ksp)
+        }
+    }
+
+    /// Sets the operator (and preconditioning matrix). PETSc refuses a new size on a KSP
+    /// that has been used, so a size change resets it first; the KSP and PC types and
+    /// the options it read are kept.
+    pub fn set_operator(&mut self, a: &Mat) -> Result<()> {
+        // SAFETY: the KSP takes its own reference to the matrix.
+        unsafe {
+            if self.size != Some(a.n) {
+                if self.size.is_some() {
+                    check(ffi::KSPReset(self.raw), "KSPReset")?;
+                }
+                self.size = Some(a.n);
+            }
+            check(ffi::KSPSetOperators(self.raw, a.raw, a.raw), "KSPSetOperators")
+        }
+    }
+
+    /// Keep the preconditioner of the previous operator (skips the AMG setup).
+    pub fn set_reuse_preconditioner(&mut self, reuse: bool) -> Result<()> {
+        let flag = if reuse { ffi::PetscBool::PETSC_TRUE } else { ffi::PetscBool::PETSC_FALSE };
+        // SAFETY: valid KSP.
+        check(unsafe { ffi::KSPSetReusePreconditioner(self.raw, flag) }, "KSPSetReusePreconditioner")
+    }
+
+    /// Solves A x = b, starting from the x given (warm start). A solve that PETSc reports
+    /// as diverged is returned in the stats (reason < 0); the caller decides it is an error.
+    pub fn solve(&mut self, b: &Vector, x: &mut Vector) -> Result<SolveStats> {
+        let mut its: ffi::PetscInt = 0;
+        let mut rnorm = 0.0;
+        let mut reason = ffi::KSPConvergedReason::KSP_CONVERGED_ITERATING;
+        let mut text: *const c_char = ptr::null();
+        // SAFETY: valid objects; the reason string is static inside PETSc.
+        unsafe {
+            check(ffi::KSPSolve(self.raw, b.raw, x.raw), "KSPSolve")?;
+            check(ffi::KSPGetIterationNumber(self.raw, &mut its), "KSPGetIterationNumber")?;
+            check(ffi::KSPGetResidualNorm(self.raw, &mut rnorm), "KSPGetResidualNorm")?;
+            check(ffi::KSPGetConvergedReason(self.raw, &mut reason), "KSPGetConvergedReason")?;
+            check(ffi::KSPGetConvergedReasonString(self.raw, &mut text), "KSPGetConvergedReasonString")?;
+            let reason_text = if text.is_null() { String::new() } else { CStr::from_ptr(text).to_string_lossy().into_owned() };
+            Ok(SolveStats { iterations: its.max(0) as u32, residual_norm: rnorm, reason: reason as i32, reason_text })
+        }
+    }
+
+    /// The KSP type actually in use (after options), e.g. "cg".
+    pub fn ksp_type(&self) -> Result<String> {
+        let mut t: *const c_char = ptr::null();
+        // SAFETY: KSPGetType returns a static string.
+        unsafe {
+            check(ffi::KSPGetType(self.raw, &mut t), "KSPGetType")?;
+            Ok(if t.is_null() { String::new() } else { CStr::from_ptr(t).to_string_lossy().into_owned() })
+        }
+    }
+
+    /// The PC type actually in use, with hypre's sub-type, e.g. "hypre/boomeramg".
+    pub fn pc_type(&self) -> Result<String> {
+        let mut pc: ffi::PC = ptr::null_mut();
+        let mut t: *const c_char = ptr::null();
+        // SAFETY: valid KSP; the type strings are static.
+        unsafe {
+            check(ffi::KSPGetPC(self.raw, &mut pc), "KSPGetPC")?;
+            check(ffi::PCGetType(pc, &mut t), "PCGetType")?;
+            let mut s = if t.is_null() { String::new() } else { CStr::from_ptr(t).to_string_lossy().into_owned() };
+            if s == "hypre" {
+                let mut h: *const c_char = ptr::null();
+                if ffi::PCHYPREGetType(pc, &mut h) == 0 && !h.is_null() {
+                    s = format!("hypre/{}", CStr::from_ptr(h).to_string_lossy());
+                }
+            }
+            Ok(s)
+        }
+    }
+}
+
+impl Drop for Ksp {
+    fn drop(&mut self) {
+        // SAFETY: raw was created by KSPCreate and is destroyed once.
+        unsafe { ffi::KSPDestroy(&mut self.raw) };
+    }
+}

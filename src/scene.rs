@@ -1,0 +1,365 @@
+//! Scene files (TOML): geometry made of rectangles, the fluid, gravity, resolution, time
+//! stepping, solver defaults and output. Every table rejects unknown keys, and
+//! `Scene::validate` names the key and the allowed range of every bad value.
+
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// The built-in default scene: a small dam break that runs in seconds.
+pub const DEFAULT_SCENE: &str = include_str!("../cases/default.toml");
+
+#[derive(Debug, thiserror::Error)]
+pub enum SceneError {
+    #[error("cannot read scene {path}: {source}")]
+    Read { path: String, source: std::io::Error },
+    #[error("{path}: {message}")]
+    Parse { path: String, message: String },
+    #[error("{path}: `{key}` {message}")]
+    Invalid { path: String, key: String, message: String },
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scene {
+    /// Short name, used in output metadata.
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    pub fluid: Fluid,
+    /// Gravity vector (x, z) in m/s^2.
+    #[serde(default = "default_gravity")]
+    pub gravity: [f64; 2],
+    pub resolution: Resolution,
+    pub time: Time,
+    #[serde(default)]
+    pub solver: Solver,
+    #[serde(default)]
+    pub free_surface: FreeSurface,
+    #[serde(default)]
+    pub output: Output,
+    /// Rectangles filled with fluid particles.
+    #[serde(default, rename = "fluid_block")]
+    pub fluid_blocks: Vec<Rect>,
+    /// Containers: wall layers generated outside an interior rectangle, on the named sides.
+    #[serde(default, rename = "box")]
+    pub boxes: Vec<WallBox>,
+    /// Rectangles filled with wall particles (obstacles, steps).
+    #[serde(default, rename = "wall")]
+    pub walls: Vec<Rect>,
+}
+
+fn default_gravity() -> [f64; 2] {
+    [0.0, -9.81]
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Fluid {
+    /// Reference density rho0 in kg/m^3.
+    pub density: f64,
+    /// Dynamic viscosity in Pa s; 0 means inviscid (no viscous pass at all).
+    #[serde(default)]
+    pub viscosity: f64,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Resolution {
+    /// Initial particle spacing in m.
+    pub dx: f64,
+    /// Smoothing length over spacing, h/dx (the paper: 2; support 2h).
+    #[serde(default = "default_h_factor")]
+    pub h_factor: f64,
+}
+
+fn default_h_factor() -> f64 {
+    2.0
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Time {
+    /// Simulated end time in s.
+    pub end: f64,
+    /// Fixed time step in s. When absent the step is adaptive (CFL and force limits).
+    #[serde(default)]
+    pub dt: Option<f64>,
+    /// CFL number for the adaptive step: dt <= cfl * h / u_max.
+    #[serde(default = "default_cfl")]
+    pub cfl: f64,
+    /// Force number for the adaptive step: dt <= force * sqrt(h / |a|_max).
+    #[serde(default = "default_force")]
+    pub force: f64,
+    /// Largest adaptive step in s.
+    #[serde(default)]
+    pub dt_max: Option<f64>,
+}
+
+fn default_cfl() -> f64 {
+    0.1
+}
+fn default_force() -> f64 {
+    0.25
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Solver {
+    /// PETSc KSP type for the pressure solve (overridden by -ksp_type).
+    #[serde(default = "default_ksp")]
+    pub ksp_type: String,
+    /// PETSc PC type (overridden by -pc_type).
+    #[serde(default = "default_pc")]
+    pub pc_type: String,
+    /// hypre sub-type when pc_type = "hypre" (overridden by -pc_hypre_type).
+    #[serde(default = "default_hypre")]
+    pub hypre_type: String,
+    /// Relative tolerance (overridden by -ksp_rtol).
+    #[serde(default = "default_rtol")]
+    pub rtol: f64,
+    /// Absolute tolerance (overridden by -ksp_atol).
+    #[serde(default = "default_atol")]
+    pub atol: f64,
+    /// Iteration limit (overridden by -ksp_max_it).
+    #[serde(default = "default_max_it")]
+    pub max_it: u32,
+}
+
+fn default_ksp() -> String {
+    "cg".into()
+}
+fn default_pc() -> String {
+    "hypre".into()
+}
+fn default_hypre() -> String {
+    "boomeramg".into()
+}
+fn default_rtol() -> f64 {
+    1e-8
+}
+fn default_atol() -> f64 {
+    1e-50
+}
+fn default_max_it() -> u32 {
+    1000
+}
+
+impl Default for Solver {
+    fn default() -> Self {
+        Solver {
+            ksp_type: default_ksp(),
+            pc_type: default_pc(),
+            hypre_type: default_hypre(),
+            rtol: default_rtol(),
+            atol: default_atol(),
+            max_it: default_max_it(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FreeSurface {
+    /// A fluid particle is on the free surface (p = 0) when its un-normalised summation
+    /// density is below threshold * rho0 (the paper: 0.99).
+    #[serde(default = "default_threshold")]
+    pub threshold: f64,
+}
+
+fn default_threshold() -> f64 {
+    0.99
+}
+
+impl Default for FreeSurface {
+    fn default() -> Self {
+        FreeSurface { threshold: default_threshold() }
+    }
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Output {
+    /// Simulated time between output frames in s (the first frame is t = 0).
+    #[serde(default = "default_interval")]
+    pub interval: f64,
+}
+
+fn default_interval() -> f64 {
+    0.05
+}
+
+impl Default for Output {
+    fn default() -> Self {
+        Output { interval: default_interval() }
+    }
+}
+
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Rect {
+    /// Lower-left corner (x, z) in m.
+    pub min: [f64; 2],
+    /// Upper-right corner (x, z) in m.
+    pub max: [f64; 2],
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Side {
+    Left,
+    Right,
+    Bottom,
+    Top,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WallBox {
+    /// Interior (fluid side) of the container.
+    pub min: [f64; 2],
+    pub max: [f64; 2],
+    /// Sides that carry walls; the default is an open-topped tank.
+    #[serde(default = "default_sides")]
+    pub sides: Vec<Side>,
+}
+
+fn default_sides() -> Vec<Side> {
+    vec![Side::Left, Side::Right, Side::Bottom]
+}
+
+impl Scene {
+    pub fn from_file(path: &Path) -> Result<Scene, SceneError> {
+        let p = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| SceneError::Read { path: p.clone(), source })?;
+        Scene::from_str(&text, &p)
+    }
+
+    /// Parses and validates scene text; `origin` names it in error messages.
+    pub fn from_str(text: &str, origin: &str) -> Result<Scene, SceneError> {
+        let scene: Scene = toml::from_str(text).map_err(|e| SceneError::Parse { path: origin.to_string(), message: parse_message(&e, text) })?;
+        scene.validate(origin)?;
+        Ok(scene)
+    }
+
+    pub fn default_scene() -> Scene {
+        Scene::from_str(DEFAULT_SCENE, "<built-in default scene>").expect("the built-in scene is valid")
+    }
+
+    pub fn h(&self) -> f64 {
+        self.resolution.dx * self.resolution.h_factor
+    }
+
+    fn validate(&self, origin: &str) -> Result<(), SceneError> {
+        let bad = |key: &str, message: String| Err(SceneError::Invalid { path: origin.to_string(), key: key.to_string(), message });
+        let positive = |key: &str, v: f64| -> Result<(), SceneError> {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                bad(key, format!("must be a positive finite number, got {v}"))
+            }
+        };
+        positive("fluid.density", self.fluid.density)?;
+        if !(self.fluid.viscosity.is_finite() && self.fluid.viscosity >= 0.0) {
+            return bad("fluid.viscosity", format!("must be >= 0 (Pa s), got {}", self.fluid.viscosity));
+        }
+        if !self.gravity.iter().all(|g| g.is_finite()) {
+            return bad("gravity", "must be two finite numbers [gx, gz] in m/s^2".into());
+        }
+        positive("resolution.dx", self.resolution.dx)?;
+        let hf = self.resolution.h_factor;
+        if !(hf.is_finite() && (1.0..=3.0).contains(&hf)) {
+            return bad("resolution.h_factor", format!("(h/dx) must lie in [1, 3], got {hf}"));
+        }
+        positive("time.end", self.time.end)?;
+        if let Some(dt) = self.time.dt {
+            positive("time.dt", dt)?;
+        }
+        if let Some(dt) = self.time.dt_max {
+            positive("time.dt_max", dt)?;
+        }
+        if !(self.time.cfl > 0.0 && self.time.cfl <= 1.0) {
+            return bad("time.cfl", format!("must lie in (0, 1], got {}", self.time.cfl));
+        }
+        if !(self.time.force > 0.0 && self.time.force <= 1.0) {
+            return bad("time.force", format!("must lie in (0, 1], got {}", self.time.force));
+        }
+        positive("output.interval", self.output.interval)?;
+        if !(self.free_surface.threshold > 0.0 && self.free_surface.threshold < 1.0) {
+            return bad("free_surface.threshold", format!("must lie in (0, 1), got {}", self.free_surface.threshold));
+        }
+        positive("solver.rtol", self.solver.rtol)?;
+        if !(self.solver.atol.is_finite() && self.solver.atol >= 0.0) {
+            return bad("solver.atol", format!("must be >= 0, got {}", self.solver.atol));
+        }
+        if self.solver.max_it == 0 {
+            return bad("solver.max_it", "must be at least 1".into());
+        }
+        if self.fluid_blocks.is_empty() {
+            return bad("fluid_block", "at least one [[fluid_block]] is required".into());
+        }
+        let check_rect = |key: String, min: [f64; 2], max: [f64; 2]| -> Result<(), SceneError> {
+            if !(min.iter().chain(max.iter()).all(|v| v.is_finite())) {
+                return bad(&key, "corners must be finite".into());
+            }
+            if !(max[0] - min[0] >= self.resolution.dx && max[1] - min[1] >= self.resolution.dx) {
+                return bad(&key, format!("max must exceed min by at least dx = {} in x and z, got min {:?} max {:?}", self.resolution.dx, min, max));
+            }
+            Ok(())
+        };
+        for (k, r) in self.fluid_blocks.iter().enumerate() {
+            check_rect(format!("fluid_block[{k}]"), r.min, r.max)?;
+        }
+        for (k, r) in self.walls.iter().enumerate() {
+            check_rect(format!("wall[{k}]"), r.min, r.max)?;
+        }
+        for (k, b) in self.boxes.iter().enumerate() {
+            check_rect(format!("box[{k}]"), b.min, b.max)?;
+            if b.sides.is_empty() {
+                return bad(&format!("box[{k}].sides"), "must name at least one of left, right, bottom, top".into());
+            }
+        }
+        Ok(())
+    }
+}
+
+/// toml's message with the line and column spelled out.
+fn parse_message(e: &toml::de::Error, text: &str) -> String {
+    let msg = e.message().to_string();
+    match e.span() {
+        Some(span) => {
+            let line = text[..span.start.min(text.len())].matches('\n').count() + 1;
+            let col = span.start - text[..span.start.min(text.len())].rfind('\n').map(|p| p + 1).unwrap_or(0) + 1;
+            format!("line {line}, column {col}: {msg}")
+        }
+        None => msg,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_scene_parses() {
+        let s = Scene::default_scene();
+        assert!(s.fluid_blocks.len() == 1);
+    }
+
+    #[test]
+    fn unknown_key_is_named_with_its_line() {
+        let text = DEFAULT_SCENE.replace("[fluid]\n", "[fluid]\nviscosityy = 1.0\n");
+        let e = Scene::from_str(&text, "x.toml").unwrap_err().to_string();
+        assert!(e.contains("viscosityy") && e.contains("line") && e.contains("x.toml"), "{e}");
+        assert!(e.contains("expected one of"), "{e}");
+    }
+
+    #[test]
+    fn bad_value_names_key_and_range() {
+        let text = DEFAULT_SCENE.replace("density = 1000.0", "density = -5.0");
+        let e = Scene::from_str(&text, "x.toml").unwrap_err().to_string();
+        assert!(e.contains("fluid.density") && e.contains("positive"), "{e}");
+        let text = DEFAULT_SCENE.replace("h_factor = 2.0", "h_factor = 7.0");
+        let e = Scene::from_str(&text, "x.toml").unwrap_err().to_string();
+        assert!(e.contains("resolution.h_factor") && e.contains("[1, 3]"), "{e}");
+    }
+}

@@ -1,0 +1,277 @@
+//! The ISPH step pipeline (Shao & Lo 2003 projection), readable in one place:
+//!
+//! 1. predictor:  u* = u^n + dt (g + non-pressure forces),  x* = x^n + dt u*
+//! 2. neighbours at x*
+//! 3. density at x*: raw sum (surface test, PPE source) and normalised (coefficients)
+//! 4. PPE: -L(P) = -(rho0 - rho*) / (rho0 dt^2), solved by PETSc
+//! 5. wall pressures mirrored from the fluid
+//! 6. corrector: u^{n+1} = u* - dt grad P / rho,  x^{n+1} = x^n + dt (u^n + u^{n+1}) / 2
+
+use crate::petsc::{KspDefaults, PetscError};
+use crate::scene::Scene;
+use crate::sph::density::DensityField;
+use crate::sph::forces::{Force, ForceContext, Gravity, NewtonianViscosity};
+use crate::sph::kernel::CubicSpline;
+use crate::sph::neighbours::NeighbourList;
+use crate::sph::particles::Particles;
+use crate::sph::pressure::{pressure_acceleration, PpeSystem, PressureSolver};
+use crate::sph::timestep::{Limit, TimeStepper};
+use crate::sph::walls;
+use rayon::prelude::*;
+use std::time::Instant;
+
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    #[error("{0}")]
+    Setup(String),
+    #[error(transparent)]
+    Petsc(#[from] PetscError),
+    #[error("pressure solve did not converge at step {step}, t = {time:.6} s: {reason} (reason {code}) after {iterations} iterations, residual norm {residual:.3e}")]
+    PressureDiverged { step: u64, time: f64, reason: String, code: i32, iterations: u32, residual: f64 },
+    #[error("the run blew up at step {step}, t = {time:.6} s: non-finite velocity of fluid particle {particle}")]
+    NonFinite { step: u64, time: f64, particle: usize },
+}
+
+/// Seconds spent in each stage, summed over the run.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct Timings {
+    pub neighbours: f64,
+    pub density: f64,
+    pub ppe_assemble: f64,
+    pub ppe_solve: f64,
+    pub other: f64,
+}
+
+/// What one step did.
+#[derive(Debug, Clone)]
+pub struct StepReport {
+    pub dt: f64,
+    pub limit: Limit,
+    pub ppe_iterations: u32,
+    pub ppe_unknowns: usize,
+    pub ppe_residual: f64,
+    pub surface_particles: usize,
+}
+
+pub struct Simulation {
+    pub scene: Scene,
+    pub particles: Particles,
+    pub kernel: CubicSpline,
+    pub time: f64,
+    pub step: u64,
+    pub timings: Timings,
+    pub warnings: Vec<String>,
+    rho0: f64,
+    forces: Vec<Box<dyn Force>>,
+    neighbours: NeighbourList,
+    pressure: PressureSolver,
+    stepper: TimeStepper,
+    a_max: f64,
+    cfl_warned: bool,
+}
+
+impl Simulation {
+    /// Lays out the scene and creates the pressure solver; PETSc must be initialised.
+    pub fn new(scene: Scene) -> Result<Simulation, SimError> {
+        let dx = scene.resolution.dx;
+        let kernel = CubicSpline::new(scene.h());
+        let rho0 = scene.fluid.density;
+        let mass = rho0 / kernel.lattice_sum(dx);
+        let particles = Particles::from_scene(&scene, mass);
+        if particles.n_fluid == 0 {
+            return Err(SimError::Setup("the scene has no fluid particles".into()));
+        }
+        let mut forces: Vec<Box<dyn Force>> = vec![Box::new(Gravity(scene.gravity))];
+        if scene.fluid.viscosity > 0.0 {
+            forces.push(Box::new(NewtonianViscosity { mu: scene.fluid.viscosity, rho0 }));
+        }
+        let h = scene.h();
+        let explicit_limit = forces.iter().filter_map(|f| f.dt_limit(h, rho0)).reduce(f64::min);
+        let g = (scene.gravity[0].powi(2) + scene.gravity[1].powi(2)).sqrt();
+        let stepper = TimeStepper {
+            fixed: scene.time.dt,
+            cfl: scene.time.cfl,
+            force: scene.time.force,
+            dt_max: scene.time.dt_max.unwrap_or(scene.output.interval),
+            explicit_limit,
+            h,
+        };
+        stepper.check_fixed(g).map_err(SimError::Setup)?;
+        let s = &scene.solver;
+        let defaults = KspDefaults {
+            ksp_type: s.ksp_type.clone(),
+            pc_type: s.pc_type.clone(),
+            hypre_type: (s.pc_type == "hypre").then(|| s.hypre_type.clone()),
+            rtol: s.rtol,
+            atol: s.atol,
+            max_it: s.max_it as i32,
+        };
+        let pressure = PressureSolver::new(&defaults)?;
+        let neighbours = NeighbourList::build(&particles.x, &particles.z, kernel.support());
+        Ok(Simulation {
+            scene,
+            particles,
+            kernel,
+            time: 0.0,
+            step: 0,
+            timings: Timings::default(),
+            warnings: Vec::new(),
+            rho0,
+            forces,
+            neighbours,
+            pressure,
+            stepper,
+            a_max: g,
+            cfl_warned: false,
+        })
+    }
+
+    pub fn ksp_type(&self) -> String {
+        self.pressure.ksp_type()
+    }
+
+    pub fn pc_type(&self) -> String {
+        self.pressure.pc_type()
+    }
+
+    pub fn force_names(&self) -> Vec<&'static str> {
+        self.forces.iter().map(|f| f.name()).collect()
+    }
+
+    /// Largest fluid speed.
+    pub fn u_max(&self) -> f64 {
+        let p = &self.particles;
+        (0..p.n_fluid).into_par_iter().map(|i| (p.u[i] * p.u[i] + p.w[i] * p.w[i]).sqrt()).reduce(|| 0.0, f64::max)
+    }
+
+    /// Largest x of any fluid particle.
+    pub fn front(&self) -> f64 {
+        let p = &self.particles;
+        p.x[..p.n_fluid].iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+    }
+
+    /// Kinetic energy of the fluid (J per metre of depth).
+    pub fn kinetic_energy(&self) -> f64 {
+        let p = &self.particles;
+        0.5 * p.mass * (0..p.n_fluid).map(|i| p.u[i] * p.u[i] + p.w[i] * p.w[i]).sum::<f64>()
+    }
+
+    /// Advances one step, no further than `t_stop`.
+    pub fn advance(&mut self, t_stop: f64) -> Result<StepReport, SimError> {
+        let t0 = Instant::now();
+        let u_max = self.u_max();
+        let (mut dt, mut limit) = self.stepper.choose(u_max, self.a_max);
+        if self.stepper.fixed.is_some() {
+            if u_max * dt > self.stepper.cfl * self.kernel.h && !self.cfl_warned {
+                let msg = format!(
+                    "fixed time.dt = {dt:e} s exceeds the CFL limit cfl h / u_max = {:.3e} s at t = {:.4} s (u_max = {u_max:.3} m/s); results may be inaccurate",
+                    self.stepper.cfl * self.kernel.h / u_max,
+                    self.time
+                );
+                eprintln!("warning: {msg}");
+                self.warnings.push(msg);
+                self.cfl_warned = true;
+            }
+        } else if self.time + dt > t_stop - 1e-12 * dt.max(1.0) && t_stop > self.time {
+            dt = t_stop - self.time;
+            limit = Limit::Output;
+        }
+        let rho0 = self.rho0;
+        let gravity = self.scene.gravity;
+        let nf = self.particles.n_fluid;
+
+        // 1. predictor. Forces use the neighbour list of the previous step's x*: pairs
+        // that entered the support since then contribute with W ~ 0 at its edge.
+        let mut ax = vec![0.0; nf];
+        let mut az = vec![0.0; nf];
+        {
+            let ctx = ForceContext { particles: &self.particles, neighbours: &self.neighbours, kernel: &self.kernel };
+            for f in &self.forces {
+                f.accumulate(&ctx, &mut ax, &mut az);
+            }
+        }
+        // The force criterion must see the predictor's acceleration (gravity), not only
+        // the net one: at rest the net acceleration vanishes but x* still moves dt^2 g.
+        let a_pred = ax.iter().zip(&az).map(|(a, b)| (a * a + b * b).sqrt()).fold(0.0, f64::max);
+        let p = &mut self.particles;
+        let x_n = p.x[..nf].to_vec();
+        let z_n = p.z[..nf].to_vec();
+        let u_n = p.u[..nf].to_vec();
+        let w_n = p.w[..nf].to_vec();
+        for i in 0..nf {
+            p.u[i] += dt * ax[i];
+            p.w[i] += dt * az[i];
+            p.x[i] += dt * p.u[i];
+            p.z[i] += dt * p.w[i];
+        }
+        let t1 = Instant::now();
+        self.timings.other += (t1 - t0).as_secs_f64();
+
+        // 2. neighbours at x*
+        self.neighbours = NeighbourList::build(&p.x, &p.z, self.kernel.support());
+        let t2 = Instant::now();
+        self.timings.neighbours += (t2 - t1).as_secs_f64();
+
+        // 3. density at x*
+        let density = DensityField::compute(p, &self.neighbours, &self.kernel, rho0, self.scene.free_surface.threshold);
+        p.density[..nf].copy_from_slice(&density.normalised);
+        let t3 = Instant::now();
+        self.timings.density += (t3 - t2).as_secs_f64();
+
+        // 4. pressure Poisson equation
+        let sys = PpeSystem::assemble(p, &self.neighbours, &self.kernel, &density, rho0, gravity, dt);
+        let guess: Vec<f64> = sys.particle_of.iter().map(|&i| p.pressure[i as usize]).collect();
+        let t4 = Instant::now();
+        self.timings.ppe_assemble += (t4 - t3).as_secs_f64();
+        let (mut ppe_iterations, mut ppe_residual) = (0, 0.0);
+        p.pressure[..nf].iter_mut().for_each(|v| *v = 0.0);
+        if sys.n() > 0 {
+            let (sol, stats, rel) = self.pressure.solve(&sys, &guess)?;
+            if !stats.converged() {
+                return Err(SimError::PressureDiverged {
+                    step: self.step + 1,
+                    time: self.time + dt,
+                    reason: stats.reason_text,
+                    code: stats.reason,
+                    iterations: stats.iterations,
+                    residual: stats.residual_norm,
+                });
+            }
+            for (k, &i) in sys.particle_of.iter().enumerate() {
+                p.pressure[i as usize] = sol[k];
+            }
+            ppe_iterations = stats.iterations;
+            ppe_residual = rel;
+        }
+        let t5 = Instant::now();
+        self.timings.ppe_solve += (t5 - t4).as_secs_f64();
+
+        // 5. wall pressures, 6. corrector
+        walls::extrapolate_pressure(p, &self.neighbours, &self.kernel, gravity);
+        let (px, pz) = pressure_acceleration(p, &self.neighbours, &self.kernel, rho0);
+        let mut a_max: f64 = a_pred;
+        for i in 0..nf {
+            p.u[i] += dt * px[i];
+            p.w[i] += dt * pz[i];
+            if !(p.u[i].is_finite() && p.w[i].is_finite()) {
+                return Err(SimError::NonFinite { step: self.step + 1, time: self.time + dt, particle: i });
+            }
+            p.x[i] = x_n[i] + 0.5 * dt * (u_n[i] + p.u[i]);
+            p.z[i] = z_n[i] + 0.5 * dt * (w_n[i] + p.w[i]);
+            let (dax, daz) = ((p.u[i] - u_n[i]) / dt, (p.w[i] - w_n[i]) / dt);
+            a_max = a_max.max((dax * dax + daz * daz).sqrt());
+        }
+        self.a_max = a_max;
+        self.time += dt;
+        self.step += 1;
+        self.timings.other += t5.elapsed().as_secs_f64();
+        Ok(StepReport {
+            dt,
+            limit,
+            ppe_iterations,
+            ppe_unknowns: sys.n(),
+            ppe_residual,
+            surface_particles: nf - sys.n(),
+        })
+    }
+}

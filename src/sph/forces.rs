@@ -1,0 +1,79 @@
+//! Non-pressure forces of the predictor, one small interface for all of them. A scene
+//! gets only the forces it calls for: an inviscid scene has no viscous pass at all.
+
+use super::kernel::CubicSpline;
+use super::neighbours::NeighbourList;
+use super::particles::Particles;
+use rayon::prelude::*;
+
+/// What a force sees: the particles at the start of the step and a neighbour list.
+pub struct ForceContext<'a> {
+    pub particles: &'a Particles,
+    pub neighbours: &'a NeighbourList,
+    pub kernel: &'a CubicSpline,
+}
+
+pub trait Force: Send + Sync {
+    /// Name used in timings and logs.
+    fn name(&self) -> &'static str;
+    /// Adds this force's acceleration (m/s^2) of each fluid particle to (ax, az).
+    fn accumulate(&self, ctx: &ForceContext, ax: &mut [f64], az: &mut [f64]);
+    /// Largest stable explicit step for this force, if it limits one.
+    fn dt_limit(&self, _h: f64, _rho0: f64) -> Option<f64> {
+        None
+    }
+}
+
+pub struct Gravity(pub [f64; 2]);
+
+impl Force for Gravity {
+    fn name(&self) -> &'static str {
+        "gravity"
+    }
+    fn accumulate(&self, _ctx: &ForceContext, ax: &mut [f64], az: &mut [f64]) {
+        let [gx, gz] = self.0;
+        ax.par_iter_mut().for_each(|a| *a += gx);
+        az.par_iter_mut().for_each(|a| *a += gz);
+    }
+}
+
+/// Explicit Newtonian viscosity in the Morris et al. (1997) form
+///   a_i = sum_j m (mu_i + mu_j) / (rho_i rho_j) r_ij.grad_i W_ij / (r_ij^2 + (0.1h)^2) (u_i - u_j),
+/// with walls at rest (no slip). Stable for dt < 0.125 rho h^2 / mu.
+pub struct NewtonianViscosity {
+    pub mu: f64,
+    pub rho0: f64,
+}
+
+impl Force for NewtonianViscosity {
+    fn name(&self) -> &'static str {
+        "viscosity"
+    }
+    fn accumulate(&self, ctx: &ForceContext, ax: &mut [f64], az: &mut [f64]) {
+        let p = ctx.particles;
+        let k = ctx.kernel;
+        let nf = p.n_fluid;
+        let eta2 = (0.1 * k.h).powi(2);
+        let two_mu_m = 2.0 * self.mu * p.mass;
+        ax.par_iter_mut().zip(az.par_iter_mut()).enumerate().for_each(|(i, (ax, az))| {
+            let (mut sx, mut sz) = (0.0, 0.0);
+            for &j in ctx.neighbours.of(i) {
+                let j = j as usize;
+                let dx = p.x[i] - p.x[j];
+                let dz = p.z[i] - p.z[j];
+                let r2 = dx * dx + dz * dz;
+                let (gx, gz) = k.grad(dx, dz, r2.sqrt());
+                let rho_j = if j < nf { p.density[j] } else { self.rho0 };
+                let f = two_mu_m / (p.density[i] * rho_j) * (dx * gx + dz * gz) / (r2 + eta2);
+                let (uj, wj) = if j < nf { (p.u[j], p.w[j]) } else { (0.0, 0.0) };
+                sx += f * (p.u[i] - uj);
+                sz += f * (p.w[i] - wj);
+            }
+            *ax += sx;
+            *az += sz;
+        });
+    }
+    fn dt_limit(&self, h: f64, rho0: f64) -> Option<f64> {
+        Some(0.125 * rho0 * h * h / self.mu)
+    }
+}

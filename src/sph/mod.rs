@@ -1,0 +1,9 @@
+//! SPH building blocks: kernel, neighbours, particles and the physical effects.
+pub mod density;
+pub mod forces;
+pub mod kernel;
+pub mod neighbours;
+pub mod particles;
+pub mod pressure;
+pub mod timestep;
+pub mod walls;

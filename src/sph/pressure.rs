@@ -1,0 +1,297 @@
+//! The pressure Poisson equation of the Shao & Lo (2003) projection and its solve.
+//!
+//!   div(grad P / rho) = (rho0 - rho*) / (rho0 dt^2)
+//!
+//! discretised with the Cummins & Rudman / Shao & Lo Laplacian
+//!   L(P)_i = sum_j m 8/(rho_i + rho_j)^2 (P_i - P_j) r_ij.grad_i W_ij / (r_ij^2 + (0.1h)^2).
+//! We solve -L(P) = -source, whose matrix is symmetric positive (semi)definite for equal
+//! masses, so CG + BoomerAMG applies. Unknowns are the fluid particles off the free
+//! surface; surface particles (P = 0) are eliminated rather than overwritten, which keeps
+//! the matrix symmetric. Walls are not unknowns: a wall neighbour w of particle i
+//! mirrors the hydrostatic pressure, P_w = P_i + rho_i g.(x_w - x_i) (a Neumann
+//! condition dP/dn = rho g.n), so its term moves to the right-hand side. A domain with no
+//! surface particle is pure Neumann and singular: it gets the constant null space.
+
+use super::density::DensityField;
+use super::kernel::CubicSpline;
+use super::neighbours::NeighbourList;
+use super::particles::Particles;
+use crate::petsc::{Ksp, KspDefaults, Mat, SolveStats, Vector};
+use rayon::prelude::*;
+
+/// One step's assembled PPE in CSR form, ready for PETSc.
+#[derive(Debug, Clone, Default)]
+pub struct PpeSystem {
+    /// Fluid particle of each unknown.
+    pub particle_of: Vec<u32>,
+    /// Unknown of each fluid particle, or -1 on the free surface.
+    pub unknown_of: Vec<i32>,
+    pub row_ptr: Vec<i32>,
+    pub cols: Vec<i32>,
+    pub vals: Vec<f64>,
+    pub rhs: Vec<f64>,
+    /// No Dirichlet particle: constants are in the null space.
+    pub singular: bool,
+}
+
+impl PpeSystem {
+    pub fn n(&self) -> usize {
+        self.particle_of.len()
+    }
+
+    pub fn assemble(
+        p: &Particles,
+        nl: &NeighbourList,
+        k: &CubicSpline,
+        density: &DensityField,
+        rho0: f64,
+        gravity: [f64; 2],
+        dt: f64,
+    ) -> PpeSystem {
+        let nf = p.n_fluid;
+        let mut unknown_of = vec![-1i32; nf];
+        let mut particle_of = Vec::with_capacity(nf);
+        for i in 0..nf {
+            if !density.surface[i] {
+                unknown_of[i] = particle_of.len() as i32;
+                particle_of.push(i as u32);
+            }
+        }
+        let eta2 = (0.1 * k.h).powi(2);
+        let rho_of = |j: usize| if j < nf { density.normalised[j] } else { rho0 };
+        // c_ij = -m 8/(rho_i+rho_j)^2 r.gradW/(r^2+eta^2) >= 0
+        let coeff = |i: usize, j: usize| -> f64 {
+            let dx = p.x[i] - p.x[j];
+            let dz = p.z[i] - p.z[j];
+            let r2 = dx * dx + dz * dz;
+            let r = r2.sqrt();
+            let (gx, gz) = k.grad(dx, dz, r);
+            let rs = rho_of(i) + rho_of(j);
+            -p.mass * 8.0 / (rs * rs) * (dx * gx + dz * gz) / (r2 + eta2)
+        };
+        let counts: Vec<i32> = particle_of
+            .par_iter()
+            .map(|&i| 1 + nl.of(i as usize).iter().filter(|&&j| (j as usize) < nf && unknown_of[j as usize] >= 0).count() as i32)
+            .collect();
+        let mut row_ptr = Vec::with_capacity(counts.len() + 1);
+        row_ptr.push(0i32);
+        for c in &counts {
+            row_ptr.push(row_ptr.last().unwrap() + c);
+        }
+        let nnz = *row_ptr.last().unwrap() as usize;
+        let mut cols = vec![0i32; nnz];
+        let mut vals = vec![0.0f64; nnz];
+        let mut rows: Vec<(&mut [i32], &mut [f64])> = Vec::with_capacity(counts.len());
+        {
+            let (mut cr, mut vr) = (cols.as_mut_slice(), vals.as_mut_slice());
+            for &c in &counts {
+                let (c_head, c_tail) = cr.split_at_mut(c as usize);
+                let (v_head, v_tail) = vr.split_at_mut(c as usize);
+                rows.push((c_head, v_head));
+                cr = c_tail;
+                vr = v_tail;
+            }
+        }
+        let inv_dt2 = 1.0 / (dt * dt);
+        let rhs: Vec<f64> = rows
+            .into_par_iter()
+            .zip(particle_of.par_iter())
+            .map(|((rc, rv), &i)| {
+                let i = i as usize;
+                let row = unknown_of[i];
+                let mut diag = 0.0;
+                let mut b = -(rho0 - density.raw[i]) / rho0 * inv_dt2;
+                let mut pos = 0;
+                let mut diag_pos = usize::MAX;
+                for &j in nl.of(i) {
+                    let j = j as usize;
+                    if j >= nf {
+                        // wall: mirrored hydrostatic pressure, known part to the rhs
+                        let c = coeff(i, j);
+                        let gdx = gravity[0] * (p.x[j] - p.x[i]) + gravity[1] * (p.z[j] - p.z[i]);
+                        b += c * density.normalised[i] * gdx;
+                        continue;
+                    }
+                    let c = coeff(i, j);
+                    diag += c;
+                    let col = unknown_of[j];
+                    if col >= 0 {
+                        if diag_pos == usize::MAX && col > row {
+                            diag_pos = pos;
+                            pos += 1;
+                        }
+                        rc[pos] = col;
+                        rv[pos] = -c;
+                        pos += 1;
+                    }
+                }
+                if diag_pos == usize::MAX {
+                    diag_pos = pos;
+                }
+                rc[diag_pos] = row;
+                rv[diag_pos] = diag;
+                b
+            })
+            .collect();
+        let singular = !particle_of.is_empty() && particle_of.len() == nf;
+        PpeSystem { particle_of, unknown_of, row_ptr, cols, vals, rhs, singular }
+    }
+}
+
+/// The PETSc side of the pressure solve: one KSP for the whole run.
+pub struct PressureSolver {
+    ksp: Ksp,
+}
+
+impl PressureSolver {
+    pub fn new(defaults: &KspDefaults) -> crate::petsc::Result<PressureSolver> {
+        Ok(PressureSolver { ksp: Ksp::new("", defaults)? })
+    }
+
+    pub fn ksp_type(&self) -> String {
+        self.ksp.ksp_type().unwrap_or_default()
+    }
+
+    pub fn pc_type(&self) -> String {
+        self.ksp.pc_type().unwrap_or_default()
+    }
+
+    /// Solves the system, warm-started from `guess` (one value per unknown), and returns
+    /// the pressure of every unknown with PETSc's statistics. A singular system gets
+    /// the constant null space, its right-hand side projected onto the range, and its
+    /// pressure level fixed so that the lowest fluid pressure is zero.
+    pub fn solve(&mut self, sys: &PpeSystem, guess: &[f64]) -> crate::petsc::Result<(Vec<f64>, SolveStats, f64)> {
+        let n = sys.n();
+        let mut mat = Mat::from_csr(n, &sys.row_ptr, &sys.cols, &sys.vals)?;
+        let mut rhs = sys.rhs.clone();
+        if sys.singular {
+            mat.set_constant_null_space()?;
+            let mean = rhs.iter().sum::<f64>() / n as f64;
+            rhs.iter_mut().for_each(|b| *b -= mean);
+        }
+        self.ksp.set_operator(&mat)?;
+        let b = Vector::from_slice(&rhs)?;
+        let mut x = Vector::from_slice(guess)?;
+        let stats = self.ksp.solve(&b, &mut x)?;
+        let mut out = x.to_vec()?;
+        // True relative residual |b - A x| / |b|, independent of the KSP's norm type.
+        let mut ax = Vector::new(n)?;
+        mat.mult(&x, &mut ax)?;
+        let ax = ax.to_vec()?;
+        let (mut rr, mut bb) = (0.0, 0.0);
+        for k in 0..n {
+            rr += (rhs[k] - ax[k]).powi(2);
+            bb += rhs[k] * rhs[k];
+        }
+        let rel = if bb > 0.0 { (rr / bb).sqrt() } else { rr.sqrt() };
+        if sys.singular {
+            let min = out.iter().cloned().fold(f64::INFINITY, f64::min);
+            out.iter_mut().for_each(|v| *v -= min);
+        }
+        Ok((out, stats, rel))
+    }
+}
+
+/// Pressure-gradient acceleration -grad P / rho of each fluid particle in the symmetric
+/// form sum_j m (P_i/rho_i^2 + P_j/rho_j^2) grad_i W_ij (walls at rho0).
+pub fn pressure_acceleration(p: &Particles, nl: &NeighbourList, k: &CubicSpline, rho0: f64) -> (Vec<f64>, Vec<f64>) {
+    let nf = p.n_fluid;
+    (0..nf)
+        .into_par_iter()
+        .map(|i| {
+            let pi = p.pressure[i] / (p.density[i] * p.density[i]);
+            let (mut ax, mut az) = (0.0, 0.0);
+            for &j in nl.of(i) {
+                let j = j as usize;
+                let rho_j = if j < nf { p.density[j] } else { rho0 };
+                let f = pi + p.pressure[j] / (rho_j * rho_j);
+                let dx = p.x[i] - p.x[j];
+                let dz = p.z[i] - p.z[j];
+                let (gx, gz) = k.grad(dx, dz, (dx * dx + dz * dz).sqrt());
+                ax -= p.mass * f * gx;
+                az -= p.mass * f * gz;
+            }
+            (ax, az)
+        })
+        .unzip()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sph::density::DensityField;
+
+    /// A jittered block of fluid on a wall floor.
+    fn block() -> (Particles, NeighbourList, CubicSpline, DensityField) {
+        let dx = 0.01;
+        let k = CubicSpline::new(2.0 * dx);
+        let rho0 = 1000.0;
+        let mut x = Vec::new();
+        let mut z = Vec::new();
+        let mut seed = 7u64;
+        let mut jitter = || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 0.2 * dx
+        };
+        for j in 0..15 {
+            for i in 0..15 {
+                x.push((i as f64 + 0.5) * dx + jitter());
+                z.push((j as f64 + 0.5) * dx + jitter());
+            }
+        }
+        let nf = x.len();
+        for j in 0..4 {
+            for i in -4..19 {
+                x.push((i as f64 + 0.5) * dx);
+                z.push(-(j as f64 + 0.5) * dx);
+            }
+        }
+        let n = x.len();
+        let p = Particles { u: vec![0.0; n], w: vec![0.0; n], pressure: vec![0.0; n], density: vec![rho0; n], x, z, n_fluid: nf, mass: rho0 / k.lattice_sum(dx) };
+        let nl = NeighbourList::build(&p.x, &p.z, k.support());
+        let d = DensityField::compute(&p, &nl, &k, rho0, 0.99);
+        (p, nl, k, d)
+    }
+
+    #[test]
+    fn matrix_is_symmetric_with_nonnegative_row_sums() {
+        let (p, nl, k, d) = block();
+        let sys = PpeSystem::assemble(&p, &nl, &k, &d, 1000.0, [0.0, -9.81], 1e-3);
+        assert!(sys.n() > 50 && sys.n() < p.n_fluid, "some surface particles are eliminated");
+        let n = sys.n();
+        let mut dense = vec![0.0; n * n];
+        for r in 0..n {
+            let (a, b) = (sys.row_ptr[r] as usize, sys.row_ptr[r + 1] as usize);
+            for k in a..b {
+                if k > a {
+                    assert!(sys.cols[k] > sys.cols[k - 1], "columns sorted in row {r}");
+                }
+                dense[r * n + sys.cols[k] as usize] = sys.vals[k];
+            }
+        }
+        let scale = dense.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let mut surface_rows = 0;
+        for r in 0..n {
+            let mut sum = 0.0;
+            for c in 0..n {
+                assert!((dense[r * n + c] - dense[c * n + r]).abs() <= 1e-12 * scale, "asymmetry at ({r},{c})");
+                sum += dense[r * n + c];
+                if c != r {
+                    assert!(dense[r * n + c] <= 0.0);
+                }
+            }
+            assert!(dense[r * n + r] > 0.0);
+            // Row sum = coupling to eliminated surface particles: >= 0, > 0 next to them.
+            assert!(sum >= -1e-9 * scale, "row {r} sum {sum}");
+            let i = sys.particle_of[r] as usize;
+            let touches_surface = nl.of(i).iter().any(|&j| (j as usize) < p.n_fluid && d.surface[j as usize]);
+            if touches_surface {
+                assert!(sum > 1e-6 * scale);
+                surface_rows += 1;
+            } else {
+                assert!(sum.abs() <= 1e-9 * scale, "interior row {r} sums to {sum}");
+            }
+        }
+        assert!(surface_rows > 0);
+    }
+}

@@ -1,0 +1,113 @@
+//! Time-step control: a fixed step (checked against the stability limits before the run)
+//! or an adaptive one, dt = min(cfl h / u_max, force sqrt(h / |a|_max), explicit limits, dt_max).
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Limit {
+    Fixed,
+    Cfl,
+    Force,
+    Viscous,
+    Maximum,
+    Output,
+}
+
+impl Limit {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Limit::Fixed => "fixed",
+            Limit::Cfl => "cfl",
+            Limit::Force => "force",
+            Limit::Viscous => "viscous",
+            Limit::Maximum => "dt_max",
+            Limit::Output => "output time",
+        }
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct TimeStepper {
+    pub fixed: Option<f64>,
+    pub cfl: f64,
+    pub force: f64,
+    pub dt_max: f64,
+    /// Smallest explicit-force limit (viscous), if any.
+    pub explicit_limit: Option<f64>,
+    pub h: f64,
+}
+
+impl TimeStepper {
+    /// Rejects a fixed step that breaks the force or an explicit limit (gravity alone
+    /// sets the initial acceleration).
+    pub fn check_fixed(&self, g: f64) -> Result<(), String> {
+        let Some(dt) = self.fixed else { return Ok(()) };
+        if g > 0.0 {
+            let lim = self.force * (self.h / g).sqrt();
+            if dt > lim {
+                return Err(format!(
+                    "time.dt = {dt:e} s breaks the force limit dt <= force * sqrt(h/|g|) = {:.3} * sqrt({:.3e} m / {g:.3} m/s^2) = {lim:.3e} s; use a smaller dt or remove time.dt for an adaptive step",
+                    self.force, self.h
+                ));
+            }
+        }
+        if let Some(lim) = self.explicit_limit {
+            if dt > lim {
+                return Err(format!("time.dt = {dt:e} s breaks the explicit viscous limit dt <= 0.125 rho h^2 / mu = {lim:.3e} s; use a smaller dt or remove time.dt"));
+            }
+        }
+        Ok(())
+    }
+
+    /// The step to take given the largest speed and acceleration of the last step.
+    pub fn choose(&self, u_max: f64, a_max: f64) -> (f64, Limit) {
+        if let Some(dt) = self.fixed {
+            return (dt, Limit::Fixed);
+        }
+        let mut best = (self.dt_max, Limit::Maximum);
+        if u_max > 0.0 {
+            let d = self.cfl * self.h / u_max;
+            if d < best.0 {
+                best = (d, Limit::Cfl);
+            }
+        }
+        if a_max > 0.0 {
+            let d = self.force * (self.h / a_max).sqrt();
+            if d < best.0 {
+                best = (d, Limit::Force);
+            }
+        }
+        if let Some(d) = self.explicit_limit {
+            if d < best.0 {
+                best = (d, Limit::Viscous);
+            }
+        }
+        best
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn adaptive_picks_the_tightest_limit() {
+        let ts = TimeStepper { fixed: None, cfl: 0.1, force: 0.25, dt_max: 1.0, explicit_limit: Some(1e-3), h: 0.01 };
+        assert_eq!(ts.choose(0.0, 0.0).1, Limit::Viscous);
+        let (dt, lim) = ts.choose(10.0, 9.81);
+        assert_eq!(lim, Limit::Cfl);
+        assert!((dt - 1e-4).abs() < 1e-15);
+        let (_, lim) = ts.choose(0.01, 1e4);
+        assert_eq!(lim, Limit::Force);
+    }
+
+    #[test]
+    fn fixed_step_breaking_a_limit_is_refused() {
+        let ts = TimeStepper { fixed: Some(0.01), cfl: 0.1, force: 0.25, dt_max: 1.0, explicit_limit: None, h: 0.01 };
+        let e = ts.check_fixed(9.81).unwrap_err();
+        assert!(e.contains("force limit"), "{e}");
+        let ts = TimeStepper { fixed: Some(1e-4), explicit_limit: Some(1e-5), ..ts };
+        assert!(ts.check_fixed(9.81).unwrap_err().contains("viscous"));
+        let ts = TimeStepper { explicit_limit: None, ..ts };
+        assert!(ts.check_fixed(9.81).is_ok());
+    }
+}

@@ -1,0 +1,36 @@
+//! Wall particle pressure for the momentum equation: the hydrostatic extrapolation of
+//! Adami et al. (2012) for walls at rest,
+//!   P_w = sum_f (P_f + rho_f g.(x_w - x_f)) W_wf / sum_f W_wf,
+//! the same mirror the PPE assumes at walls, so the two sides agree.
+
+use super::kernel::CubicSpline;
+use super::neighbours::NeighbourList;
+use super::particles::Particles;
+use rayon::prelude::*;
+
+pub fn extrapolate_pressure(p: &mut Particles, nl: &NeighbourList, k: &CubicSpline, gravity: [f64; 2]) {
+    let nf = p.n_fluid;
+    let pw: Vec<f64> = (nf..p.len())
+        .into_par_iter()
+        .map(|w| {
+            let (mut num, mut den) = (0.0, 0.0);
+            for &f in nl.of(w) {
+                let f = f as usize;
+                if f >= nf {
+                    continue;
+                }
+                let dx = p.x[w] - p.x[f];
+                let dz = p.z[w] - p.z[f];
+                let wf = k.w((dx * dx + dz * dz).sqrt());
+                num += (p.pressure[f] + p.density[f] * (gravity[0] * dx + gravity[1] * dz)) * wf;
+                den += wf;
+            }
+            if den > 0.0 {
+                num / den
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    p.pressure[nf..].copy_from_slice(&pw);
+}
