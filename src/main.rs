@@ -28,6 +28,9 @@ enum Command {
         /// JSON summary: particle counts, front, run-out, PPE iterations, timings.
         #[arg(long, value_name = "OUT.json")]
         summary: Option<PathBuf>,
+        /// Overwrite an existing --out or --summary file.
+        #[arg(long)]
+        force: bool,
         /// No progress bar and no result lines.
         #[arg(long, short)]
         quiet: bool,
@@ -50,7 +53,12 @@ fn main() -> ExitCode {
 fn real_main() -> Result<ExitCode> {
     let cli = Cli::parse();
     match cli.command {
-        Command::Run { scene, out, summary, quiet, petsc } => {
+        Command::Run { scene, out, summary, quiet, force, petsc } => {
+            for path in out.iter().chain(summary.iter()) {
+                if path.exists() && !force {
+                    anyhow::bail!("{} exists; pass --force to overwrite it", path.display());
+                }
+            }
             let (scene_obj, text, origin) = match &scene {
                 Some(path) => {
                     let s = Scene::from_file(path)?;

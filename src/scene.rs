@@ -3,6 +3,7 @@
 //! `Scene::validate` names the key and the allowed range of every bad value.
 
 use serde::{Deserialize, Serialize};
+use crate::sph::ppe_source::SourceKind;
 use std::path::Path;
 
 /// The built-in default scene: a small dam break that runs in seconds.
@@ -35,6 +36,8 @@ pub struct Scene {
     pub solver: Solver,
     #[serde(default)]
     pub free_surface: FreeSurface,
+    #[serde(default)]
+    pub pressure: Pressure,
     #[serde(default)]
     pub output: Output,
     /// Rectangles filled with fluid particles.
@@ -154,6 +157,47 @@ impl Default for Solver {
             atol: default_atol(),
             max_it: default_max_it(),
         }
+    }
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Pressure {
+    /// PPE source term: "density_invariant" (Shao & Lo, the paper), "divergence_free",
+    /// or "mixed" (divergence-free plus a relaxed density-invariant term).
+    #[serde(default = "default_source")]
+    pub source: SourceKind,
+    /// Weight alpha of the density-invariant term in the mixed source, in (0, 1].
+    #[serde(default = "default_relaxation")]
+    pub relaxation: f64,
+    /// Pressure gradient of the corrector: "corrected" (difference form with the
+    /// Bonet & Lok kernel-gradient correction, exact for linear fields at the free
+    /// surface and walls) or "symmetric" (the paper's momentum-conserving form).
+    #[serde(default = "default_gradient")]
+    pub gradient: GradientKind,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GradientKind {
+    Corrected,
+    Symmetric,
+}
+
+fn default_gradient() -> GradientKind {
+    GradientKind::Symmetric
+}
+
+fn default_source() -> SourceKind {
+    SourceKind::Mixed
+}
+fn default_relaxation() -> f64 {
+    0.05
+}
+
+impl Default for Pressure {
+    fn default() -> Self {
+        Pressure { source: default_source(), relaxation: default_relaxation(), gradient: default_gradient() }
     }
 }
 
@@ -286,6 +330,9 @@ impl Scene {
         positive("output.interval", self.output.interval)?;
         if !(self.free_surface.threshold > 0.0 && self.free_surface.threshold < 1.0) {
             return bad("free_surface.threshold", format!("must lie in (0, 1), got {}", self.free_surface.threshold));
+        }
+        if !(self.pressure.relaxation > 0.0 && self.pressure.relaxation <= 1.0) {
+            return bad("pressure.relaxation", format!("must lie in (0, 1], got {}", self.pressure.relaxation));
         }
         positive("solver.rtol", self.solver.rtol)?;
         if !(self.solver.atol.is_finite() && self.solver.atol >= 0.0) {

@@ -1,20 +1,23 @@
 //! The ISPH step pipeline (Shao & Lo 2003 projection), readable in one place:
 //!
-//! 1. predictor:  u* = u^n + dt (g + non-pressure forces),  x* = x^n + dt u*
+//! 1. predictor:  u* = u^n + dt (g + non-pressure forces),  x* = x^n + dt (u* - dt g)
 //! 2. neighbours at x*
 //! 3. density at x*: raw sum (surface test, PPE source) and normalised (coefficients)
 //! 4. PPE: -L(P) = -(rho0 - rho*) / (rho0 dt^2), solved by PETSc
 //! 5. wall pressures mirrored from the fluid
-//! 6. corrector: u^{n+1} = u* - dt grad P / rho,  x^{n+1} = x^n + dt (u^n + u^{n+1}) / 2
+//! 6. corrector: u^{n+1} = u* - dt grad P / rho (corrected or symmetric gradient),
+//!    x^{n+1} = x^n + dt (u^n + u^{n+1}) / 2
 
 use crate::petsc::{KspDefaults, PetscError};
 use crate::scene::Scene;
 use crate::sph::density::DensityField;
-use crate::sph::forces::{Force, ForceContext, Gravity, NewtonianViscosity};
+use crate::sph::forces::{Force, ForceContext, Gravity, NewtonianViscosity, WallRepulsion};
 use crate::sph::kernel::CubicSpline;
 use crate::sph::neighbours::NeighbourList;
 use crate::sph::particles::Particles;
-use crate::sph::pressure::{pressure_acceleration, PpeSystem, PressureSolver};
+use crate::sph::ppe_source::SourceTerm;
+use crate::scene::GradientKind;
+use crate::sph::pressure::{pressure_acceleration, pressure_acceleration_corrected, PpeSystem, PressureSolver};
 use crate::sph::timestep::{Limit, TimeStepper};
 use crate::sph::walls;
 use rayon::prelude::*;
@@ -66,6 +69,7 @@ pub struct Simulation {
     neighbours: NeighbourList,
     pressure: PressureSolver,
     stepper: TimeStepper,
+    source: SourceTerm,
     a_max: f64,
     cfl_warned: bool,
 }
@@ -82,6 +86,12 @@ impl Simulation {
             return Err(SimError::Setup("the scene has no fluid particles".into()));
         }
         let mut forces: Vec<Box<dyn Force>> = vec![Box::new(Gravity(scene.gravity))];
+        if particles.n_wall() > 0 {
+            // Energy scale of the flow: the tallest fluid block under gravity.
+            let g = (scene.gravity[0].powi(2) + scene.gravity[1].powi(2)).sqrt();
+            let height = scene.fluid_blocks.iter().map(|b| b.max[1] - b.min[1]).fold(0.0, f64::max);
+            forces.push(Box::new(WallRepulsion { r0: dx, strength: 10.0 * g.max(1e-3) * height }));
+        }
         if scene.fluid.viscosity > 0.0 {
             forces.push(Box::new(NewtonianViscosity { mu: scene.fluid.viscosity, rho0 }));
         }
@@ -107,6 +117,7 @@ impl Simulation {
             max_it: s.max_it as i32,
         };
         let pressure = PressureSolver::new(&defaults)?;
+        let source = SourceTerm { kind: scene.pressure.source, relaxation: scene.pressure.relaxation };
         let neighbours = NeighbourList::build(&particles.x, &particles.z, kernel.support());
         Ok(Simulation {
             scene,
@@ -121,6 +132,7 @@ impl Simulation {
             neighbours,
             pressure,
             stepper,
+            source,
             a_max: g,
             cfl_warned: false,
         })
@@ -198,11 +210,15 @@ impl Simulation {
         let z_n = p.z[..nf].to_vec();
         let u_n = p.u[..nf].to_vec();
         let w_n = p.w[..nf].to_vec();
+        // x* leaves out gravity's dt^2 g: the PPE's wall mirror already carries the
+        // hydrostatic part, and a source that also saw the fluid sink into the walls
+        // would count gravity twice (the fluid would lift off the floor).
+        let (gx, gz) = (gravity[0], gravity[1]);
         for i in 0..nf {
             p.u[i] += dt * ax[i];
             p.w[i] += dt * az[i];
-            p.x[i] += dt * p.u[i];
-            p.z[i] += dt * p.w[i];
+            p.x[i] += dt * (p.u[i] - dt * gx);
+            p.z[i] += dt * (p.w[i] - dt * gz);
         }
         let t1 = Instant::now();
         self.timings.other += (t1 - t0).as_secs_f64();
@@ -219,7 +235,8 @@ impl Simulation {
         self.timings.density += (t3 - t2).as_secs_f64();
 
         // 4. pressure Poisson equation
-        let sys = PpeSystem::assemble(p, &self.neighbours, &self.kernel, &density, rho0, gravity, dt);
+        let source = self.source.compute(p, &self.neighbours, &self.kernel, &density, rho0, gravity, dt);
+        let sys = PpeSystem::assemble(p, &self.neighbours, &self.kernel, &density, &source, rho0, gravity);
         let guess: Vec<f64> = sys.particle_of.iter().map(|&i| p.pressure[i as usize]).collect();
         let t4 = Instant::now();
         self.timings.ppe_assemble += (t4 - t3).as_secs_f64();
@@ -248,7 +265,10 @@ impl Simulation {
 
         // 5. wall pressures, 6. corrector
         walls::extrapolate_pressure(p, &self.neighbours, &self.kernel, gravity);
-        let (px, pz) = pressure_acceleration(p, &self.neighbours, &self.kernel, rho0);
+        let (px, pz) = match self.scene.pressure.gradient {
+            GradientKind::Symmetric => pressure_acceleration(p, &self.neighbours, &self.kernel, rho0),
+            GradientKind::Corrected => pressure_acceleration_corrected(p, &self.neighbours, &self.kernel, rho0),
+        };
         let mut a_max: f64 = a_pred;
         for i in 0..nf {
             p.u[i] += dt * px[i];

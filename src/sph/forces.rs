@@ -77,3 +77,43 @@ impl Force for NewtonianViscosity {
         Some(0.125 * rho0 * h * h / self.mu)
     }
 }
+
+/// Short-range repulsion from wall particles (Monaghan 1994, the boundary Shao & Lo
+/// 2003 used): a Lennard-Jones force that acts only within r0 = dx of a wall particle,
+///   a_i = D sum_w [(r0/r)^12 - (r0/r)^4] (x_i - x_w) / r^2,
+/// so that a fast free-surface particle (p = 0, no pressure push from the wall) still
+/// cannot pass between wall particles. D ~ 10 g H scales with the flow's energy.
+pub struct WallRepulsion {
+    pub r0: f64,
+    pub strength: f64,
+}
+
+impl Force for WallRepulsion {
+    fn name(&self) -> &'static str {
+        "wall_repulsion"
+    }
+    fn accumulate(&self, ctx: &ForceContext, ax: &mut [f64], az: &mut [f64]) {
+        let p = ctx.particles;
+        let nf = p.n_fluid;
+        let r0 = self.r0;
+        ax.par_iter_mut().zip(az.par_iter_mut()).enumerate().for_each(|(i, (ax, az))| {
+            for &j in ctx.neighbours.of(i) {
+                let j = j as usize;
+                if j < nf {
+                    continue;
+                }
+                let dx = p.x[i] - p.x[j];
+                let dz = p.z[i] - p.z[j];
+                let r2 = dx * dx + dz * dz;
+                if r2 >= r0 * r0 || r2 == 0.0 {
+                    continue;
+                }
+                let q2 = r0 * r0 / r2;
+                let q4 = q2 * q2;
+                let f = self.strength * (q4 * q4 * q4 - q4) / r2;
+                *ax += f * dx;
+                *az += f * dz;
+            }
+        });
+    }
+}

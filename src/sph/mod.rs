@@ -4,6 +4,7 @@ pub mod forces;
 pub mod kernel;
 pub mod neighbours;
 pub mod particles;
+pub mod ppe_source;
 pub mod pressure;
 pub mod timestep;
 pub mod walls;

@@ -115,6 +115,10 @@ impl CellGrid {
             zmax = zmax.max(b);
         }
         assert!(xmin.is_finite() && zmin.is_finite() && xmax.is_finite() && zmax.is_finite(), "non-finite particle position");
+        // A particle flung far away must not blow the grid up: past ~4 cells per
+        // particle, cells grow (any cell >= the radius keeps the 3 x 3 scan exact).
+        let area = (xmax - xmin).max(cell) * (zmax - zmin).max(cell);
+        let cell = cell.max((area / (4.0 * x.len().max(16) as f64)).sqrt());
         let inv_cell = 1.0 / cell;
         let nx = ((xmax - xmin) * inv_cell) as usize + 1;
         let nz = ((zmax - zmin) * inv_cell) as usize + 1;

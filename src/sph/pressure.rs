@@ -44,9 +44,9 @@ impl PpeSystem {
         nl: &NeighbourList,
         k: &CubicSpline,
         density: &DensityField,
+        source: &[f64],
         rho0: f64,
         gravity: [f64; 2],
-        dt: f64,
     ) -> PpeSystem {
         let nf = p.n_fluid;
         let mut unknown_of = vec![-1i32; nf];
@@ -92,7 +92,6 @@ impl PpeSystem {
                 vr = v_tail;
             }
         }
-        let inv_dt2 = 1.0 / (dt * dt);
         let rhs: Vec<f64> = rows
             .into_par_iter()
             .zip(particle_of.par_iter())
@@ -100,7 +99,7 @@ impl PpeSystem {
                 let i = i as usize;
                 let row = unknown_of[i];
                 let mut diag = 0.0;
-                let mut b = -(rho0 - density.raw[i]) / rho0 * inv_dt2;
+                let mut b = -source[i];
                 let mut pos = 0;
                 let mut diag_pos = usize::MAX;
                 for &j in nl.of(i) {
@@ -192,6 +191,49 @@ impl PressureSolver {
     }
 }
 
+/// Pressure-gradient acceleration -grad P / rho in the difference form with the
+/// first-order kernel-gradient correction (Bonet & Lok 1999):
+///   grad P_i = sum_j V_j (P_j - P_i) B_i grad_i W_ij,  B_i = [sum_j V_j (x_j - x_i) (x) grad_i W_ij]^-1.
+/// It is exact for linear pressure fields on truncated supports (free surface, walls),
+/// where the symmetric form pushes surface particles with a spurious force of order g.
+/// Particles with a near-singular moment matrix (isolated splashes) use B = I.
+pub fn pressure_acceleration_corrected(p: &Particles, nl: &NeighbourList, k: &CubicSpline, rho0: f64) -> (Vec<f64>, Vec<f64>) {
+    let nf = p.n_fluid;
+    (0..nf)
+        .into_par_iter()
+        .map(|i| {
+            let (mut m00, mut m01, mut m10, mut m11) = (0.0, 0.0, 0.0, 0.0);
+            let (mut sx, mut sz) = (0.0, 0.0);
+            for &j in nl.of(i) {
+                let j = j as usize;
+                let rho_j = if j < nf { p.density[j] } else { rho0 };
+                let v = p.mass / rho_j;
+                let dx = p.x[i] - p.x[j];
+                let dz = p.z[i] - p.z[j];
+                let (gx, gz) = k.grad(dx, dz, (dx * dx + dz * dz).sqrt());
+                // (x_j - x_i) (x) grad W
+                m00 -= v * dx * gx;
+                m01 -= v * dx * gz;
+                m10 -= v * dz * gx;
+                m11 -= v * dz * gz;
+                let dp = v * (p.pressure[j] - p.pressure[i]);
+                sx += dp * gx;
+                sz += dp * gz;
+            }
+            // grad P = sum V dP B^T-applied: component a = sum_b Binv[a][b]... with M_ab = sum V r_a g_b,
+            // the consistent gradient solves M^T grad = s.
+            let det = m00 * m11 - m01 * m10;
+            let (gpx, gpz) = if det.abs() > 0.25 {
+                ((m11 * sx - m10 * sz) / det, (-m01 * sx + m00 * sz) / det)
+            } else {
+                (sx, sz)
+            };
+            let rho = p.density[i];
+            (-gpx / rho, -gpz / rho)
+        })
+        .unzip()
+}
+
 /// Pressure-gradient acceleration -grad P / rho of each fluid particle in the symmetric
 /// form sum_j m (P_i/rho_i^2 + P_j/rho_j^2) grad_i W_ij (walls at rho0).
 pub fn pressure_acceleration(p: &Particles, nl: &NeighbourList, k: &CubicSpline, rho0: f64) -> (Vec<f64>, Vec<f64>) {
@@ -256,7 +298,8 @@ mod tests {
     #[test]
     fn matrix_is_symmetric_with_nonnegative_row_sums() {
         let (p, nl, k, d) = block();
-        let sys = PpeSystem::assemble(&p, &nl, &k, &d, 1000.0, [0.0, -9.81], 1e-3);
+        let source: Vec<f64> = d.raw.iter().map(|r| (1000.0 - r) / 1000.0 / 1e-6).collect();
+        let sys = PpeSystem::assemble(&p, &nl, &k, &d, &source, 1000.0, [0.0, -9.81]);
         assert!(sys.n() > 50 && sys.n() < p.n_fluid, "some surface particles are eliminated");
         let n = sys.n();
         let mut dense = vec![0.0; n * n];

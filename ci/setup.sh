@@ -1,0 +1,20 @@
+#!/usr/bin/env bash
+# Installs what runout needs on Debian 12: PETSc 3.18 (with hypre, MUMPS, OpenMPI),
+# netCDF, libclang for bindgen, pkg-config. Idempotent and quick when already installed.
+set -euo pipefail
+PACKAGES=(libpetsc-real3.18-dev libnetcdf-dev netcdf-bin libclang-dev pkg-config)
+missing=()
+for p in "${PACKAGES[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  SUDO=""
+  [ "$(id -u)" -eq 0 ] || SUDO="sudo"
+  echo "ci/setup.sh: installing ${missing[*]}"
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+fi
+# OpenMPI refuses to start as root without these (PETSc initialises MPI as a singleton).
+if [ "$(id -u)" -eq 0 ]; then
+  export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
+fi

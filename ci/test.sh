@@ -1,0 +1,7 @@
+#!/usr/bin/env bash
+# Sets up the machine and runs the whole test suite (the README's test command).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+source ci/setup.sh
+cargo build --release --locked 2>/dev/null || cargo build --release
+cargo test --release

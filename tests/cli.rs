@@ -1,0 +1,119 @@
+//! The command line: PETSc options pass through, diverged solves stop the run with the
+//! reason, NetCDF output is written, existing output is not overwritten.
+use std::path::PathBuf;
+use std::process::Command;
+
+fn runout() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_runout"));
+    c.env("OMPI_ALLOW_RUN_AS_ROOT", "1").env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1").env_remove("PETSC_OPTIONS");
+    c
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("runout-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    let p = d.join(name);
+    let _ = std::fs::remove_file(&p);
+    p
+}
+
+fn case(name: &str) -> String {
+    format!("{}/cases/{name}", env!("CARGO_MANIFEST_DIR"))
+}
+
+/// A short version of the dam break (0.05 s).
+fn short_dam_break() -> PathBuf {
+    let text = std::fs::read_to_string(case("dam_break.toml")).unwrap().replace("end = 0.31", "end = 0.05");
+    let p = tmp("short.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+#[test]
+fn petsc_options_after_double_dash_override_the_defaults() {
+    let scene = short_dam_break();
+    let summary = tmp("gmres.json");
+    let out = runout()
+        .args(["run", scene.to_str().unwrap(), "--quiet", "--summary", summary.to_str().unwrap(), "--", "-ksp_type", "gmres", "-pc_type", "gamg"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    assert_eq!(s["petsc_options"]["ksp_type"], "gmres");
+    assert_eq!(s["petsc_options"]["pc_type"], "gamg");
+    assert_eq!(s["ppe"]["converged_all"], true);
+    assert!(s["ppe"]["iterations_mean"].as_f64().unwrap() >= 1.0);
+    for key in ["neighbours", "density", "ppe_assemble", "ppe_solve", "other"] {
+        assert!(s["timings"][key].as_f64().unwrap() >= 0.0, "timings.{key}");
+    }
+}
+
+#[test]
+fn petsc_options_env_and_default_solver_reported() {
+    let scene = short_dam_break();
+    let summary = tmp("default.json");
+    let out = runout().args(["run", scene.to_str().unwrap(), "-q", "--summary", summary.to_str().unwrap()]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    assert_eq!(s["petsc_options"]["ksp_type"], "cg");
+    assert_eq!(s["petsc_options"]["pc_type"], "hypre/boomeramg");
+    let summary2 = tmp("env.json");
+    let out = runout()
+        .env("PETSC_OPTIONS", "-ksp_type bcgs")
+        .args(["run", scene.to_str().unwrap(), "-q", "--summary", summary2.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&summary2).unwrap()).unwrap();
+    assert_eq!(s["petsc_options"]["ksp_type"], "bcgs");
+}
+
+#[test]
+fn a_solve_that_does_not_converge_stops_the_run_with_its_reason() {
+    let scene = short_dam_break();
+    let summary = tmp("diverged.json");
+    let out = runout()
+        .args(["run", scene.to_str().unwrap(), "-q", "--summary", summary.to_str().unwrap(), "--", "-ksp_max_it", "1", "-ksp_rtol", "1e-14"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("did not converge") && err.contains("DIVERGED_ITS") && err.contains("step 1"), "{err}");
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    assert_eq!(s["ppe"]["converged_all"], false);
+    assert!(s["error"].as_str().unwrap().contains("DIVERGED_ITS"));
+}
+
+#[test]
+fn netcdf_output_has_frames_and_units_and_is_not_overwritten() {
+    let scene = short_dam_break();
+    let nc = tmp("frames.nc");
+    let out = runout().args(["run", scene.to_str().unwrap(), "-q", "--out", nc.to_str().unwrap()]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let f = netcdf::open(&nc).unwrap();
+    assert_eq!(f.dimension_len("time"), Some(6), "frames at t = 0, 0.01, ..., 0.05");
+    let n = f.dimension_len("particle").unwrap();
+    assert!(n > 400);
+    for v in ["x", "z", "u", "w", "pressure", "density", "time"] {
+        let var = f.variable(v).unwrap_or_else(|| panic!("variable {v}"));
+        assert!(var.attribute("units").is_some(), "{v} has units");
+    }
+    let conv: String = f.attribute("Conventions").unwrap().value().unwrap().try_into().unwrap();
+    assert_eq!(conv, "CF-1.8");
+    let t: Vec<f64> = f.variable("time").unwrap().get_values(..).unwrap();
+    assert!((t[5] - 0.05).abs() < 1e-9, "{t:?}");
+    drop(f);
+    let again = runout().args(["run", scene.to_str().unwrap(), "-q", "--out", nc.to_str().unwrap()]).output().unwrap();
+    assert!(!again.status.success());
+    assert!(String::from_utf8_lossy(&again.stderr).contains("--force"));
+}
+
+#[test]
+fn bad_scene_is_one_clear_error() {
+    let p = tmp("bad.toml");
+    std::fs::write(&p, std::fs::read_to_string(case("dam_break.toml")).unwrap().replace("[fluid]\n", "[fluid]\ncolour = 1\n")).unwrap();
+    let out = runout().args(["run", p.to_str().unwrap(), "-q"]).output().unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("colour") && err.contains("line") && !err.contains("panicked"), "{err}");
+}

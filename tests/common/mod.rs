@@ -1,0 +1,56 @@
+//! Shared helpers for the validation tests: one PETSc initialisation per test binary.
+#![allow(dead_code)]
+
+use runout::scene::Scene;
+use runout::simulation::Simulation;
+use std::path::PathBuf;
+use std::sync::Mutex;
+
+/// PETSc is not thread-safe and the test harness runs tests on threads: every test that
+/// touches PETSc holds this lock.
+pub static PETSC: Mutex<()> = Mutex::new(());
+
+pub fn init() -> std::sync::MutexGuard<'static, ()> {
+    let guard = PETSC.lock().unwrap_or_else(|e| e.into_inner());
+    runout::petsc::initialize(&[]).expect("PETSc initialises");
+    guard
+}
+
+pub fn case(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("cases").join(name)
+}
+
+pub fn reference(name: &str) -> PathBuf {
+    let here = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    for base in [here.join("../shared/reference"), here.join("shared/reference")] {
+        let p = base.join(name);
+        if p.exists() {
+            return p;
+        }
+    }
+    panic!("reference data {name} not found beside the checkout (../shared/reference)");
+}
+
+pub fn load(name: &str) -> Scene {
+    Scene::from_file(&case(name)).expect("case parses")
+}
+
+/// Runs to time t (no output), returning the simulation.
+pub fn run_to(sim: &mut Simulation, t: f64) {
+    while sim.time < t - 1e-12 {
+        sim.advance(t).expect("step succeeds");
+    }
+}
+
+/// (T, value) pairs from a reference CSV with '#' comments and a header line.
+pub fn read_csv(path: &PathBuf) -> Vec<(f64, f64)> {
+    let text = std::fs::read_to_string(path).unwrap();
+    text.lines()
+        .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
+        .skip(1)
+        .map(|l| {
+            let mut it = l.split(',').map(|v| v.trim().parse::<f64>().unwrap());
+            (it.next().unwrap(), it.next().unwrap())
+        })
+        .collect()
+}

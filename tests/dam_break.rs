@@ -1,0 +1,41 @@
+//! Martin & Moyce (1952) square-column dam break against the shared reference data.
+mod common;
+
+use runout::simulation::Simulation;
+
+#[test]
+fn front_follows_martin_moyce() {
+    let _petsc = common::init();
+    let scene = common::load("dam_break.toml");
+    let a = scene.fluid_blocks[0].max[0] - scene.fluid_blocks[0].min[0];
+    let g = -scene.gravity[1];
+    let tank = scene.boxes[0].max[0];
+    let wall_top = scene.boxes[0].max[1];
+    let reference = common::read_csv(&common::reference("martin_moyce_1952_n1_front.csv"));
+    let mut sim = Simulation::new(scene).unwrap();
+    let t_scale = (a / g).sqrt();
+    let mut worst: f64 = 0.0;
+    let mut rows = Vec::new();
+    for &(t_ref, z_ref) in &reference {
+        let t = t_ref * t_scale;
+        common::run_to(&mut sim, t);
+        let z = sim.front() / a;
+        let err = (z - z_ref) / z_ref;
+        rows.push(format!("T={t_ref:.2} Z_ref={z_ref:.2} Z={z:.3} ({:+.1} %)", 100.0 * err));
+        if (1.0..=3.0).contains(&t_ref) {
+            worst = worst.max(err.abs());
+        }
+        if sim.front() > tank - a {
+            break;
+        }
+    }
+    println!("dam break ({} fluid particles, {} steps):\n  {}", sim.particles.n_fluid, sim.step, rows.join("\n  "));
+    assert!(worst < 0.10, "front error {worst} for 1 <= T <= 3");
+    // Walls never leak: no fluid below the floor or inside a side wall (a splash may
+    // fly over the top of the tank).
+    let p = &sim.particles;
+    for i in 0..p.n_fluid {
+        let inside_walls = p.z[i] > wall_top || (p.x[i] > 0.0 && p.x[i] < tank);
+        assert!(p.z[i] > 0.0 && inside_walls, "fluid particle {i} in a wall at ({}, {})", p.x[i], p.z[i]);
+    }
+}

@@ -1,0 +1,67 @@
+//! Hydrostatic tank: after settling, the water is at rest (max |u| < 1e-3 sqrt(g H)),
+//! the pressure gradient is rho g, and the pressure is hydrostatic up to the free-surface
+//! offset that p = 0 on the two surface rows causes (measured ~ rho g dx, see README).
+mod common;
+
+use runout::simulation::Simulation;
+
+#[test]
+fn hydrostatic_pressure_and_rest() {
+    let _petsc = common::init();
+    let scene = common::load("hydrostatic.toml");
+    let dx = scene.resolution.dx;
+    let rho0 = scene.fluid.density;
+    let g = -scene.gravity[1];
+    let block = scene.fluid_blocks[0];
+    let (x0, x1) = (block.min[0], block.max[0]);
+    let surface = block.max[1];
+    let height = block.max[1] - block.min[1];
+    let end = scene.time.end;
+    let mut sim = Simulation::new(scene).unwrap();
+    let mut its = Vec::new();
+    while sim.time < end - 1e-12 {
+        its.push(sim.advance(end).unwrap().ppe_iterations);
+    }
+    let p = &sim.particles;
+    // Least-squares fit p = a + b z over particles deeper than 2 dx.
+    let pts: Vec<(f64, f64)> = (0..p.n_fluid).filter(|&i| surface - p.z[i] > 2.0 * dx).map(|i| (p.z[i], p.pressure[i])).collect();
+    let n = pts.len() as f64;
+    let (sz, sp) = pts.iter().fold((0.0, 0.0), |(a, b), &(z, pr)| (a + z, b + pr));
+    let (mz, mp) = (sz / n, sp / n);
+    let (szz, szp) = pts.iter().fold((0.0, 0.0), |(a, b), &(z, pr)| (a + (z - mz).powi(2), b + (z - mz) * (pr - mp)));
+    let slope = szp / szz;
+    let intercept = mp - slope * mz;
+    let zero_level = -intercept / slope;
+    let (mut num, mut den) = (0.0, 0.0);
+    for &(z, pr) in &pts {
+        let exact = rho0 * g * (surface - z);
+        num += (pr - exact).powi(2);
+        den += exact * exact;
+    }
+    let l2 = (num / den).sqrt();
+    let u_ref = (g * height).sqrt();
+    let u_max = sim.u_max();
+    let it_mean = its.iter().sum::<u32>() as f64 / its.len() as f64;
+    println!(
+        "hydrostatic: {} fluid particles, {} steps, L2 pressure error {:.2} % over {} particles, dp/dz = {:.2} (exact {:.2}), p = 0 at z = {:.4} m (surface {:.4} m, offset {:.2} dx), max|u| = {:.2e} sqrt(gH), PPE its mean {:.2}",
+        p.n_fluid,
+        sim.step,
+        100.0 * l2,
+        pts.len(),
+        -slope,
+        rho0 * g,
+        zero_level,
+        surface,
+        (surface - zero_level) / dx,
+        u_max / u_ref,
+        it_mean
+    );
+    assert!(u_max < 1e-3 * u_ref, "max |u| = {u_max} m/s vs sqrt(gH) = {u_ref}");
+    assert!((-slope / (rho0 * g) - 1.0).abs() < 0.01, "dp/dz = {} vs rho g = {}", -slope, rho0 * g);
+    // The surface offset is the known defect (issue 2 asks L2 < 1 %); it must not grow.
+    assert!((surface - zero_level).abs() < 1.5 * dx, "p = 0 level {zero_level} m");
+    assert!(l2 < 0.05, "L2 pressure error {l2}");
+    for i in 0..p.n_fluid {
+        assert!(p.x[i] > x0 && p.x[i] < x1 && p.z[i] > 0.0, "fluid particle {i} left the tank: ({}, {})", p.x[i], p.z[i]);
+    }
+}
