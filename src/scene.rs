@@ -397,7 +397,7 @@ mod tests {
         let text = DEFAULT_SCENE.replace("[fluid]\n", "[fluid]\nviscosityy = 1.0\n");
         let e = Scene::from_str(&text, "x.toml").unwrap_err().to_string();
         assert!(e.contains("viscosityy") && e.contains("line") && e.contains("x.toml"), "{e}");
-        assert!(e.contains("expected one of"), "{e}");
+        assert!(e.contains("expected") && e.contains("`viscosity`"), "{e}");
     }
 
     #[test]

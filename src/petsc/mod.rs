@@ -333,6 +333,8 @@ impl SolveStats {
 pub struct Ksp {
     raw: ffi::KSP,
     size: Option<usize>,
+    prefix: String,
+    defaults: KspDefaults,
 }
 
 fn cstring(s: &str, call: &'static str) -> Result<CString> {
@@ -347,7 +349,7 @@ impl Ksp {
         // SAFETY: creates a KSP owned by the returned value; strings outlive the calls.
         unsafe {
             check(ffi::KSPCreate(comm_self(), &mut raw), "KSPCreate")?;
-            let ksp = Ksp { raw, size: None };
+            let ksp = Ksp { raw, size: None, prefix: prefix.to_string(), defaults: defaults.clone() };
             if !prefix.is_empty() {
                 let p = cstring(prefix, "KSPSetOptionsPrefix")?;
                 check(ffi::KSPSetOptionsPrefix(ksp.raw, p.as_ptr()), "KSPSetOptionsPrefix")?;
@@ -373,19 +375,17 @@ impl Ksp {
     }
 
     /// Sets the operator (and preconditioning matrix). PETSc refuses a new size on a KSP
-    /// that has been used, so a size change resets it first; the KSP and PC types and
-    /// the options it read are kept.
+    /// that has been used, and KSPReset does not clear every preconditioner's state
+    /// (GAMG keeps its sizes), so a size change builds a fresh KSP from the same
+    /// defaults and options.
     pub fn set_operator(&mut self, a: &Mat) -> Result<()> {
-        // SAFETY: the KSP takes its own reference to the matrix.
-        unsafe {
-            if self.size != Some(a.n) {
-                if self.size.is_some() {
-                    check(ffi::KSPReset(self.raw), "KSPReset")?;
-                }
-                self.size = Some(a.n);
-            }
-            check(ffi::KSPSetOperators(self.raw, a.raw, a.raw), "KSPSetOperators")
+        if self.size.is_some_and(|n| n != a.n) {
+            let fresh = Ksp::new(&self.prefix, &self.defaults)?;
+            *self = fresh;
         }
+        self.size = Some(a.n);
+        // SAFETY: the KSP takes its own reference to the matrix.
+        check(unsafe { ffi::KSPSetOperators(self.raw, a.raw, a.raw) }, "KSPSetOperators")
     }
 
     /// Keep the preconditioner of the previous operator (skips the AMG setup).

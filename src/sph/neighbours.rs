@@ -185,7 +185,7 @@ mod tests {
 
     #[test]
     fn lattice_neighbour_count() {
-        // h = 2 dx, support 4 dx: a particle deep in a square lattice has 48 neighbours
+        // h = 2 dx, support 4 dx: a particle deep in a square lattice has 44 neighbours
         // within r < 4 dx (the paper's "about 50").
         let dx = 0.01;
         let mut x = Vec::new();
@@ -197,6 +197,6 @@ mod tests {
             }
         }
         let nl = NeighbourList::build(&x, &z, 4.0 * dx * (1.0 - 1e-9));
-        assert_eq!(nl.of(10 * 21 + 10).len(), 48);
+        assert_eq!(nl.of(10 * 21 + 10).len(), 44);
     }
 }
