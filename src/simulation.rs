@@ -3,20 +3,19 @@
 //! 1. predictor:  u* = u^n + dt (g + non-pressure forces),  x* = x^n + dt (u* - dt g)
 //! 2. neighbours at x*
 //! 3. density at x*: raw sum (surface test, PPE source) and normalised (coefficients)
-//! 4. PPE: -L(P) = -(rho0 - rho*) / (rho0 dt^2), solved by PETSc
+//! 4. PPE: -L(P) = -s with the source s of `ppe_source`, solved by PETSc
 //! 5. wall pressures mirrored from the fluid
 //! 6. corrector: u^{n+1} = u* - dt grad P / rho (corrected or symmetric gradient),
 //!    x^{n+1} = x^n + dt (u^n + u^{n+1}) / 2
 
 use crate::petsc::{KspDefaults, PetscError};
-use crate::scene::Scene;
+use crate::scene::{GradientKind, Scene};
 use crate::sph::density::DensityField;
 use crate::sph::forces::{Force, ForceContext, Gravity, NewtonianViscosity, WallRepulsion};
 use crate::sph::kernel::CubicSpline;
 use crate::sph::neighbours::NeighbourList;
 use crate::sph::particles::Particles;
 use crate::sph::ppe_source::SourceTerm;
-use crate::scene::GradientKind;
 use crate::sph::pressure::{pressure_acceleration, pressure_acceleration_corrected, PpeSystem, PressureSolver};
 use crate::sph::timestep::{Limit, TimeStepper};
 use crate::sph::walls;
@@ -85,10 +84,10 @@ impl Simulation {
         if particles.n_fluid == 0 {
             return Err(SimError::Setup("the scene has no fluid particles".into()));
         }
+        let g = (scene.gravity[0].powi(2) + scene.gravity[1].powi(2)).sqrt();
         let mut forces: Vec<Box<dyn Force>> = vec![Box::new(Gravity(scene.gravity))];
         if particles.n_wall() > 0 {
             // Energy scale of the flow: the tallest fluid block under gravity.
-            let g = (scene.gravity[0].powi(2) + scene.gravity[1].powi(2)).sqrt();
             let height = scene.fluid_blocks.iter().map(|b| b.max[1] - b.min[1]).fold(0.0, f64::max);
             forces.push(Box::new(WallRepulsion { r0: dx, strength: 10.0 * g.max(1e-3) * height }));
         }
@@ -97,7 +96,6 @@ impl Simulation {
         }
         let h = scene.h();
         let explicit_limit = forces.iter().filter_map(|f| f.dt_limit(h, rho0)).reduce(f64::min);
-        let g = (scene.gravity[0].powi(2) + scene.gravity[1].powi(2)).sqrt();
         let stepper = TimeStepper {
             fixed: scene.time.dt,
             cfl: scene.time.cfl,

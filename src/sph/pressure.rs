@@ -1,10 +1,10 @@
 //! The pressure Poisson equation of the Shao & Lo (2003) projection and its solve.
 //!
-//!   div(grad P / rho) = (rho0 - rho*) / (rho0 dt^2)
+//!   div(grad P / rho) = s    (s from `ppe_source`: density-invariant, divergence-free or mixed)
 //!
 //! discretised with the Cummins & Rudman / Shao & Lo Laplacian
 //!   L(P)_i = sum_j m 8/(rho_i + rho_j)^2 (P_i - P_j) r_ij.grad_i W_ij / (r_ij^2 + (0.1h)^2).
-//! We solve -L(P) = -source, whose matrix is symmetric positive (semi)definite for equal
+//! We solve -L(P) = -s, whose matrix is symmetric positive (semi)definite for equal
 //! masses, so CG + BoomerAMG applies. Unknowns are the fluid particles off the free
 //! surface; surface particles (P = 0) are eliminated rather than overwritten, which keeps
 //! the matrix symmetric. Walls are not unknowns: a wall neighbour w of particle i
@@ -220,8 +220,8 @@ pub fn pressure_acceleration_corrected(p: &Particles, nl: &NeighbourList, k: &Cu
                 sx += dp * gx;
                 sz += dp * gz;
             }
-            // grad P = sum V dP B^T-applied: component a = sum_b Binv[a][b]... with M_ab = sum V r_a g_b,
-            // the consistent gradient solves M^T grad = s.
+            // With M_ab = sum V (x_j - x_i)_a gradW_b, a linear field gives s = M^T grad P,
+            // so grad P = M^-T s. M ~ I in full support; det < 0.25 means too few neighbours.
             let det = m00 * m11 - m01 * m10;
             let (gpx, gpz) = if det.abs() > 0.25 {
                 ((m11 * sx - m10 * sz) / det, (-m01 * sx + m00 * sz) / det)
