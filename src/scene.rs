@@ -3,6 +3,7 @@
 //! `Scene::validate` names the key and the allowed range of every bad value.
 
 use serde::{Deserialize, Serialize};
+use crate::sph::free_surface::SurfaceCondition;
 use crate::sph::ppe_source::SourceKind;
 use std::path::Path;
 
@@ -185,7 +186,7 @@ pub enum GradientKind {
 }
 
 fn default_gradient() -> GradientKind {
-    GradientKind::Symmetric
+    GradientKind::Corrected
 }
 
 fn default_source() -> SourceKind {
@@ -208,6 +209,14 @@ pub struct FreeSurface {
     /// density is below threshold * rho0 (the paper: 0.99).
     #[serde(default = "default_threshold")]
     pub threshold: f64,
+    /// "robin" (P = 0 at the surface's estimated position, default) or "dirichlet"
+    /// (P = 0 on every surface particle, the paper).
+    #[serde(default = "default_condition")]
+    pub condition: SurfaceCondition,
+}
+
+fn default_condition() -> SurfaceCondition {
+    SurfaceCondition::Robin
 }
 
 fn default_threshold() -> f64 {
@@ -216,7 +225,7 @@ fn default_threshold() -> f64 {
 
 impl Default for FreeSurface {
     fn default() -> Self {
-        FreeSurface { threshold: default_threshold() }
+        FreeSurface { threshold: default_threshold(), condition: default_condition() }
     }
 }
 

@@ -11,6 +11,7 @@
 use crate::petsc::{KspDefaults, PetscError};
 use crate::scene::{GradientKind, Scene};
 use crate::sph::density::DensityField;
+use crate::sph::free_surface::{self, DeficiencyTable};
 use crate::sph::forces::{Force, ForceContext, Gravity, NewtonianViscosity, WallRepulsion};
 use crate::sph::kernel::CubicSpline;
 use crate::sph::neighbours::NeighbourList;
@@ -69,6 +70,7 @@ pub struct Simulation {
     pressure: PressureSolver,
     stepper: TimeStepper,
     source: SourceTerm,
+    deficiency: DeficiencyTable,
     a_max: f64,
     cfl_warned: bool,
 }
@@ -131,6 +133,7 @@ impl Simulation {
             pressure,
             stepper,
             source,
+            deficiency: DeficiencyTable::new(&kernel, dx),
             a_max: g,
             cfl_warned: false,
         })
@@ -233,8 +236,10 @@ impl Simulation {
         self.timings.density += (t3 - t2).as_secs_f64();
 
         // 4. pressure Poisson equation
+        let fs = &self.scene.free_surface;
+        let surface = free_surface::classify(p, &self.neighbours, &self.kernel, &density.raw, rho0, fs.threshold, fs.condition, &self.deficiency);
         let source = self.source.compute(p, &self.neighbours, &self.kernel, &density, rho0, gravity, dt);
-        let sys = PpeSystem::assemble(p, &self.neighbours, &self.kernel, &density, &source, rho0, gravity);
+        let sys = PpeSystem::assemble(p, &self.neighbours, &self.kernel, &density, &surface, &source, rho0, gravity);
         let guess: Vec<f64> = sys.particle_of.iter().map(|&i| p.pressure[i as usize]).collect();
         let t4 = Instant::now();
         self.timings.ppe_assemble += (t4 - t3).as_secs_f64();
@@ -289,7 +294,7 @@ impl Simulation {
             ppe_iterations,
             ppe_unknowns: sys.n(),
             ppe_residual,
-            surface_particles: nf - sys.n(),
+            surface_particles: density.surface.iter().filter(|&&s| s).count(),
         })
     }
 }

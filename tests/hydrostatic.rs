@@ -1,6 +1,6 @@
-//! Hydrostatic tank: after settling, the water is at rest (max |u| < 1e-3 sqrt(g H)),
-//! the pressure gradient is rho g, and the pressure is hydrostatic up to the free-surface
-//! offset that p = 0 on the two surface rows causes (measured ~ rho g dx, see README).
+//! Hydrostatic tank: after settling, p = rho g depth within 1 % (L2, particles deeper
+//! than 2 dx), the water at rest (max |u| < 1e-3 sqrt(g H)), dp/dz = rho g, and the
+//! pressure's zero at the free surface.
 mod common;
 
 use runout::simulation::Simulation;
@@ -58,9 +58,8 @@ fn hydrostatic_pressure_and_rest() {
     );
     assert!(u_max < 1e-3 * u_ref, "max |u| = {u_max} m/s vs sqrt(gH) = {u_ref}");
     assert!((-slope / (rho0 * g) - 1.0).abs() < 0.01, "dp/dz = {} vs rho g = {}", -slope, rho0 * g);
-    // The surface offset is the known defect (issue 2 asks L2 < 1 %); it must not grow.
-    assert!((surface - zero_level).abs() < 1.5 * dx, "p = 0 level {zero_level} m");
-    assert!(l2 < 0.05, "L2 pressure error {l2}");
+    assert!((surface - zero_level).abs() < 0.25 * dx, "p = 0 level {zero_level} m vs surface {surface} m");
+    assert!(l2 < 0.01, "L2 pressure error {l2}");
     for i in 0..p.n_fluid {
         assert!(p.x[i] > x0 && p.x[i] < x1 && p.z[i] > 0.0, "fluid particle {i} left the tank: ({}, {})", p.x[i], p.z[i]);
     }

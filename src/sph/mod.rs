@@ -1,6 +1,7 @@
 //! SPH building blocks: kernel, neighbours, particles and the physical effects.
 pub mod density;
 pub mod forces;
+pub mod free_surface;
 pub mod kernel;
 pub mod neighbours;
 pub mod particles;

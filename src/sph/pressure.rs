@@ -5,14 +5,16 @@
 //! discretised with the Cummins & Rudman / Shao & Lo Laplacian
 //!   L(P)_i = sum_j m 8/(rho_i + rho_j)^2 (P_i - P_j) r_ij.grad_i W_ij / (r_ij^2 + (0.1h)^2).
 //! We solve -L(P) = -s, whose matrix is symmetric positive (semi)definite for equal
-//! masses, so CG + BoomerAMG applies. Unknowns are the fluid particles off the free
-//! surface; surface particles (P = 0) are eliminated rather than overwritten, which keeps
-//! the matrix symmetric. Walls are not unknowns: a wall neighbour w of particle i
+//! masses, so CG + BoomerAMG applies. Surface particles take the free-surface condition
+//! of `free_surface`: a Robin row (P = 0 at the true surface, a diagonal term only) or
+//! P = 0 on the particle, eliminated rather than overwritten, which keeps the matrix
+//! symmetric. Walls are not unknowns: a wall neighbour w of particle i
 //! mirrors the hydrostatic pressure, P_w = P_i + rho_i g.(x_w - x_i) (a Neumann
 //! condition dP/dn = rho g.n), so its term moves to the right-hand side. A domain with no
 //! surface particle is pure Neumann and singular: it gets the constant null space.
 
 use super::density::DensityField;
+use super::free_surface::SurfaceRow;
 use super::kernel::CubicSpline;
 use super::neighbours::NeighbourList;
 use super::particles::Particles;
@@ -24,13 +26,13 @@ use rayon::prelude::*;
 pub struct PpeSystem {
     /// Fluid particle of each unknown.
     pub particle_of: Vec<u32>,
-    /// Unknown of each fluid particle, or -1 on the free surface.
+    /// Unknown of each fluid particle, or -1 where P = 0 is imposed on it.
     pub unknown_of: Vec<i32>,
     pub row_ptr: Vec<i32>,
     pub cols: Vec<i32>,
     pub vals: Vec<f64>,
     pub rhs: Vec<f64>,
-    /// No Dirichlet particle: constants are in the null space.
+    /// No free-surface row at all: constants are in the null space.
     pub singular: bool,
 }
 
@@ -44,6 +46,7 @@ impl PpeSystem {
         nl: &NeighbourList,
         k: &CubicSpline,
         density: &DensityField,
+        surface: &[SurfaceRow],
         source: &[f64],
         rho0: f64,
         gravity: [f64; 2],
@@ -52,7 +55,7 @@ impl PpeSystem {
         let mut unknown_of = vec![-1i32; nf];
         let mut particle_of = Vec::with_capacity(nf);
         for i in 0..nf {
-            if !density.surface[i] {
+            if surface[i] != SurfaceRow::Dirichlet {
                 unknown_of[i] = particle_of.len() as i32;
                 particle_of.push(i as u32);
             }
@@ -99,19 +102,31 @@ impl PpeSystem {
                 let i = i as usize;
                 let row = unknown_of[i];
                 let mut diag = 0.0;
-                let mut b = -source[i];
+                let robin = match surface[i] {
+                    SurfaceRow::Robin { delta, normal } => Some((delta, normal)),
+                    _ => None,
+                };
+                // A surface row imposes the surface condition only: its density
+                // deficiency is geometry, not compression.
+                let mut b = if robin.is_some() { 0.0 } else { -source[i] };
+                // sum_j c_ij (x_i - x_j).n and sum_j c_ij |x_i - x_j| for the Robin term
+                let (mut cn, mut cr) = (0.0, 0.0);
                 let mut pos = 0;
                 let mut diag_pos = usize::MAX;
                 for &j in nl.of(i) {
                     let j = j as usize;
+                    let c = coeff(i, j);
+                    if let Some((_, (nx, nz))) = robin {
+                        let (dx, dz) = (p.x[i] - p.x[j], p.z[i] - p.z[j]);
+                        cn += c * (dx * nx + dz * nz);
+                        cr += c * (dx * dx + dz * dz).sqrt();
+                    }
                     if j >= nf {
                         // wall: mirrored hydrostatic pressure, known part to the rhs
-                        let c = coeff(i, j);
                         let gdx = gravity[0] * (p.x[j] - p.x[i]) + gravity[1] * (p.z[j] - p.z[i]);
                         b += c * density.normalised[i] * gdx;
                         continue;
                     }
-                    let c = coeff(i, j);
                     diag += c;
                     let col = unknown_of[j];
                     if col >= 0 {
@@ -127,12 +142,16 @@ impl PpeSystem {
                 if diag_pos == usize::MAX {
                     diag_pos = pos;
                 }
+                if let Some((delta, _)) = robin {
+                    // kappa > 0 keeps the row strictly dominant on odd geometries.
+                    diag += cn.max(0.1 * cr) / delta;
+                }
                 rc[diag_pos] = row;
                 rv[diag_pos] = diag;
                 b
             })
             .collect();
-        let singular = !particle_of.is_empty() && particle_of.len() == nf;
+        let singular = !particle_of.is_empty() && surface.iter().all(|r| *r == SurfaceRow::Interior);
         PpeSystem { particle_of, unknown_of, row_ptr, cols, vals, rhs, singular }
     }
 }
@@ -262,6 +281,7 @@ pub fn pressure_acceleration(p: &Particles, nl: &NeighbourList, k: &CubicSpline,
 mod tests {
     use super::*;
     use crate::sph::density::DensityField;
+    use crate::sph::free_surface::{self, DeficiencyTable, SurfaceCondition};
 
     /// A jittered block of fluid on a wall floor.
     fn block() -> (Particles, NeighbourList, CubicSpline, DensityField) {
@@ -295,12 +315,8 @@ mod tests {
         (p, nl, k, d)
     }
 
-    #[test]
-    fn matrix_is_symmetric_with_nonnegative_row_sums() {
-        let (p, nl, k, d) = block();
-        let source: Vec<f64> = d.raw.iter().map(|r| (1000.0 - r) / 1000.0 / 1e-6).collect();
-        let sys = PpeSystem::assemble(&p, &nl, &k, &d, &source, 1000.0, [0.0, -9.81]);
-        assert!(sys.n() > 50 && sys.n() < p.n_fluid, "some surface particles are eliminated");
+    /// Dense copy of the matrix, checking sorted columns on the way.
+    fn dense(sys: &PpeSystem) -> Vec<f64> {
         let n = sys.n();
         let mut dense = vec![0.0; n * n];
         for r in 0..n {
@@ -312,29 +328,84 @@ mod tests {
                 dense[r * n + sys.cols[k] as usize] = sys.vals[k];
             }
         }
+        dense
+    }
+
+    /// Symmetric, non-positive off-diagonals, positive diagonal; returns the row sums.
+    fn check_symmetric(sys: &PpeSystem) -> (Vec<f64>, f64) {
+        let n = sys.n();
+        let dense = dense(sys);
         let scale = dense.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        let mut surface_rows = 0;
+        let mut sums = vec![0.0; n];
         for r in 0..n {
-            let mut sum = 0.0;
             for c in 0..n {
                 assert!((dense[r * n + c] - dense[c * n + r]).abs() <= 1e-12 * scale, "asymmetry at ({r},{c})");
-                sum += dense[r * n + c];
+                sums[r] += dense[r * n + c];
                 if c != r {
                     assert!(dense[r * n + c] <= 0.0);
                 }
             }
             assert!(dense[r * n + r] > 0.0);
-            // Row sum = coupling to eliminated surface particles: >= 0, > 0 next to them.
-            assert!(sum >= -1e-9 * scale, "row {r} sum {sum}");
+            assert!(sums[r] >= -1e-9 * scale, "row {r} sum {}", sums[r]);
+        }
+        (sums, scale)
+    }
+
+    fn rows(p: &Particles, nl: &NeighbourList, k: &CubicSpline, d: &DensityField, condition: SurfaceCondition) -> Vec<SurfaceRow> {
+        let table = DeficiencyTable::new(k, 0.01);
+        free_surface::classify(p, nl, k, &d.raw, 1000.0, 0.99, condition, &table)
+    }
+
+    #[test]
+    fn dirichlet_matrix_is_symmetric_with_nonnegative_row_sums() {
+        let (p, nl, k, d) = block();
+        let surface = rows(&p, &nl, &k, &d, SurfaceCondition::Dirichlet);
+        let source: Vec<f64> = d.raw.iter().map(|r| (1000.0 - r) / 1000.0 / 1e-6).collect();
+        let sys = PpeSystem::assemble(&p, &nl, &k, &d, &surface, &source, 1000.0, [0.0, -9.81]);
+        assert!(sys.n() > 50 && sys.n() < p.n_fluid, "some surface particles are eliminated");
+        let (sums, scale) = check_symmetric(&sys);
+        let mut surface_rows = 0;
+        for (r, sum) in sums.iter().enumerate() {
+            // Row sum = coupling to eliminated surface particles: > 0 next to them.
             let i = sys.particle_of[r] as usize;
             let touches_surface = nl.of(i).iter().any(|&j| (j as usize) < p.n_fluid && d.surface[j as usize]);
             if touches_surface {
-                assert!(sum > 1e-6 * scale);
+                assert!(*sum > 1e-6 * scale);
                 surface_rows += 1;
             } else {
                 assert!(sum.abs() <= 1e-9 * scale, "interior row {r} sums to {sum}");
             }
         }
         assert!(surface_rows > 0);
+    }
+
+    #[test]
+    fn robin_rows_keep_symmetry_and_vanish_linearly_at_the_surface() {
+        let (p, nl, k, d) = block();
+        let surface = rows(&p, &nl, &k, &d, SurfaceCondition::Robin);
+        let robin = surface.iter().filter(|r| matches!(r, SurfaceRow::Robin { .. })).count();
+        assert!(robin > 20, "the top rows are Robin rows ({robin})");
+        let source = vec![0.0; p.n_fluid];
+        let sys = PpeSystem::assemble(&p, &nl, &k, &d, &surface, &source, 1000.0, [0.0, -9.81]);
+        let (sums, scale) = check_symmetric(&sys);
+        for (r, sum) in sums.iter().enumerate() {
+            let i = sys.particle_of[r] as usize;
+            let is_robin = matches!(surface[i], SurfaceRow::Robin { .. });
+            let touches_dirichlet = nl.of(i).iter().any(|&j| (j as usize) < p.n_fluid && surface[j as usize] == SurfaceRow::Dirichlet);
+            if is_robin {
+                assert!(*sum > 1e-6 * scale, "Robin row {r} has kappa > 0");
+            } else if !touches_dirichlet {
+                assert!(sum.abs() <= 1e-9 * scale, "interior row {r} sums to {sum}");
+            }
+        }
+        assert!(!sys.singular);
+        // The top-row normals point up.
+        for i in 0..p.n_fluid {
+            if let SurfaceRow::Robin { normal, .. } = surface[i] {
+                if p.z[i] > 0.14 && p.x[i] > 0.04 && p.x[i] < 0.11 {
+                    assert!(normal.1 > 0.8, "normal {normal:?} at ({}, {})", p.x[i], p.z[i]);
+                }
+            }
+        }
     }
 }
