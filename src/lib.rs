@@ -3,6 +3,7 @@
 #![deny(unsafe_code)]
 
 pub mod output;
+pub mod rheology;
 pub mod petsc;
 pub mod run;
 pub mod scene;

@@ -1,7 +1,7 @@
 //! Drives a simulation to its end time: output frames, progress, the summary.
 
 use crate::output::netcdf::FrameWriter;
-use crate::output::summary::{ParticleCounts, PetscOptions, PpeSummary, Summary};
+use crate::output::summary::{ParticleCounts, PetscOptions, PpeSummary, Summary, ViscousSummary};
 use crate::scene::Scene;
 use crate::simulation::{SimError, Simulation};
 use anyhow::{Context, Result};
@@ -47,6 +47,7 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Option<SimError>
         b
     };
     let (mut it_sum, mut it_max, mut unk_sum, mut res_max) = (0u64, 0u32, 0u64, 0.0f64);
+    let (mut visc_sum, mut visc_max) = (0u64, 0u32);
     let (mut dt_min, mut dt_max) = (f64::INFINITY, 0.0f64);
     let mut next_out = interval;
     let mut failure = None;
@@ -64,6 +65,8 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Option<SimError>
         it_max = it_max.max(rep.ppe_iterations);
         unk_sum += rep.ppe_unknowns as u64;
         res_max = res_max.max(rep.ppe_residual);
+        visc_sum += rep.viscous_iterations as u64;
+        visc_max = visc_max.max(rep.viscous_iterations);
         dt_min = dt_min.min(rep.dt);
         dt_max = dt_max.max(rep.dt);
         if sim.time >= target - 1e-6 * rep.dt {
@@ -100,6 +103,13 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Option<SimError>
             unknowns_mean: unk_sum as f64 / steps as f64,
             residual_max: res_max,
         },
+        viscous: sim.viscous_solver().map(|(ksp_type, pc_type)| ViscousSummary {
+            iterations_mean: visc_sum as f64 / steps as f64,
+            iterations_max: visc_max,
+            ksp_type,
+            pc_type,
+        }),
+        rheology: sim.rheology_name(),
         timings: sim.timings.clone(),
         forces: sim.force_names(),
         petsc_options: PetscOptions { ksp_type: sim.ksp_type(), pc_type: sim.pc_type(), unused: Vec::new() },

@@ -3,6 +3,7 @@
 //! `Scene::validate` names the key and the allowed range of every bad value.
 
 use serde::{Deserialize, Serialize};
+use crate::rheology::Rheology;
 use crate::sph::free_surface::SurfaceCondition;
 use crate::sph::ppe_source::SourceKind;
 use std::path::Path;
@@ -40,6 +41,8 @@ pub struct Scene {
     #[serde(default)]
     pub pressure: Pressure,
     #[serde(default)]
+    pub viscous: Viscous,
+    #[serde(default)]
     pub output: Output,
     /// Rectangles filled with fluid particles.
     #[serde(default, rename = "fluid_block")]
@@ -61,9 +64,40 @@ fn default_gravity() -> [f64; 2] {
 pub struct Fluid {
     /// Reference density rho0 in kg/m^3.
     pub density: f64,
-    /// Dynamic viscosity in Pa s; 0 means inviscid (no viscous pass at all).
+    /// Newtonian dynamic viscosity in Pa s; 0 means inviscid (no viscous pass at all).
+    /// Shorthand for `[fluid.rheology] model = "newtonian"`.
     #[serde(default)]
     pub viscosity: f64,
+    /// Constitutive model (see `rheology`); overrides `viscosity`.
+    #[serde(default)]
+    pub rheology: Option<Rheology>,
+}
+
+impl Fluid {
+    /// The material's model: `rheology`, or Newtonian with `viscosity`.
+    pub fn model(&self) -> Rheology {
+        self.rheology.unwrap_or(Rheology::Newtonian { viscosity: self.viscosity })
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ViscousScheme {
+    /// Backward Euler with eta' lagged one step, solved with PETSc (prefix -visc_).
+    Implicit,
+    /// Explicit Morris term; refused when dt breaks 0.125 rho h^2 / eta'_max.
+    Explicit,
+}
+
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Viscous {
+    /// Default: explicit for Newtonian fluids, implicit for every yield-stress model.
+    #[serde(default)]
+    pub scheme: Option<ViscousScheme>,
+    /// Relative tolerance of the viscous solve (overridden by -visc_ksp_rtol).
+    #[serde(default)]
+    pub rtol: Option<f64>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -314,6 +348,17 @@ impl Scene {
         positive("fluid.density", self.fluid.density)?;
         if !(self.fluid.viscosity.is_finite() && self.fluid.viscosity >= 0.0) {
             return bad("fluid.viscosity", format!("must be >= 0 (Pa s), got {}", self.fluid.viscosity));
+        }
+        if let Some(r) = &self.fluid.rheology {
+            if self.fluid.viscosity != 0.0 {
+                return bad("fluid.viscosity", "give the viscosity inside [fluid.rheology] when a rheology model is set".into());
+            }
+            if let Err((key, message)) = r.validate() {
+                return bad(&format!("fluid.rheology.{key}"), format!("({} model) {message}", r.name()));
+            }
+        }
+        if let Some(rtol) = self.viscous.rtol {
+            positive("viscous.rtol", rtol)?;
         }
         if !self.gravity.iter().all(|g| g.is_finite()) {
             return bad("gravity", "must be two finite numbers [gx, gz] in m/s^2".into());

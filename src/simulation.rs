@@ -1,6 +1,7 @@
 //! The ISPH step pipeline (Shao & Lo 2003 projection), readable in one place:
 //!
-//! 1. predictor:  u* = u^n + dt (g + non-pressure forces),  x* = x^n + dt (u* - dt g)
+//! 1. predictor:  u* = u^n + dt (g + non-pressure forces) (viscous part implicit or
+//!    explicit, eta' lagged from u^n, P^n),  x* = x^n + dt (u* - dt g)
 //! 2. neighbours at x*
 //! 3. density at x*: raw sum (surface test, PPE source) and normalised (coefficients)
 //! 4. PPE: -L(P) = -s with the source s of `ppe_source`, solved by PETSc
@@ -9,7 +10,8 @@
 //!    x^{n+1} = x^n + dt (u^n + u^{n+1}) / 2
 
 use crate::petsc::{KspDefaults, PetscError};
-use crate::scene::{GradientKind, Scene};
+use crate::rheology::Rheology;
+use crate::scene::{GradientKind, Scene, ViscousScheme};
 use crate::sph::density::DensityField;
 use crate::sph::free_surface::{self, DeficiencyTable};
 use crate::sph::forces::{Force, ForceContext, Gravity, NewtonianViscosity, WallRepulsion};
@@ -19,6 +21,7 @@ use crate::sph::particles::Particles;
 use crate::sph::ppe_source::SourceTerm;
 use crate::sph::pressure::{pressure_acceleration, pressure_acceleration_corrected, PpeSystem, PressureSolver};
 use crate::sph::timestep::{Limit, TimeStepper};
+use crate::sph::viscous::{self, ImplicitViscosity};
 use crate::sph::walls;
 use rayon::prelude::*;
 use std::time::Instant;
@@ -31,6 +34,8 @@ pub enum SimError {
     Petsc(#[from] PetscError),
     #[error("pressure solve did not converge at step {step}, t = {time:.6} s: {reason} (reason {code}) after {iterations} iterations, residual norm {residual:.3e}")]
     PressureDiverged { step: u64, time: f64, reason: String, code: i32, iterations: u32, residual: f64 },
+    #[error("viscous solve did not converge at step {step}, t = {time:.6} s: {reason} (reason {code}) after {iterations} iterations")]
+    ViscousDiverged { step: u64, time: f64, reason: String, code: i32, iterations: u32 },
     #[error("the run blew up at step {step}, t = {time:.6} s: non-finite velocity of fluid particle {particle}")]
     NonFinite { step: u64, time: f64, particle: usize },
 }
@@ -42,6 +47,8 @@ pub struct Timings {
     pub density: f64,
     pub ppe_assemble: f64,
     pub ppe_solve: f64,
+    /// Shear rates, equivalent viscosity and the viscous step (0 without rheology).
+    pub viscous: f64,
     pub other: f64,
 }
 
@@ -54,6 +61,18 @@ pub struct StepReport {
     pub ppe_unknowns: usize,
     pub ppe_residual: f64,
     pub surface_particles: usize,
+    /// Iterations of the implicit viscous solve (both components), 0 when explicit.
+    pub viscous_iterations: u32,
+}
+
+/// Per-particle rheology, kept when eta' varies or the viscous step is implicit.
+struct RheologyState {
+    model: Rheology,
+    implicit: Option<ImplicitViscosity>,
+    /// Equivalent viscosity of each fluid particle, Pa s (lagged: from u^n, P^n).
+    eta: Vec<f64>,
+    /// Shear rate of each fluid particle, 1/s.
+    shear: Vec<f64>,
 }
 
 pub struct Simulation {
@@ -71,6 +90,7 @@ pub struct Simulation {
     stepper: TimeStepper,
     source: SourceTerm,
     deficiency: DeficiencyTable,
+    rheology: Option<RheologyState>,
     a_max: f64,
     cfl_warned: bool,
 }
@@ -93,11 +113,30 @@ impl Simulation {
             let height = scene.fluid_blocks.iter().map(|b| b.max[1] - b.min[1]).fold(0.0, f64::max);
             forces.push(Box::new(WallRepulsion { r0: dx, strength: 10.0 * g.max(1e-3) * height }));
         }
-        if scene.fluid.viscosity > 0.0 {
-            forces.push(Box::new(NewtonianViscosity { mu: scene.fluid.viscosity, rho0 }));
-        }
         let h = scene.h();
-        let explicit_limit = forces.iter().filter_map(|f| f.dt_limit(h, rho0)).reduce(f64::min);
+        let model = scene.fluid.model();
+        let scheme = scene.viscous.scheme.unwrap_or(if model.is_newtonian() { ViscousScheme::Explicit } else { ViscousScheme::Implicit });
+        let mut explicit_limit = None;
+        let rheology = match (model, scheme) {
+            (Rheology::Newtonian { viscosity }, _) if viscosity == 0.0 => None,
+            // A constant viscosity needs no per-particle state.
+            (Rheology::Newtonian { viscosity }, ViscousScheme::Explicit) => {
+                forces.push(Box::new(NewtonianViscosity { mu: viscosity, rho0 }));
+                None
+            }
+            (model, scheme) => {
+                let implicit = match scheme {
+                    ViscousScheme::Implicit => Some(ImplicitViscosity::new(scene.viscous.rtol.unwrap_or(1e-8))?),
+                    ViscousScheme::Explicit => {
+                        explicit_limit = Some(0.125 * rho0 * h * h / model.eta_max());
+                        None
+                    }
+                };
+                let nf = particles.n_fluid;
+                Some(RheologyState { model, implicit, eta: vec![model.eta_max(); nf], shear: vec![0.0; nf] })
+            }
+        };
+        let explicit_limit = forces.iter().filter_map(|f| f.dt_limit(h, rho0)).chain(explicit_limit).reduce(f64::min);
         let stepper = TimeStepper {
             fixed: scene.time.dt,
             cfl: scene.time.cfl,
@@ -114,6 +153,7 @@ impl Simulation {
             hypre_type: (s.pc_type == "hypre").then(|| s.hypre_type.clone()),
             rtol: s.rtol,
             atol: s.atol,
+            dtol: None,
             max_it: s.max_it as i32,
         };
         let pressure = PressureSolver::new(&defaults)?;
@@ -134,6 +174,7 @@ impl Simulation {
             stepper,
             source,
             deficiency: DeficiencyTable::new(&kernel, dx),
+            rheology,
             a_max: g,
             cfl_warned: false,
         })
@@ -148,7 +189,26 @@ impl Simulation {
     }
 
     pub fn force_names(&self) -> Vec<&'static str> {
-        self.forces.iter().map(|f| f.name()).collect()
+        let mut names: Vec<&'static str> = self.forces.iter().map(|f| f.name()).collect();
+        if let Some(rs) = &self.rheology {
+            names.push(if rs.implicit.is_some() { "viscosity_implicit" } else { "viscosity_explicit" });
+        }
+        names
+    }
+
+    /// The material's rheology model name.
+    pub fn rheology_name(&self) -> &'static str {
+        self.scene.fluid.model().name()
+    }
+
+    /// (eta', gammadot) of the fluid particles when the scene tracks them.
+    pub fn rheology_fields(&self) -> Option<(&[f64], &[f64])> {
+        self.rheology.as_ref().map(|r| (r.eta.as_slice(), r.shear.as_slice()))
+    }
+
+    /// KSP and PC types of the implicit viscous solve, if there is one.
+    pub fn viscous_solver(&self) -> Option<(String, String)> {
+        self.rheology.as_ref().and_then(|r| r.implicit.as_ref()).map(|s| (s.ksp_type(), s.pc_type()))
     }
 
     /// Largest fluid speed.
@@ -172,6 +232,7 @@ impl Simulation {
     /// Advances one step, no further than `t_stop`.
     pub fn advance(&mut self, t_stop: f64) -> Result<StepReport, SimError> {
         let t0 = Instant::now();
+        let viscous_before = self.timings.viscous;
         let u_max = self.u_max();
         let (mut dt, mut limit) = self.stepper.choose(u_max, self.a_max);
         if self.stepper.fixed.is_some() {
@@ -203,6 +264,17 @@ impl Simulation {
                 f.accumulate(&ctx, &mut ax, &mut az);
             }
         }
+        let mut viscous_iterations = 0;
+        if let Some(rs) = self.rheology.as_mut() {
+            let tv = Instant::now();
+            let p = &self.particles;
+            rs.shear = viscous::shear_rates(p, &self.neighbours, &self.kernel, rho0);
+            rs.eta = viscous::equivalent_viscosity(&rs.model, &rs.shear, &p.pressure[..nf]);
+            if rs.implicit.is_none() {
+                viscous::explicit_acceleration(p, &self.neighbours, &self.kernel, &rs.eta, rho0, &mut ax, &mut az);
+            }
+            self.timings.viscous += tv.elapsed().as_secs_f64();
+        }
         // The force criterion must see the predictor's acceleration (gravity), not only
         // the net one: at rest the net acceleration vanishes but x* still moves dt^2 g.
         let a_pred = ax.iter().zip(&az).map(|(a, b)| (a * a + b * b).sqrt()).fold(0.0, f64::max);
@@ -218,11 +290,31 @@ impl Simulation {
         for i in 0..nf {
             p.u[i] += dt * ax[i];
             p.w[i] += dt * az[i];
+        }
+        if let Some(RheologyState { implicit: Some(solver), eta, .. }) = self.rheology.as_mut() {
+            let tv = Instant::now();
+            let stats = solver.solve(p, &self.neighbours, &self.kernel, eta, rho0, dt)?;
+            for s in [&stats.u, &stats.w] {
+                if !s.converged() {
+                    return Err(SimError::ViscousDiverged {
+                        step: self.step + 1,
+                        time: self.time + dt,
+                        reason: s.reason_text.clone(),
+                        code: s.reason,
+                        iterations: s.iterations,
+                    });
+                }
+            }
+            viscous_iterations = stats.iterations;
+            self.timings.viscous += tv.elapsed().as_secs_f64();
+        }
+        for i in 0..nf {
             p.x[i] += dt * (p.u[i] - dt * gx);
             p.z[i] += dt * (p.w[i] - dt * gz);
         }
         let t1 = Instant::now();
-        self.timings.other += (t1 - t0).as_secs_f64();
+        // The viscous stage is timed on its own inside the predictor.
+        self.timings.other += (t1 - t0).as_secs_f64() - (self.timings.viscous - viscous_before);
 
         // 2. neighbours at x*
         self.neighbours = NeighbourList::build(&p.x, &p.z, self.kernel.support());
@@ -295,6 +387,7 @@ impl Simulation {
             ppe_unknowns: sys.n(),
             ppe_residual,
             surface_particles: density.surface.iter().filter(|&&s| s).count(),
+            viscous_iterations,
         })
     }
 }

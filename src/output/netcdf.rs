@@ -3,6 +3,7 @@
 //! attributes. Every frame is synced when written, so an interrupted run keeps the
 //! frames before it. All netcdf calls happen on the calling (main) thread.
 
+use crate::rheology::YIELD_SHEAR_RATE;
 use crate::simulation::Simulation;
 use std::path::Path;
 
@@ -11,6 +12,13 @@ pub struct FrameWriter {
     frames: usize,
     n: usize,
 }
+
+/// Rheology variables, written when the scene tracks eta': (name, long_name, units).
+const RHEOLOGY_FIELDS: [(&str, &str, &str); 3] = [
+    ("viscosity_eff", "equivalent viscosity eta'", "Pa s"),
+    ("shear_rate", "shear rate sqrt(gammadot_ab gammadot_ab / 2)", "s-1"),
+    ("yielded", "1 where the shear rate exceeds the yield threshold, else 0", "1"),
+];
 
 /// Per-particle variables: (name, long_name, units, standard_name).
 const FIELDS: [(&str, &str, &str, Option<&str>); 6] = [
@@ -70,6 +78,18 @@ impl FrameWriter {
                 v.put_attribute("standard_name", s)?;
             }
         }
+        if sim.rheology_fields().is_some() {
+            file.add_attribute("rheology", sim.rheology_name())?;
+            for (name, long, units) in RHEOLOGY_FIELDS {
+                let mut v = file.add_variable::<f64>(name, &["time", "particle"])?;
+                v.set_chunking(&[1, n.max(1)])?;
+                v.set_compression(4, true)?;
+                v.put_attribute("long_name", long)?;
+                v.put_attribute("units", units)?;
+                v.put_attribute("_FillValue", f64::NAN)?;
+                v.put_attribute("comment", "lagged from the start of the step that produced the frame; NaN on wall particles")?;
+            }
+        }
         {
             let mut f = file.add_variable::<f64>("front", &["time"])?;
             f.put_attribute("long_name", "largest x of any fluid particle")?;
@@ -87,6 +107,13 @@ impl FrameWriter {
         self.file.variable_mut("front").unwrap().put_value(sim.front(), [t])?;
         for (name, data) in [("x", &p.x), ("z", &p.z), ("u", &p.u), ("w", &p.w), ("pressure", &p.pressure), ("density", &p.density)] {
             self.file.variable_mut(name).unwrap().put_values(data.as_slice(), (t, ..))?;
+        }
+        if let Some((eta, shear)) = sim.rheology_fields() {
+            let pad = |v: Vec<f64>| -> Vec<f64> { v.into_iter().chain(std::iter::repeat(f64::NAN)).take(self.n).collect() };
+            let yielded: Vec<f64> = shear.iter().map(|&g| if g > YIELD_SHEAR_RATE { 1.0 } else { 0.0 }).collect();
+            for (name, data) in [("viscosity_eff", pad(eta.to_vec())), ("shear_rate", pad(shear.to_vec())), ("yielded", pad(yielded))] {
+                self.file.variable_mut(name).unwrap().put_values(data.as_slice(), (t, ..))?;
+            }
         }
         self.file.sync()?;
         self.frames += 1;

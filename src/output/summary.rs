@@ -19,6 +19,15 @@ pub struct PpeSummary {
 }
 
 #[derive(Debug, Clone, Serialize)]
+pub struct ViscousSummary {
+    /// Iterations of the implicit viscous solve per step (both components together).
+    pub iterations_mean: f64,
+    pub iterations_max: u32,
+    pub ksp_type: String,
+    pub pc_type: String,
+}
+
+#[derive(Debug, Clone, Serialize)]
 pub struct PetscOptions {
     pub ksp_type: String,
     pub pc_type: String,
@@ -39,6 +48,10 @@ pub struct Summary {
     pub front: Vec<[f64; 2]>,
     pub runout_m: f64,
     pub ppe: PpeSummary,
+    /// Present when the viscous step is implicit.
+    pub viscous: Option<ViscousSummary>,
+    /// The material's rheology model.
+    pub rheology: &'static str,
     pub timings: Timings,
     pub forces: Vec<&'static str>,
     pub petsc_options: PetscOptions,

@@ -311,6 +311,8 @@ pub struct KspDefaults {
     pub hypre_type: Option<String>,
     pub rtol: f64,
     pub atol: f64,
+    /// Divergence tolerance (||r|| > dtol ||b|| stops the solve); None: PETSc's 1e5.
+    pub dtol: Option<f64>,
     pub max_it: i32,
 }
 
@@ -365,7 +367,7 @@ impl Ksp {
                 check(ffi::PCHYPRESetType(pc, ht.as_ptr()), "PCHYPRESetType")?;
             }
             check(
-                ffi::KSPSetTolerances(ksp.raw, defaults.rtol, defaults.atol, ffi::PETSC_DEFAULT as f64, defaults.max_it),
+                ffi::KSPSetTolerances(ksp.raw, defaults.rtol, defaults.atol, defaults.dtol.unwrap_or(ffi::PETSC_DEFAULT as f64), defaults.max_it),
                 "KSPSetTolerances",
             )?;
             check(ffi::KSPSetInitialGuessNonzero(ksp.raw, ffi::PetscBool::PETSC_TRUE), "KSPSetInitialGuessNonzero")?;

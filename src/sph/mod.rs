@@ -8,4 +8,5 @@ pub mod particles;
 pub mod ppe_source;
 pub mod pressure;
 pub mod timestep;
+pub mod viscous;
 pub mod walls;

@@ -1,0 +1,273 @@
+//! Constitutive models: the equivalent viscosity eta'(gammadot, p) of each material.
+//! This enum is the one place a model and its parameters are declared; the scene
+//! format (`[fluid.rheology]`, tagged by `model`), validation and the README table
+//! come from it.
+//!
+//! Yield stress (Mohr-Coulomb, the paper's eq. 12): tau_y = c + max(p, 0) tan(phi), or a
+//! constant `yield_stress`. All yield models are capped: eta' <= eta_max (the paper
+//! prints the cap's inequality the wrong way round; the intent is the min).
+
+use serde::{Deserialize, Serialize};
+
+pub const DEFAULT_ETA_MAX: f64 = 1e8;
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "model", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Rheology {
+    /// eta' = viscosity.
+    Newtonian { viscosity: f64 },
+    /// eta' = min(viscosity + tau_y / gammadot, eta_max).
+    Bingham {
+        viscosity: f64,
+        #[serde(flatten)]
+        yield_stress: YieldStress,
+        #[serde(default = "default_eta_max")]
+        eta_max: f64,
+    },
+    /// eta' = min(viscosity + tau_y (1 - exp(-exponent gammadot)) / gammadot, eta_max).
+    Papanastasiou {
+        viscosity: f64,
+        #[serde(flatten)]
+        yield_stress: YieldStress,
+        /// Regularisation exponent m (s).
+        exponent: f64,
+        #[serde(default = "default_eta_max")]
+        eta_max: f64,
+    },
+    /// eta' = min(consistency gammadot^(index - 1) + tau_y / gammadot, eta_max).
+    HerschelBulkley {
+        /// K in Pa s^n.
+        consistency: f64,
+        /// Flow index n.
+        index: f64,
+        #[serde(flatten)]
+        yield_stress: YieldStress,
+        #[serde(default = "default_eta_max")]
+        eta_max: f64,
+    },
+}
+
+fn default_eta_max() -> f64 {
+    DEFAULT_ETA_MAX
+}
+
+/// Either a constant yield stress or Mohr-Coulomb cohesion and friction.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct YieldStress {
+    /// Constant tau_y in Pa.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub yield_stress: Option<f64>,
+    /// Cohesion c in Pa.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cohesion: Option<f64>,
+    /// Friction angle phi in degrees, in [0, 90).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub friction_deg: Option<f64>,
+}
+
+impl YieldStress {
+    pub fn at(&self, pressure: f64) -> f64 {
+        match self.yield_stress {
+            Some(t) => t,
+            None => self.cohesion.unwrap_or(0.0) + pressure.max(0.0) * self.friction_deg.unwrap_or(0.0).to_radians().tan(),
+        }
+    }
+
+    fn validate(&self) -> Result<(), (String, String)> {
+        if self.yield_stress.is_some() && (self.cohesion.is_some() || self.friction_deg.is_some()) {
+            return Err(("yield_stress".into(), "give either yield_stress or cohesion/friction_deg, not both".into()));
+        }
+        if self.yield_stress.is_none() && self.cohesion.is_none() && self.friction_deg.is_none() {
+            return Err(("yield_stress".into(), "a yield model needs yield_stress, or cohesion and/or friction_deg".into()));
+        }
+        if let Some(t) = self.yield_stress {
+            nonneg("yield_stress", t)?;
+        }
+        if let Some(c) = self.cohesion {
+            nonneg("cohesion", c)?;
+        }
+        if let Some(phi) = self.friction_deg {
+            if !(phi.is_finite() && (0.0..90.0).contains(&phi)) {
+                return Err(("friction_deg".into(), format!("must lie in [0, 90) degrees, got {phi}")));
+            }
+        }
+        Ok(())
+    }
+}
+
+fn nonneg(key: &str, v: f64) -> Result<(), (String, String)> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err((key.into(), format!("must be >= 0, got {v}")))
+    }
+}
+
+fn positive(key: &str, v: f64) -> Result<(), (String, String)> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err((key.into(), format!("must be > 0, got {v}")))
+    }
+}
+
+/// gammadot below this (1/s) counts as unyielded in the `yielded` output.
+pub const YIELD_SHEAR_RATE: f64 = 1e-3;
+
+impl Rheology {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Rheology::Newtonian { .. } => "newtonian",
+            Rheology::Bingham { .. } => "bingham",
+            Rheology::Papanastasiou { .. } => "papanastasiou",
+            Rheology::HerschelBulkley { .. } => "herschel_bulkley",
+        }
+    }
+
+    /// Whether eta' depends on the flow (shear rate or pressure).
+    pub fn is_newtonian(&self) -> bool {
+        matches!(self, Rheology::Newtonian { .. })
+    }
+
+    /// The largest eta' the model can reach (the explicit step's limit uses it).
+    pub fn eta_max(&self) -> f64 {
+        match *self {
+            Rheology::Newtonian { viscosity } => viscosity,
+            Rheology::Bingham { eta_max, .. } | Rheology::Papanastasiou { eta_max, .. } | Rheology::HerschelBulkley { eta_max, .. } => eta_max,
+        }
+    }
+
+    /// Equivalent viscosity eta' (Pa s) at shear rate `gammadot` (1/s) and pressure `p` (Pa).
+    pub fn viscosity(&self, gammadot: f64, p: f64) -> f64 {
+        let g = gammadot.max(0.0);
+        match *self {
+            Rheology::Newtonian { viscosity } => viscosity,
+            Rheology::Bingham { viscosity, yield_stress, eta_max } => {
+                let ty = yield_stress.at(p);
+                if g * eta_max <= ty {
+                    eta_max
+                } else {
+                    (viscosity + ty / g).min(eta_max)
+                }
+            }
+            Rheology::Papanastasiou { viscosity, yield_stress, exponent, eta_max } => {
+                let ty = yield_stress.at(p);
+                // (1 - exp(-m g)) / g -> m as g -> 0
+                let f = if g * exponent < 1e-8 { exponent } else { -(-exponent * g).exp_m1() / g };
+                (viscosity + ty * f).min(eta_max)
+            }
+            Rheology::HerschelBulkley { consistency, index, yield_stress, eta_max } => {
+                let ty = yield_stress.at(p);
+                if g <= 0.0 {
+                    return eta_max;
+                }
+                (consistency * g.powf(index - 1.0) + ty / g).min(eta_max)
+            }
+        }
+    }
+
+    /// Checks parameters; Err((key, message)) names the key under `fluid.rheology`.
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        match *self {
+            Rheology::Newtonian { viscosity } => nonneg("viscosity", viscosity),
+            Rheology::Bingham { viscosity, yield_stress, eta_max } => {
+                nonneg("viscosity", viscosity)?;
+                yield_stress.validate()?;
+                check_cap(viscosity, eta_max)
+            }
+            Rheology::Papanastasiou { viscosity, yield_stress, exponent, eta_max } => {
+                nonneg("viscosity", viscosity)?;
+                yield_stress.validate()?;
+                positive("exponent", exponent)?;
+                check_cap(viscosity, eta_max)
+            }
+            Rheology::HerschelBulkley { consistency, index, yield_stress, eta_max } => {
+                positive("consistency", consistency)?;
+                positive("index", index)?;
+                yield_stress.validate()?;
+                check_cap(0.0, eta_max)
+            }
+        }
+    }
+}
+
+fn check_cap(viscosity: f64, eta_max: f64) -> Result<(), (String, String)> {
+    positive("eta_max", eta_max)?;
+    if eta_max < viscosity {
+        return Err(("eta_max".into(), format!("must be at least viscosity = {viscosity}, got {eta_max}")));
+    }
+    Ok(())
+}
+
+/// Shear rate gammadot = sqrt(gammadot_ab gammadot_ab / 2) of the 2D velocity gradient
+/// (ux = du/dx, uz = du/dz, wx = dw/dx, wz = dw/dz), gammadot_ab = du_a/dx_b + du_b/dx_a.
+pub fn shear_rate(ux: f64, uz: f64, wx: f64, wz: f64) -> f64 {
+    let s = uz + wx;
+    (2.0 * ux * ux + 2.0 * wz * wz + s * s).sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn mc(c: f64, phi: f64) -> YieldStress {
+        YieldStress { yield_stress: None, cohesion: Some(c), friction_deg: Some(phi) }
+    }
+
+    #[test]
+    fn bingham_is_capped_and_mohr_coulomb() {
+        let r = Rheology::Bingham { viscosity: 21.0, yield_stress: mc(200.0, 18.0), eta_max: 1e8 };
+        // tau_y = 200 + 1000 tan(18 deg) = 524.92 Pa at p = 1000 Pa
+        let ty = 200.0 + 1000.0 * 18f64.to_radians().tan();
+        assert!((r.viscosity(10.0, 1000.0) - (21.0 + ty / 10.0)).abs() < 1e-9);
+        assert_eq!(r.viscosity(0.0, 1000.0), 1e8);
+        assert_eq!(r.viscosity(1e-9, 0.0), 1e8);
+        // Negative pressure adds no friction.
+        assert!((r.viscosity(1.0, -500.0) - 221.0).abs() < 1e-9);
+        // Shear stress eta' gammadot -> tau_y + eta gammadot above the yield.
+        let g = 50.0;
+        assert!((r.viscosity(g, 0.0) * g - (200.0 + 21.0 * g)).abs() < 1e-9);
+    }
+
+    #[test]
+    fn regularisations_tend_to_their_limits() {
+        let ys = YieldStress { yield_stress: Some(100.0), ..Default::default() };
+        let pap = Rheology::Papanastasiou { viscosity: 1.0, yield_stress: ys, exponent: 1000.0, eta_max: 1e8 };
+        assert!((pap.viscosity(0.0, 0.0) - (1.0 + 100.0 * 1000.0)).abs() < 1e-6);
+        let bing = Rheology::Bingham { viscosity: 1.0, yield_stress: ys, eta_max: 1e8 };
+        assert!((pap.viscosity(10.0, 0.0) - bing.viscosity(10.0, 0.0)).abs() < 1e-9, "large m g: Bingham");
+        let hb = Rheology::HerschelBulkley { consistency: 1.0, index: 1.0, yield_stress: ys, eta_max: 1e8 };
+        assert!((hb.viscosity(10.0, 0.0) - bing.viscosity(10.0, 0.0)).abs() < 1e-9, "n = 1: Bingham");
+        let shear_thinning = Rheology::HerschelBulkley { consistency: 2.0, index: 0.5, yield_stress: YieldStress { yield_stress: Some(0.0), ..Default::default() }, eta_max: 1e8 };
+        assert!((shear_thinning.viscosity(4.0, 0.0) - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn shear_rate_of_simple_shear_and_extension() {
+        // u = G z: gammadot = G
+        assert!((shear_rate(0.0, 3.0, 0.0, 0.0) - 3.0).abs() < 1e-12);
+        // pure extension u = e x, w = -e z: gammadot = 2 e
+        assert!((shear_rate(1.5, 0.0, 0.0, -1.5) - 3.0).abs() < 1e-12);
+        // rigid rotation: no shear
+        assert!(shear_rate(0.0, 1.0, -1.0, 0.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn scene_format_and_validation() {
+        let r: Rheology = toml::from_str("model = \"bingham\"\nviscosity = 21.0\ncohesion = 200.0\nfriction_deg = 18.0\n").unwrap();
+        assert_eq!(r.eta_max(), 1e8);
+        assert!(r.validate().is_ok());
+        let bad: Rheology = toml::from_str("model = \"bingham\"\nviscosity = 21.0\ncohesion = 200.0\nfriction_deg = 95.0\n").unwrap();
+        assert_eq!(bad.validate().unwrap_err().0, "friction_deg");
+        let e = toml::from_str::<Rheology>("model = \"bingam\"\nviscosity = 1.0\n").unwrap_err().to_string();
+        assert!(e.contains("bingam") && e.contains("bingham"), "{e}");
+        let none: Rheology = toml::from_str("model = \"bingham\"\nviscosity = 1.0\n").unwrap();
+        assert!(none.validate().is_err());
+    }
+
+    #[test]
+    fn unknown_key_is_refused() {
+        let e = toml::from_str::<Rheology>("model = \"bingham\"\nviscosity = 1.0\nyield_stress = 1.0\ncolour = 3\n");
+        assert!(e.is_err(), "{e:?}");
+    }
+}

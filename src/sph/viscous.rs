@@ -1,0 +1,199 @@
+//! The viscous (rheology) effect: shear rate from the SPH velocity gradient, the
+//! equivalent viscosity of the material's model, and the predictor's viscous step,
+//! implicit or explicit, in the Morris et al. (1997) form
+//!   m a_i = sum_j K_ij (u_i - u_j),  K_ij = m^2 (eta_i + eta_j) / (rho_i rho_j) r_ij.gradW_ij / (r^2 + (0.1h)^2),
+//! with walls at rest (no slip, eta_w = eta_i). K is symmetric and non-positive, so
+//! backward Euler, (m/dt) u* - sum_j K_ij (u*_i - u*_j) = (m/dt) u~, is one symmetric
+//! positive definite system shared by both velocity components, solved by PETSc with the
+//! options prefix `visc_` (-visc_ksp_type, -visc_pc_type, ...). eta' is lagged: it comes
+//! from u^n and P^n, which keeps the system linear; with eta_max = 1e8 the explicit
+//! limit 0.125 rho h^2 / eta' is about 1e-10 s, which is why implicit is the default.
+
+use super::kernel::CubicSpline;
+use super::neighbours::NeighbourList;
+use super::particles::Particles;
+use crate::petsc::{Ksp, KspDefaults, Mat, SolveStats, Vector};
+use crate::rheology::{shear_rate, Rheology};
+use rayon::prelude::*;
+
+/// Shear rate of every fluid particle from the kernel-gradient-corrected velocity
+/// gradient (walls at rest).
+pub fn shear_rates(p: &Particles, nl: &NeighbourList, k: &CubicSpline, rho0: f64) -> Vec<f64> {
+    let nf = p.n_fluid;
+    (0..nf)
+        .into_par_iter()
+        .map(|i| {
+            let (mut m00, mut m01, mut m10, mut m11) = (0.0, 0.0, 0.0, 0.0);
+            // s_ab = sum V (u_j - u_i)_a gradW_b
+            let (mut su_x, mut su_z, mut sw_x, mut sw_z) = (0.0, 0.0, 0.0, 0.0);
+            for &j in nl.of(i) {
+                let j = j as usize;
+                let v = p.mass / if j < nf { p.density[j] } else { rho0 };
+                let dx = p.x[i] - p.x[j];
+                let dz = p.z[i] - p.z[j];
+                let (gx, gz) = k.grad(dx, dz, (dx * dx + dz * dz).sqrt());
+                m00 -= v * dx * gx;
+                m01 -= v * dx * gz;
+                m10 -= v * dz * gx;
+                m11 -= v * dz * gz;
+                let (uj, wj) = if j < nf { (p.u[j], p.w[j]) } else { (0.0, 0.0) };
+                let (du, dw) = (uj - p.u[i], wj - p.w[i]);
+                su_x += v * du * gx;
+                su_z += v * du * gz;
+                sw_x += v * dw * gx;
+                sw_z += v * dw * gz;
+            }
+            // grad f = M^-T s (see pressure_acceleration_corrected)
+            let det = m00 * m11 - m01 * m10;
+            let solve = |sx: f64, sz: f64| {
+                if det.abs() > 0.25 {
+                    ((m11 * sx - m10 * sz) / det, (-m01 * sx + m00 * sz) / det)
+                } else {
+                    (sx, sz)
+                }
+            };
+            let (ux, uz) = solve(su_x, su_z);
+            let (wx, wz) = solve(sw_x, sw_z);
+            shear_rate(ux, uz, wx, wz)
+        })
+        .collect()
+}
+
+/// eta' of every fluid particle from its shear rate and pressure.
+pub fn equivalent_viscosity(model: &Rheology, shear: &[f64], pressure: &[f64]) -> Vec<f64> {
+    shear.par_iter().zip(pressure.par_iter()).map(|(&g, &pr)| model.viscosity(g, pr)).collect()
+}
+
+/// K_ij / m for the pair (i, j) (non-positive); walls take eta_i and rho0.
+#[inline]
+fn coupling(p: &Particles, k: &CubicSpline, eta: &[f64], rho0: f64, i: usize, j: usize) -> f64 {
+    let nf = p.n_fluid;
+    let dx = p.x[i] - p.x[j];
+    let dz = p.z[i] - p.z[j];
+    let r2 = dx * dx + dz * dz;
+    let (gx, gz) = k.grad(dx, dz, r2.sqrt());
+    let (eta_j, rho_j) = if j < nf { (eta[j], p.density[j]) } else { (eta[i], rho0) };
+    p.mass * (eta[i] + eta_j) / (p.density[i] * rho_j) * (dx * gx + dz * gz) / (r2 + (0.1 * k.h).powi(2))
+}
+
+/// Explicit viscous acceleration with per-particle eta' (added to ax, az).
+pub fn explicit_acceleration(p: &Particles, nl: &NeighbourList, k: &CubicSpline, eta: &[f64], rho0: f64, ax: &mut [f64], az: &mut [f64]) {
+    let nf = p.n_fluid;
+    ax.par_iter_mut().zip(az.par_iter_mut()).enumerate().for_each(|(i, (ax, az))| {
+        let (mut sx, mut sz) = (0.0, 0.0);
+        for &j in nl.of(i) {
+            let j = j as usize;
+            let c = coupling(p, k, eta, rho0, i, j);
+            let (uj, wj) = if j < nf { (p.u[j], p.w[j]) } else { (0.0, 0.0) };
+            sx += c * (p.u[i] - uj);
+            sz += c * (p.w[i] - wj);
+        }
+        *ax += sx;
+        *az += sz;
+    });
+}
+
+/// Outcome of one implicit viscous step (both components).
+#[derive(Debug, Clone)]
+pub struct ViscousStats {
+    pub iterations: u32,
+    pub u: SolveStats,
+    pub w: SolveStats,
+}
+
+/// The implicit viscous solve: one KSP (prefix `visc_`) for the run.
+pub struct ImplicitViscosity {
+    ksp: Ksp,
+}
+
+impl ImplicitViscosity {
+    pub fn new(rtol: f64) -> crate::petsc::Result<ImplicitViscosity> {
+        let defaults = KspDefaults {
+            ksp_type: "cg".into(),
+            pc_type: "hypre".into(),
+            hypre_type: Some("boomeramg".into()),
+            rtol,
+            atol: 1e-50,
+            // A warm start under eta' ~ 1e8 has a residual far above ||b|| = ||u/dt||
+            // without diverging: only NaN or the iteration limit should stop the solve.
+            dtol: Some(1e300),
+            max_it: 1000,
+        };
+        Ok(ImplicitViscosity { ksp: Ksp::new("visc_", &defaults)? })
+    }
+
+    pub fn ksp_type(&self) -> String {
+        self.ksp.ksp_type().unwrap_or_default()
+    }
+
+    pub fn pc_type(&self) -> String {
+        self.ksp.pc_type().unwrap_or_default()
+    }
+
+    /// Replaces (u, w) of the fluid by the backward-Euler solution of
+    /// (m/dt) u* - sum_j K_ij (u*_i - u*_j) = (m/dt) u, warm-started from u.
+    pub fn solve(&mut self, p: &mut Particles, nl: &NeighbourList, k: &CubicSpline, eta: &[f64], rho0: f64, dt: f64) -> crate::petsc::Result<ViscousStats> {
+        let nf = p.n_fluid;
+        let counts: Vec<i32> = (0..nf).into_par_iter().map(|i| 1 + nl.of(i).iter().filter(|&&j| (j as usize) < nf).count() as i32).collect();
+        let mut row_ptr = Vec::with_capacity(nf + 1);
+        row_ptr.push(0i32);
+        for c in &counts {
+            row_ptr.push(row_ptr.last().unwrap() + c);
+        }
+        let nnz = *row_ptr.last().unwrap() as usize;
+        let mut cols = vec![0i32; nnz];
+        let mut vals = vec![0.0f64; nnz];
+        {
+            let mut rows: Vec<(&mut [i32], &mut [f64])> = Vec::with_capacity(nf);
+            let (mut cr, mut vr) = (cols.as_mut_slice(), vals.as_mut_slice());
+            for &c in &counts {
+                let (ch, ct) = cr.split_at_mut(c as usize);
+                let (vh, vt) = vr.split_at_mut(c as usize);
+                rows.push((ch, vh));
+                cr = ct;
+                vr = vt;
+            }
+            let pr: &Particles = p;
+            rows.into_par_iter().enumerate().for_each(|(i, (rc, rv))| {
+                // Rows are divided by m: (1/dt) u_i + sum_j |K_ij|/m (u_i - u_j).
+                let mut diag = 1.0 / dt;
+                let mut pos = 0;
+                let mut diag_pos = usize::MAX;
+                for &j in nl.of(i) {
+                    let j = j as usize;
+                    let c = -coupling(pr, k, eta, rho0, i, j);
+                    diag += c;
+                    if j < nf {
+                        if diag_pos == usize::MAX && j > i {
+                            diag_pos = pos;
+                            pos += 1;
+                        }
+                        rc[pos] = j as i32;
+                        rv[pos] = -c;
+                        pos += 1;
+                    }
+                }
+                if diag_pos == usize::MAX {
+                    diag_pos = pos;
+                }
+                rc[diag_pos] = i as i32;
+                rv[diag_pos] = diag;
+            });
+        }
+        let mat = Mat::from_csr(nf, &row_ptr, &cols, &vals)?;
+        self.ksp.set_operator(&mat)?;
+        let mut out = Vec::with_capacity(2);
+        for comp in 0..2 {
+            let v = if comp == 0 { &mut p.u } else { &mut p.w };
+            let rhs: Vec<f64> = v[..nf].iter().map(|x| x / dt).collect();
+            let b = Vector::from_slice(&rhs)?;
+            let mut x = Vector::from_slice(&v[..nf])?;
+            let stats = self.ksp.solve(&b, &mut x)?;
+            x.copy_to(&mut v[..nf])?;
+            out.push(stats);
+        }
+        let w = out.pop().unwrap();
+        let u = out.pop().unwrap();
+        Ok(ViscousStats { iterations: u.iterations + w.iterations, u, w })
+    }
+}
