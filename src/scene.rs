@@ -44,6 +44,9 @@ pub struct Scene {
     pub viscous: Viscous,
     #[serde(default)]
     pub output: Output,
+    /// Periodic boundaries (an effect: absent means none).
+    #[serde(default)]
+    pub periodic: Option<Periodic>,
     /// Rectangles filled with fluid particles.
     #[serde(default, rename = "fluid_block")]
     pub fluid_blocks: Vec<Rect>,
@@ -283,6 +286,13 @@ impl Default for Output {
 
 #[derive(Debug, Clone, Copy, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+pub struct Periodic {
+    /// The period in x, [x_min, x_max] in m: a particle leaving at x_max enters at x_min.
+    pub x: [f64; 2],
+}
+
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Rect {
     /// Lower-left corner (x, z) in m.
     pub min: [f64; 2],
@@ -394,6 +404,16 @@ impl Scene {
         }
         if self.solver.max_it == 0 {
             return bad("solver.max_it", "must be at least 1".into());
+        }
+        if let Some(per) = &self.periodic {
+            let l = per.x[1] - per.x[0];
+            if !(per.x.iter().all(|v| v.is_finite()) && l >= 2.0 * self.h() * 2.0) {
+                return bad("periodic.x", format!("must span at least two kernel supports (4h = {} m), got {:?}", 4.0 * self.h(), per.x));
+            }
+            let cells = l / self.resolution.dx;
+            if (cells - cells.round()).abs() > 1e-6 {
+                return bad("periodic.x", format!("the period {l} m must be a whole number of dx = {}", self.resolution.dx));
+            }
         }
         if self.fluid_blocks.is_empty() {
             return bad("fluid_block", "at least one [[fluid_block]] is required".into());

@@ -158,7 +158,7 @@ impl Simulation {
         };
         let pressure = PressureSolver::new(&defaults)?;
         let source = SourceTerm { kind: scene.pressure.source, relaxation: scene.pressure.relaxation };
-        let neighbours = NeighbourList::build(&particles.x, &particles.z, kernel.support());
+        let neighbours = NeighbourList::build_periodic(&particles.x, &particles.z, kernel.support(), particles.period);
         Ok(Simulation {
             scene,
             particles,
@@ -317,7 +317,8 @@ impl Simulation {
         self.timings.other += (t1 - t0).as_secs_f64() - (self.timings.viscous - viscous_before);
 
         // 2. neighbours at x*
-        self.neighbours = NeighbourList::build(&p.x, &p.z, self.kernel.support());
+        p.wrap();
+        self.neighbours = NeighbourList::build_periodic(&p.x, &p.z, self.kernel.support(), p.period);
         let t2 = Instant::now();
         self.timings.neighbours += (t2 - t1).as_secs_f64();
 
@@ -376,6 +377,7 @@ impl Simulation {
             let (dax, daz) = ((p.u[i] - u_n[i]) / dt, (p.w[i] - w_n[i]) / dt);
             a_max = a_max.max((dax * dax + daz * daz).sqrt());
         }
+        p.wrap();
         self.a_max = a_max;
         self.time += dt;
         self.step += 1;

@@ -38,8 +38,7 @@ impl DensityField {
                 let mut sum_v = w0 / p.density[i];
                 for &j in nl.of(i) {
                     let j = j as usize;
-                    let dx = p.x[i] - p.x[j];
-                    let dz = p.z[i] - p.z[j];
+                    let (dx, dz) = p.sep(i, j);
                     let w = k.w((dx * dx + dz * dz).sqrt());
                     sum_w += w;
                     sum_v += w / p.density[j];

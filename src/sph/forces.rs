@@ -39,7 +39,7 @@ impl Force for Gravity {
 
 /// Explicit Newtonian viscosity in the Morris et al. (1997) form
 ///   a_i = sum_j m (mu_i + mu_j) / (rho_i rho_j) r_ij.grad_i W_ij / (r_ij^2 + (0.1h)^2) (u_i - u_j),
-/// with walls at rest (no slip). Stable for dt < 0.125 rho h^2 / mu.
+/// with the Morris no-slip wall velocity. Stable for dt < 0.125 rho h^2 / mu.
 pub struct NewtonianViscosity {
     pub mu: f64,
     pub rho0: f64,
@@ -59,15 +59,19 @@ impl Force for NewtonianViscosity {
             let (mut sx, mut sz) = (0.0, 0.0);
             for &j in ctx.neighbours.of(i) {
                 let j = j as usize;
-                let dx = p.x[i] - p.x[j];
-                let dz = p.z[i] - p.z[j];
+                let (dx, dz) = p.sep(i, j);
                 let r2 = dx * dx + dz * dz;
                 let (gx, gz) = k.grad(dx, dz, r2.sqrt());
                 let rho_j = if j < nf { p.density[j] } else { self.rho0 };
                 let f = two_mu_m / (p.density[i] * rho_j) * (dx * gx + dz * gz) / (r2 + eta2);
-                let (uj, wj) = if j < nf { (p.u[j], p.w[j]) } else { (0.0, 0.0) };
-                sx += f * (p.u[i] - uj);
-                sz += f * (p.w[i] - wj);
+                let (du, dw) = if j < nf {
+                    (p.u[i] - p.u[j], p.w[i] - p.w[j])
+                } else {
+                    let beta = p.no_slip_factor(i, j);
+                    (beta * p.u[i], beta * p.w[i])
+                };
+                sx += f * du;
+                sz += f * dw;
             }
             *ax += sx;
             *az += sz;
@@ -102,8 +106,7 @@ impl Force for WallRepulsion {
                 if j < nf {
                     continue;
                 }
-                let dx = p.x[i] - p.x[j];
-                let dz = p.z[i] - p.z[j];
+                let (dx, dz) = p.sep(i, j);
                 let r2 = dx * dx + dz * dz;
                 if r2 >= r0 * r0 || r2 == 0.0 {
                     continue;

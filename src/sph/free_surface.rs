@@ -108,8 +108,7 @@ pub fn classify(
             let (mut gx, mut gz) = (0.0, 0.0);
             for &j in nl.of(i) {
                 let j = j as usize;
-                let dx = p.x[i] - p.x[j];
-                let dz = p.z[i] - p.z[j];
+                let (dx, dz) = p.sep(i, j);
                 let (wx, wz) = k.grad(dx, dz, (dx * dx + dz * dz).sqrt());
                 gx += wx;
                 gz += wz;

@@ -32,23 +32,47 @@ impl NeighbourList {
 
     /// Builds the list for positions (x, z).
     pub fn build(x: &[f64], z: &[f64], radius: f64) -> NeighbourList {
+        Self::build_periodic(x, z, radius, None)
+    }
+
+    /// Builds the list with x periodic over `period` = (x0, length) when given: pairs
+    /// are found through the periodic faces at their nearest image.
+    pub fn build_periodic(x: &[f64], z: &[f64], radius: f64, period: Option<(f64, f64)>) -> NeighbourList {
         let n = x.len();
         assert_eq!(n, z.len());
         if n == 0 {
             return NeighbourList { offsets: vec![0], indices: Vec::new() };
         }
-        let grid = CellGrid::new(x, z, radius);
+        let grid = CellGrid::new(x, z, radius, period);
         let r2 = radius * radius;
 
         let visit = |i: usize, f: &mut dyn FnMut(u32)| {
             let (cx, cz) = grid.cell_of(x[i], z[i]);
+            // Columns to scan: the 3 neighbours of cx, wrapped and de-duplicated when periodic.
+            let mut cols = [usize::MAX; 3];
+            if period.is_some() {
+                let nx = grid.nx;
+                for (k, d) in [nx - 1, 0, 1].iter().enumerate() {
+                    let c = (cx + d) % nx;
+                    if !cols[..k].contains(&c) {
+                        cols[k] = c;
+                    }
+                }
+            } else {
+                for (k, c) in (cx.saturating_sub(1)..=(cx + 1).min(grid.nx - 1)).enumerate() {
+                    cols[k] = c;
+                }
+            }
             for gz in cz.saturating_sub(1)..=(cz + 1).min(grid.nz - 1) {
-                for gx in cx.saturating_sub(1)..=(cx + 1).min(grid.nx - 1) {
+                for &gx in cols.iter().filter(|&&c| c != usize::MAX) {
                     let c = gz * grid.nx + gx;
                     for &j in &grid.sorted[grid.starts[c]..grid.starts[c + 1]] {
                         let j = j as usize;
                         if j != i {
-                            let dx = x[i] - x[j];
+                            let mut dx = x[i] - x[j];
+                            if let Some((_, l)) = period {
+                                dx -= l * (dx / l).round();
+                            }
                             let dz = z[i] - z[j];
                             if dx * dx + dz * dz < r2 {
                                 f(j as u32);
@@ -99,6 +123,7 @@ struct CellGrid {
     x0: f64,
     z0: f64,
     inv_cell: f64,
+    inv_cell_x: f64,
     nx: usize,
     nz: usize,
     starts: Vec<usize>,
@@ -106,7 +131,7 @@ struct CellGrid {
 }
 
 impl CellGrid {
-    fn new(x: &[f64], z: &[f64], cell: f64) -> CellGrid {
+    fn new(x: &[f64], z: &[f64], cell: f64, period: Option<(f64, f64)>) -> CellGrid {
         let (mut xmin, mut xmax, mut zmin, mut zmax) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
         for (&a, &b) in x.iter().zip(z) {
             xmin = xmin.min(a);
@@ -120,9 +145,16 @@ impl CellGrid {
         let area = (xmax - xmin).max(cell) * (zmax - zmin).max(cell);
         let cell = cell.max((area / (4.0 * x.len().max(16) as f64)).sqrt());
         let inv_cell = 1.0 / cell;
-        let nx = ((xmax - xmin) * inv_cell) as usize + 1;
         let nz = ((zmax - zmin) * inv_cell) as usize + 1;
-        let mut grid = CellGrid { x0: xmin, z0: zmin, inv_cell, nx, nz, starts: vec![0; nx * nz + 1], sorted: vec![0; x.len()] };
+        // Periodic x: whole cells across the period, each at least the radius wide.
+        let (x0, nx, inv_cell_x) = match period {
+            Some((p0, l)) => {
+                let nx = ((l * inv_cell) as usize).max(1);
+                (p0, nx, nx as f64 / l)
+            }
+            None => (xmin, ((xmax - xmin) * inv_cell) as usize + 1, inv_cell),
+        };
+        let mut grid = CellGrid { x0, z0: zmin, inv_cell, inv_cell_x, nx, nz, starts: vec![0; nx * nz + 1], sorted: vec![0; x.len()] };
         let cells: Vec<usize> = x
             .par_iter()
             .zip(z.par_iter())
@@ -147,7 +179,7 @@ impl CellGrid {
 
     #[inline]
     fn cell_of(&self, x: f64, z: f64) -> (usize, usize) {
-        let cx = (((x - self.x0) * self.inv_cell) as usize).min(self.nx - 1);
+        let cx = ((((x - self.x0) * self.inv_cell_x).max(0.0)) as usize).min(self.nx - 1);
         let cz = (((z - self.z0) * self.inv_cell) as usize).min(self.nz - 1);
         (cx, cz)
     }
@@ -181,6 +213,31 @@ mod tests {
         }
         assert!(pairs > 1000, "test too sparse: {pairs} pairs");
         assert_eq!(nl.total_pairs(), pairs);
+    }
+
+    #[test]
+    fn periodic_matches_brute_force_nearest_image() {
+        let mut seed = 9;
+        let n = 800;
+        let (x0, l) = (-0.1, 0.3);
+        let x: Vec<f64> = (0..n).map(|_| x0 + lcg(&mut seed) * l).collect();
+        let z: Vec<f64> = (0..n).map(|_| lcg(&mut seed) * 0.4).collect();
+        let r = 0.05;
+        let nl = NeighbourList::build_periodic(&x, &z, r, Some((x0, l)));
+        let mut across = 0;
+        for i in 0..n {
+            let brute: Vec<u32> = (0..n)
+                .filter(|&j| {
+                    let mut dx = x[i] - x[j];
+                    dx -= l * (dx / l).round();
+                    j != i && dx * dx + (z[i] - z[j]).powi(2) < r * r
+                })
+                .map(|j| j as u32)
+                .collect();
+            across += brute.iter().filter(|&&j| (x[i] - x[j as usize]).abs() > r).count();
+            assert_eq!(nl.of(i), brute.as_slice(), "particle {i}");
+        }
+        assert!(across > 20, "pairs through the periodic face: {across}");
     }
 
     #[test]

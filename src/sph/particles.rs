@@ -23,6 +23,13 @@ pub struct Particles {
     pub n_fluid: usize,
     /// Uniform particle mass (kg per metre of depth in 2D).
     pub mass: f64,
+    /// Initial particle spacing dx (m).
+    pub spacing: f64,
+    /// Periodic in x over [x0, x0 + length): (x0, length).
+    pub period: Option<(f64, f64)>,
+    /// For each wall particle (index w - n_fluid): the nearest point of the wall surface
+    /// and the unit normal pointing from the wall into the fluid, (sx, sz, nx, nz).
+    pub wall_surface: Vec<(f64, f64, f64, f64)>,
 }
 
 impl Particles {
@@ -36,6 +43,41 @@ impl Particles {
 
     pub fn n_wall(&self) -> usize {
         self.len() - self.n_fluid
+    }
+
+    /// Separation x_i - x_j, the nearest periodic image when x is periodic.
+    #[inline]
+    pub fn sep(&self, i: usize, j: usize) -> (f64, f64) {
+        let mut dx = self.x[i] - self.x[j];
+        if let Some((_, l)) = self.period {
+            dx -= l * (dx / l).round();
+        }
+        (dx, self.z[i] - self.z[j])
+    }
+
+    /// Morris et al. (1997) no-slip: wall particle w takes the velocity that extrapolates
+    /// the fluid particle i's linearly to zero on the wall surface, u_w = -(d_w / d_i) u_i,
+    /// so u_i - u_w = beta u_i with beta = 1 + d_w / d_i. Morris caps beta at 1.5 for
+    /// explicit stability; with four wall layers that cap leaves the no-slip point a third
+    /// of dx inside the wall (7 % error in Poiseuille flow at L/20), so it is not capped.
+    #[inline]
+    pub fn no_slip_factor(&self, i: usize, w: usize) -> f64 {
+        let (sx, sz, nx, nz) = self.wall_surface[w - self.n_fluid];
+        let d_w = (sx - self.x[w]) * nx + (sz - self.z[w]) * nz;
+        let (dx, dz) = self.sep(i, w);
+        // A fluid particle closer than dx/2 to the wall (it started dx/2 away) is held
+        // at dx/2, which bounds beta by 1 + 2 d_w / dx.
+        let d_i = (dx * nx + dz * nz - d_w).max(0.5 * self.spacing);
+        1.0 + d_w / d_i
+    }
+
+    /// Brings fluid particles that crossed a periodic face back into the period.
+    pub fn wrap(&mut self) {
+        if let Some((x0, l)) = self.period {
+            for x in &mut self.x[..self.n_fluid] {
+                *x = x0 + (*x - x0).rem_euclid(l);
+            }
+        }
     }
 
     pub fn kind(&self, i: usize) -> Kind {
@@ -58,6 +100,7 @@ impl Particles {
             fill_rect(r, dx, &mut fluid);
         }
         let mut wall: Vec<(f64, f64)> = Vec::new();
+        let mut surface: Vec<(f64, f64, f64, f64)> = Vec::new();
         for b in &scene.boxes {
             let l = layers as f64 * dx;
             let has = |s: Side| b.sides.contains(&s);
@@ -67,18 +110,36 @@ impl Particles {
             };
             let mut sites = Vec::new();
             fill_rect(&outer, dx, &mut sites);
-            wall.extend(sites.into_iter().filter(|&(x, z)| {
-                (has(Side::Left) && x < b.min[0]) || (has(Side::Right) && x > b.max[0]) || (has(Side::Bottom) && z < b.min[1]) || (has(Side::Top) && z > b.max[1])
-            }));
+            for (x, z) in sites {
+                if (has(Side::Left) && x < b.min[0]) || (has(Side::Right) && x > b.max[0]) || (has(Side::Bottom) && z < b.min[1]) || (has(Side::Top) && z > b.max[1]) {
+                    // The nearest point of the interior is the wall surface.
+                    let (sx, sz) = (x.clamp(b.min[0], b.max[0]), z.clamp(b.min[1], b.max[1]));
+                    let d = ((sx - x).powi(2) + (sz - z).powi(2)).sqrt();
+                    wall.push((x, z));
+                    surface.push((sx, sz, (sx - x) / d, (sz - z) / d));
+                }
+            }
         }
         for r in &scene.walls {
-            fill_rect(r, dx, &mut wall);
+            let mut sites = Vec::new();
+            fill_rect(r, dx, &mut sites);
+            for (x, z) in sites {
+                // The nearest edge of the rectangle is the wall surface.
+                let edges = [(x - r.min[0], (r.min[0], z, -1.0, 0.0)), (r.max[0] - x, (r.max[0], z, 1.0, 0.0)), (z - r.min[1], (x, r.min[1], 0.0, -1.0)), (r.max[1] - z, (x, r.max[1], 0.0, 1.0))];
+                let (_, s) = edges.iter().cloned().fold((f64::INFINITY, edges[0].1), |best, e| if e.0 < best.0 { e } else { best });
+                wall.push((x, z));
+                surface.push(s);
+            }
         }
         // Drop duplicates (overlapping boxes and rectangles) on the lattice.
         let key = |(x, z): (f64, f64)| ((x / dx * 2.0).round() as i64, (z / dx * 2.0).round() as i64);
         let mut seen = std::collections::HashSet::new();
         fluid.retain(|&p| seen.insert(key(p)));
-        wall.retain(|&p| seen.insert(key(p)));
+        let keep: Vec<bool> = wall.iter().map(|&p| seen.insert(key(p))).collect();
+        let mut k = keep.iter();
+        wall.retain(|_| *k.next().unwrap());
+        let mut k = keep.iter();
+        surface.retain(|_| *k.next().unwrap());
 
         let n_fluid = fluid.len();
         let n = n_fluid + wall.len();
@@ -92,6 +153,9 @@ impl Particles {
             density: vec![scene.fluid.density; n],
             n_fluid,
             mass,
+            period: scene.periodic.as_ref().map(|p| (p.x[0], p.x[1] - p.x[0])),
+            wall_surface: surface,
+            spacing: dx,
         }
     }
 }

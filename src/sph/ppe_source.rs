@@ -59,8 +59,7 @@ fn divergence(p: &Particles, nl: &NeighbourList, k: &CubicSpline, wall_velocity:
     let mut d = 0.0;
     for &j in nl.of(i) {
         let j = j as usize;
-        let dx = p.x[i] - p.x[j];
-        let dz = p.z[i] - p.z[j];
+        let (dx, dz) = p.sep(i, j);
         let (gx, gz) = k.grad(dx, dz, (dx * dx + dz * dz).sqrt());
         let (uj, wj) = if j < nf { (p.u[j], p.w[j]) } else { wall_velocity };
         d += p.mass / p.density[j] * ((uj - p.u[i]) * gx + (wj - p.w[i]) * gz);

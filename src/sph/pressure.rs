@@ -64,8 +64,7 @@ impl PpeSystem {
         let rho_of = |j: usize| if j < nf { density.normalised[j] } else { rho0 };
         // c_ij = -m 8/(rho_i+rho_j)^2 r.gradW/(r^2+eta^2) >= 0
         let coeff = |i: usize, j: usize| -> f64 {
-            let dx = p.x[i] - p.x[j];
-            let dz = p.z[i] - p.z[j];
+            let (dx, dz) = p.sep(i, j);
             let r2 = dx * dx + dz * dz;
             let r = r2.sqrt();
             let (gx, gz) = k.grad(dx, dz, r);
@@ -117,13 +116,14 @@ impl PpeSystem {
                     let j = j as usize;
                     let c = coeff(i, j);
                     if let Some((_, (nx, nz))) = robin {
-                        let (dx, dz) = (p.x[i] - p.x[j], p.z[i] - p.z[j]);
+                        let (dx, dz) = p.sep(i, j);
                         cn += c * (dx * nx + dz * nz);
                         cr += c * (dx * dx + dz * dz).sqrt();
                     }
                     if j >= nf {
                         // wall: mirrored hydrostatic pressure, known part to the rhs
-                        let gdx = gravity[0] * (p.x[j] - p.x[i]) + gravity[1] * (p.z[j] - p.z[i]);
+                        let (sx, sz) = p.sep(j, i);
+                        let gdx = gravity[0] * sx + gravity[1] * sz;
                         b += c * density.normalised[i] * gdx;
                         continue;
                     }
@@ -227,8 +227,7 @@ pub fn pressure_acceleration_corrected(p: &Particles, nl: &NeighbourList, k: &Cu
                 let j = j as usize;
                 let rho_j = if j < nf { p.density[j] } else { rho0 };
                 let v = p.mass / rho_j;
-                let dx = p.x[i] - p.x[j];
-                let dz = p.z[i] - p.z[j];
+                let (dx, dz) = p.sep(i, j);
                 let (gx, gz) = k.grad(dx, dz, (dx * dx + dz * dz).sqrt());
                 // (x_j - x_i) (x) grad W
                 m00 -= v * dx * gx;
@@ -266,8 +265,7 @@ pub fn pressure_acceleration(p: &Particles, nl: &NeighbourList, k: &CubicSpline,
                 let j = j as usize;
                 let rho_j = if j < nf { p.density[j] } else { rho0 };
                 let f = pi + p.pressure[j] / (rho_j * rho_j);
-                let dx = p.x[i] - p.x[j];
-                let dz = p.z[i] - p.z[j];
+                let (dx, dz) = p.sep(i, j);
                 let (gx, gz) = k.grad(dx, dz, (dx * dx + dz * dz).sqrt());
                 ax -= p.mass * f * gx;
                 az -= p.mass * f * gz;
@@ -309,7 +307,7 @@ mod tests {
             }
         }
         let n = x.len();
-        let p = Particles { u: vec![0.0; n], w: vec![0.0; n], pressure: vec![0.0; n], density: vec![rho0; n], x, z, n_fluid: nf, mass: rho0 / k.lattice_sum(dx) };
+        let p = Particles { u: vec![0.0; n], w: vec![0.0; n], pressure: vec![0.0; n], density: vec![rho0; n], x, z, n_fluid: nf, mass: rho0 / k.lattice_sum(dx), period: None, spacing: dx, wall_surface: (0..n - nf).map(|_| (0.0, 0.0, 0.0, 1.0)).collect() };
         let nl = NeighbourList::build(&p.x, &p.z, k.support());
         let d = DensityField::compute(&p, &nl, &k, rho0, 0.99);
         (p, nl, k, d)

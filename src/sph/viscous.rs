@@ -2,7 +2,7 @@
 //! equivalent viscosity of the material's model, and the predictor's viscous step,
 //! implicit or explicit, in the Morris et al. (1997) form
 //!   m a_i = sum_j K_ij (u_i - u_j),  K_ij = m^2 (eta_i + eta_j) / (rho_i rho_j) r_ij.gradW_ij / (r^2 + (0.1h)^2),
-//! with walls at rest (no slip, eta_w = eta_i). K is symmetric and non-positive, so
+//! with the Morris no-slip wall velocity (see `Particles::no_slip_factor`, eta_w = eta_i). K is symmetric and non-positive, so
 //! backward Euler, (m/dt) u* - sum_j K_ij (u*_i - u*_j) = (m/dt) u~, is one symmetric
 //! positive definite system shared by both velocity components, solved by PETSc with the
 //! options prefix `visc_` (-visc_ksp_type, -visc_pc_type, ...). eta' is lagged: it comes
@@ -17,7 +17,7 @@ use crate::rheology::{shear_rate, Rheology};
 use rayon::prelude::*;
 
 /// Shear rate of every fluid particle from the kernel-gradient-corrected velocity
-/// gradient (walls at rest).
+/// gradient (walls with the Morris no-slip velocity).
 pub fn shear_rates(p: &Particles, nl: &NeighbourList, k: &CubicSpline, rho0: f64) -> Vec<f64> {
     let nf = p.n_fluid;
     (0..nf)
@@ -29,15 +29,18 @@ pub fn shear_rates(p: &Particles, nl: &NeighbourList, k: &CubicSpline, rho0: f64
             for &j in nl.of(i) {
                 let j = j as usize;
                 let v = p.mass / if j < nf { p.density[j] } else { rho0 };
-                let dx = p.x[i] - p.x[j];
-                let dz = p.z[i] - p.z[j];
+                let (dx, dz) = p.sep(i, j);
                 let (gx, gz) = k.grad(dx, dz, (dx * dx + dz * dz).sqrt());
                 m00 -= v * dx * gx;
                 m01 -= v * dx * gz;
                 m10 -= v * dz * gx;
                 m11 -= v * dz * gz;
-                let (uj, wj) = if j < nf { (p.u[j], p.w[j]) } else { (0.0, 0.0) };
-                let (du, dw) = (uj - p.u[i], wj - p.w[i]);
+                let (du, dw) = if j < nf {
+                    (p.u[j] - p.u[i], p.w[j] - p.w[i])
+                } else {
+                    let beta = p.no_slip_factor(i, j);
+                    (-beta * p.u[i], -beta * p.w[i])
+                };
                 su_x += v * du * gx;
                 su_z += v * du * gz;
                 sw_x += v * dw * gx;
@@ -68,8 +71,7 @@ pub fn equivalent_viscosity(model: &Rheology, shear: &[f64], pressure: &[f64]) -
 #[inline]
 fn coupling(p: &Particles, k: &CubicSpline, eta: &[f64], rho0: f64, i: usize, j: usize) -> f64 {
     let nf = p.n_fluid;
-    let dx = p.x[i] - p.x[j];
-    let dz = p.z[i] - p.z[j];
+    let (dx, dz) = p.sep(i, j);
     let r2 = dx * dx + dz * dz;
     let (gx, gz) = k.grad(dx, dz, r2.sqrt());
     let (eta_j, rho_j) = if j < nf { (eta[j], p.density[j]) } else { (eta[i], rho0) };
@@ -84,9 +86,14 @@ pub fn explicit_acceleration(p: &Particles, nl: &NeighbourList, k: &CubicSpline,
         for &j in nl.of(i) {
             let j = j as usize;
             let c = coupling(p, k, eta, rho0, i, j);
-            let (uj, wj) = if j < nf { (p.u[j], p.w[j]) } else { (0.0, 0.0) };
-            sx += c * (p.u[i] - uj);
-            sz += c * (p.w[i] - wj);
+            let (du, dw) = if j < nf {
+                (p.u[i] - p.u[j], p.w[i] - p.w[j])
+            } else {
+                let beta = p.no_slip_factor(i, j);
+                (beta * p.u[i], beta * p.w[i])
+            };
+            sx += c * du;
+            sz += c * dw;
         }
         *ax += sx;
         *az += sz;
@@ -162,7 +169,8 @@ impl ImplicitViscosity {
                 for &j in nl.of(i) {
                     let j = j as usize;
                     let c = -coupling(pr, k, eta, rho0, i, j);
-                    diag += c;
+                    // A wall's extrapolated velocity is -(beta - 1) u_i: only the diagonal.
+                    diag += if j < nf { c } else { c * pr.no_slip_factor(i, j) };
                     if j < nf {
                         if diag_pos == usize::MAX && j > i {
                             diag_pos = pos;

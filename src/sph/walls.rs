@@ -19,8 +19,7 @@ pub fn extrapolate_pressure(p: &mut Particles, nl: &NeighbourList, k: &CubicSpli
                 if f >= nf {
                     continue;
                 }
-                let dx = p.x[w] - p.x[f];
-                let dz = p.z[w] - p.z[f];
+                let (dx, dz) = p.sep(w, f);
                 let wf = k.w((dx * dx + dz * dz).sqrt());
                 num += (p.pressure[f] + p.density[f] * (gravity[0] * dx + gravity[1] * dz)) * wf;
                 den += wf;
