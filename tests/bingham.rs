@@ -1,0 +1,44 @@
+//! Bingham plane Poiseuille flow: plug half-width tau_y / G within 1.5 dx, plug velocity
+//! within 3 % of the exact steady value.
+mod common;
+
+use runout::rheology::Rheology;
+use runout::simulation::Simulation;
+
+#[test]
+fn bingham_poiseuille_plug() {
+    let _petsc = common::init();
+    let scene = common::load("bingham_poiseuille.toml");
+    let Some(Rheology::Bingham { viscosity: eta, yield_stress, .. }) = scene.fluid.rheology else { panic!("bingham case") };
+    let tau_y = yield_stress.yield_stress.unwrap();
+    let g = scene.fluid.density * scene.gravity[0];
+    let l = scene.fluid_blocks[0].max[1] - scene.fluid_blocks[0].min[1];
+    let dx = scene.resolution.dx;
+    let half = tau_y / g;
+    let u_plug = g * (0.5 * l - half).powi(2) / (2.0 * eta);
+    let end = scene.time.end;
+    let mut sim = Simulation::new(scene).unwrap();
+    common::run_to(&mut sim, end);
+    let p = &sim.particles;
+    let (etas, _) = sim.rheology_fields().unwrap();
+    // Unyielded: eta' far above eta (shear rate below tau_y / (99 eta)).
+    let plug: Vec<usize> = (0..p.n_fluid).filter(|&i| etas[i] > 100.0 * eta).collect();
+    let zs: Vec<f64> = plug.iter().map(|&i| p.z[i]).collect();
+    let (zmin, zmax) = zs.iter().fold((f64::MAX, f64::MIN), |(a, b), &z| (a.min(z), b.max(z)));
+    // Particle centres of the plug lie within it: the half-width is to the outer centres + dx/2.
+    let measured_half = 0.5 * (zmax - zmin) + 0.5 * dx;
+    let centre = (0..p.n_fluid).filter(|&i| (p.z[i] - 0.5 * l).abs() < 0.5 * dx + 1e-9).map(|i| p.u[i]).sum::<f64>()
+        / (0..p.n_fluid).filter(|&i| (p.z[i] - 0.5 * l).abs() < 0.5 * dx + 1e-9).count().max(1) as f64;
+    let plug_u = plug.iter().map(|&i| p.u[i]).sum::<f64>() / plug.len().max(1) as f64;
+    println!(
+        "bingham poiseuille: {} particles, {} steps, plug half-width {:.4} m (exact {half:.4}, {} plug particles), plug velocity {plug_u:.4} (centre {centre:.4}) vs exact {u_plug:.4} ({:+.2} %)",
+        p.n_fluid,
+        sim.step,
+        measured_half,
+        plug.len(),
+        100.0 * (plug_u - u_plug) / u_plug
+    );
+    assert!(!plug.is_empty(), "no unyielded plug");
+    assert!((measured_half - half).abs() <= 1.5 * dx, "plug half-width {measured_half} vs {half}");
+    assert!((plug_u - u_plug).abs() < 0.03 * u_plug, "plug velocity {plug_u} vs {u_plug}");
+}
