@@ -318,6 +318,10 @@ pub struct WallBox {
     /// Sides that carry walls; the default is an open-topped tank.
     #[serde(default = "default_sides")]
     pub sides: Vec<Side>,
+    /// Velocity (m/s) of the wall surface: walls stay in place but drag the fluid
+    /// (a conveyor; with periodic x, a Couette plate).
+    #[serde(default)]
+    pub velocity: [f64; 2],
 }
 
 fn default_sides() -> Vec<Side> {

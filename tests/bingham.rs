@@ -42,3 +42,35 @@ fn bingham_poiseuille_plug() {
     assert!((measured_half - half).abs() <= 1.5 * dx, "plug half-width {measured_half} vs {half}");
     assert!((plug_u - u_plug).abs() < 0.03 * u_plug, "plug velocity {plug_u} vs {u_plug}");
 }
+
+#[test]
+fn bingham_couette_wall_shear_stress() {
+    let _petsc = common::init();
+    let scene = common::load("bingham_couette.toml");
+    let Some(Rheology::Bingham { viscosity: eta, yield_stress, .. }) = scene.fluid.rheology else { panic!("bingham case") };
+    let tau_y = yield_stress.yield_stress.unwrap();
+    let gap = scene.fluid_blocks[0].max[1] - scene.fluid_blocks[0].min[1];
+    let speed = scene.boxes[1].velocity[0];
+    let dx = scene.resolution.dx;
+    let exact = tau_y + eta * speed / gap;
+    let end = scene.time.end;
+    let mut sim = Simulation::new(scene).unwrap();
+    common::run_to(&mut sim, end);
+    let p = &sim.particles;
+    let (etas, shear) = sim.rheology_fields().unwrap();
+    let stress = |i: usize| etas[i] * shear[i];
+    let wall_rows: Vec<usize> = (0..p.n_fluid).filter(|&i| p.z[i] < dx || p.z[i] > gap - dx).collect();
+    let tau_wall = wall_rows.iter().map(|&i| stress(i)).sum::<f64>() / wall_rows.len() as f64;
+    let tau_mean = (0..p.n_fluid).map(stress).sum::<f64>() / p.n_fluid as f64;
+    // The velocity profile is linear: u = U z / H.
+    let u_err = (0..p.n_fluid).map(|i| (p.u[i] - speed * p.z[i] / gap).abs()).fold(0.0, f64::max) / speed;
+    println!(
+        "bingham couette: {} particles, {} steps, wall shear stress {tau_wall:.4} Pa, mean {tau_mean:.4} Pa, exact {exact:.4} Pa ({:+.2} %), max velocity error {:.2} % of U",
+        p.n_fluid,
+        sim.step,
+        100.0 * (tau_wall - exact) / exact,
+        100.0 * u_err
+    );
+    assert!((tau_wall - exact).abs() < 0.02 * exact, "wall shear stress {tau_wall} vs {exact}");
+    assert!((tau_mean - exact).abs() < 0.02 * exact, "mean shear stress {tau_mean} vs {exact}");
+}

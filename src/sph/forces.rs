@@ -68,7 +68,7 @@ impl Force for NewtonianViscosity {
                     (p.u[i] - p.u[j], p.w[i] - p.w[j])
                 } else {
                     let beta = p.no_slip_factor(i, j);
-                    (beta * p.u[i], beta * p.w[i])
+                    (beta * (p.u[i] - p.u[j]), beta * (p.w[i] - p.w[j]))
                 };
                 sx += f * du;
                 sz += f * dw;

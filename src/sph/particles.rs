@@ -55,9 +55,10 @@ impl Particles {
         (dx, self.z[i] - self.z[j])
     }
 
-    /// Morris et al. (1997) no-slip: wall particle w takes the velocity that extrapolates
-    /// the fluid particle i's linearly to zero on the wall surface, u_w = -(d_w / d_i) u_i,
-    /// so u_i - u_w = beta u_i with beta = 1 + d_w / d_i. Morris caps beta at 1.5 for
+    /// Morris et al. (1997) no-slip: wall particle w (moving at U, its own u and w) takes
+    /// the velocity that extrapolates the fluid particle i's linearly to U on the wall
+    /// surface, u_w = U - (d_w / d_i)(u_i - U), so u_i - u_w = beta (u_i - U) with
+    /// beta = 1 + d_w / d_i. Morris caps beta at 1.5 for
     /// explicit stability; with four wall layers that cap leaves the no-slip point a third
     /// of dx inside the wall (7 % error in Poiseuille flow at L/20), so it is not capped.
     #[inline]
@@ -101,6 +102,7 @@ impl Particles {
         }
         let mut wall: Vec<(f64, f64)> = Vec::new();
         let mut surface: Vec<(f64, f64, f64, f64)> = Vec::new();
+        let mut velocity: Vec<(f64, f64)> = Vec::new();
         for b in &scene.boxes {
             let l = layers as f64 * dx;
             let has = |s: Side| b.sides.contains(&s);
@@ -117,6 +119,7 @@ impl Particles {
                     let d = ((sx - x).powi(2) + (sz - z).powi(2)).sqrt();
                     wall.push((x, z));
                     surface.push((sx, sz, (sx - x) / d, (sz - z) / d));
+                    velocity.push((b.velocity[0], b.velocity[1]));
                 }
             }
         }
@@ -129,6 +132,7 @@ impl Particles {
                 let (_, s) = edges.iter().cloned().fold((f64::INFINITY, edges[0].1), |best, e| if e.0 < best.0 { e } else { best });
                 wall.push((x, z));
                 surface.push(s);
+                velocity.push((0.0, 0.0));
             }
         }
         // Drop duplicates (overlapping boxes and rectangles) on the lattice.
@@ -140,15 +144,18 @@ impl Particles {
         wall.retain(|_| *k.next().unwrap());
         let mut k = keep.iter();
         surface.retain(|_| *k.next().unwrap());
+        let mut k = keep.iter();
+        velocity.retain(|_| *k.next().unwrap());
 
         let n_fluid = fluid.len();
         let n = n_fluid + wall.len();
         let (x, z): (Vec<f64>, Vec<f64>) = fluid.into_iter().chain(wall).unzip();
+        let (u, w): (Vec<f64>, Vec<f64>) = std::iter::repeat((0.0, 0.0)).take(n_fluid).chain(velocity).unzip();
         Particles {
             x,
             z,
-            u: vec![0.0; n],
-            w: vec![0.0; n],
+            u,
+            w,
             pressure: vec![0.0; n],
             density: vec![scene.fluid.density; n],
             n_fluid,

@@ -61,7 +61,7 @@ fn divergence(p: &Particles, nl: &NeighbourList, k: &CubicSpline, wall_velocity:
         let j = j as usize;
         let (dx, dz) = p.sep(i, j);
         let (gx, gz) = k.grad(dx, dz, (dx * dx + dz * dz).sqrt());
-        let (uj, wj) = if j < nf { (p.u[j], p.w[j]) } else { wall_velocity };
+        let (uj, wj) = if j < nf { (p.u[j], p.w[j]) } else { (wall_velocity.0 + p.u[j], wall_velocity.1 + p.w[j]) };
         d += p.mass / p.density[j] * ((uj - p.u[i]) * gx + (wj - p.w[i]) * gz);
     }
     d

@@ -39,7 +39,7 @@ pub fn shear_rates(p: &Particles, nl: &NeighbourList, k: &CubicSpline, rho0: f64
                     (p.u[j] - p.u[i], p.w[j] - p.w[i])
                 } else {
                     let beta = p.no_slip_factor(i, j);
-                    (-beta * p.u[i], -beta * p.w[i])
+                    (beta * (p.u[j] - p.u[i]), beta * (p.w[j] - p.w[i]))
                 };
                 su_x += v * du * gx;
                 su_z += v * du * gz;
@@ -90,7 +90,7 @@ pub fn explicit_acceleration(p: &Particles, nl: &NeighbourList, k: &CubicSpline,
                 (p.u[i] - p.u[j], p.w[i] - p.w[j])
             } else {
                 let beta = p.no_slip_factor(i, j);
-                (beta * p.u[i], beta * p.w[i])
+                (beta * (p.u[i] - p.u[j]), beta * (p.w[i] - p.w[j]))
             };
             sx += c * du;
             sz += c * dw;
@@ -150,6 +150,8 @@ impl ImplicitViscosity {
         let nnz = *row_ptr.last().unwrap() as usize;
         let mut cols = vec![0i32; nnz];
         let mut vals = vec![0.0f64; nnz];
+        // sum over walls of beta |K_iw| / m times the wall velocity, per component
+        let mut wall_rhs = vec![(0.0f64, 0.0f64); nf];
         {
             let mut rows: Vec<(&mut [i32], &mut [f64])> = Vec::with_capacity(nf);
             let (mut cr, mut vr) = (cols.as_mut_slice(), vals.as_mut_slice());
@@ -161,7 +163,7 @@ impl ImplicitViscosity {
                 vr = vt;
             }
             let pr: &Particles = p;
-            rows.into_par_iter().enumerate().for_each(|(i, (rc, rv))| {
+            rows.into_par_iter().zip(wall_rhs.par_iter_mut()).enumerate().for_each(|(i, ((rc, rv), wr))| {
                 // Rows are divided by m: (1/dt) u_i + sum_j |K_ij|/m (u_i - u_j).
                 let mut diag = 1.0 / dt;
                 let mut pos = 0;
@@ -169,8 +171,16 @@ impl ImplicitViscosity {
                 for &j in nl.of(i) {
                     let j = j as usize;
                     let c = -coupling(pr, k, eta, rho0, i, j);
-                    // A wall's extrapolated velocity is -(beta - 1) u_i: only the diagonal.
-                    diag += if j < nf { c } else { c * pr.no_slip_factor(i, j) };
+                    // A wall's extrapolated velocity u_w = U - (beta - 1)(u_i - U): the
+                    // u_i part joins the diagonal, the wall's own U the right-hand side.
+                    if j < nf {
+                        diag += c;
+                    } else {
+                        let cb = c * pr.no_slip_factor(i, j);
+                        diag += cb;
+                        wr.0 += cb * pr.u[j];
+                        wr.1 += cb * pr.w[j];
+                    }
                     if j < nf {
                         if diag_pos == usize::MAX && j > i {
                             diag_pos = pos;
@@ -193,7 +203,7 @@ impl ImplicitViscosity {
         let mut out = Vec::with_capacity(2);
         for comp in 0..2 {
             let v = if comp == 0 { &mut p.u } else { &mut p.w };
-            let rhs: Vec<f64> = v[..nf].iter().map(|x| x / dt).collect();
+            let rhs: Vec<f64> = v[..nf].iter().zip(&wall_rhs).map(|(x, wr)| x / dt + if comp == 0 { wr.0 } else { wr.1 }).collect();
             let b = Vector::from_slice(&rhs)?;
             let mut x = Vector::from_slice(&v[..nf])?;
             let stats = self.ksp.solve(&b, &mut x)?;
