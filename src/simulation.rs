@@ -246,8 +246,13 @@ impl Simulation {
                 self.warnings.push(msg);
                 self.cfl_warned = true;
             }
-        } else if self.time + dt > t_stop - 1e-12 * dt.max(1.0) && t_stop > self.time {
-            dt = t_stop - self.time;
+        } else if t_stop > self.time && self.time + 2.0 * dt > t_stop {
+            // Land on t_stop without a sliver of a step: the PPE's density term scales
+            // with 1/dt^2, so a tiny step would kick the particles. Within two steps of
+            // t_stop, split what is left into equal steps of at least dt/2.
+            let left = t_stop - self.time;
+            let n = (left / dt).ceil().max(1.0);
+            dt = left / n;
             limit = Limit::Output;
         }
         let rho0 = self.rho0;

@@ -74,3 +74,33 @@ fn bingham_couette_wall_shear_stress() {
     assert!((tau_wall - exact).abs() < 0.02 * exact, "wall shear stress {tau_wall} vs {exact}");
     assert!((tau_mean - exact).abs() < 0.02 * exact, "mean shear stress {tau_mean} vs {exact}");
 }
+
+/// Largest fluid speed at t = 0.5 s and t = 1 s for a yield stress tau_y.
+fn slope_speeds(tau_y: f64) -> (f64, f64, f64) {
+    let mut scene = common::load("bingham_slope.toml");
+    if let Some(Rheology::Bingham { yield_stress, .. }) = scene.fluid.rheology.as_mut() {
+        yield_stress.yield_stress = Some(tau_y);
+    }
+    let g = scene.gravity;
+    let h = scene.fluid_blocks[0].max[1];
+    let drive = scene.fluid.density * g[0] * h;
+    let mut sim = Simulation::new(scene).unwrap();
+    common::run_to(&mut sim, 0.5);
+    let half = sim.u_max();
+    common::run_to(&mut sim, 1.0);
+    (drive / tau_y, half, sim.u_max())
+}
+
+#[test]
+fn bingham_layer_on_a_slope_rests_below_the_yield_and_flows_above() {
+    let _petsc = common::init();
+    let (ratio_rest, rest_half, rest_end) = slope_speeds(700.0);
+    let (ratio_flow, flow_half, flow_end) = slope_speeds(300.0);
+    println!(
+        "bingham slope: rho g h sin(theta) / tau_y = {ratio_rest:.2}: max |u| {rest_half:.2e} -> {rest_end:.2e} m/s; ratio {ratio_flow:.2}: {flow_half:.3} -> {flow_end:.3} m/s"
+    );
+    assert!(ratio_rest < 1.0 && ratio_flow > 1.0);
+    assert!(rest_end < 1e-3, "below the yield the layer rests: max |u| = {rest_end} m/s");
+    assert!(rest_end <= 1.5 * rest_half + 1e-5, "no creep that grows in time: {rest_half} -> {rest_end}");
+    assert!(flow_end > 100.0 * rest_end.max(1e-4), "above the yield the layer flows: {flow_end} m/s");
+}

@@ -67,8 +67,8 @@ impl Force for NewtonianViscosity {
                 let (du, dw) = if j < nf {
                     (p.u[i] - p.u[j], p.w[i] - p.w[j])
                 } else {
-                    let beta = p.no_slip_factor(i, j);
-                    (beta * (p.u[i] - p.u[j]), beta * (p.w[i] - p.w[j]))
+                    let (bx, bz) = p.no_slip_factor(i, j);
+                    (bx * (p.u[i] - p.u[j]), bz * (p.w[i] - p.w[j]))
                 };
                 sx += f * du;
                 sz += f * dw;

@@ -61,8 +61,21 @@ impl Particles {
     /// beta = 1 + d_w / d_i. Morris caps beta at 1.5 for
     /// explicit stability; with four wall layers that cap leaves the no-slip point a third
     /// of dx inside the wall (7 % error in Poiseuille flow at L/20), so it is not capped.
+    ///
+    /// Only the tangential velocity is extrapolated: the wall-normal one is the pressure's
+    /// to stop (no penetration). Coupling it viscously as well would let a stiff material
+    /// (eta' ~ 1e8) hang its weight on the wall through viscous stress while the PPE's
+    /// hydrostatic mirror carries it again, lifting the layer off its bed. Returned as
+    /// per-component factors (beta t_x^2, beta t_z^2), exact for axis-aligned walls.
     #[inline]
-    pub fn no_slip_factor(&self, i: usize, w: usize) -> f64 {
+    pub fn no_slip_factor(&self, i: usize, w: usize) -> (f64, f64) {
+        let (_, _, nx, nz) = self.wall_surface[w - self.n_fluid];
+        let beta = self.no_slip_beta(i, w);
+        (beta * nz * nz, beta * nx * nx)
+    }
+
+    #[inline]
+    fn no_slip_beta(&self, i: usize, w: usize) -> f64 {
         let (sx, sz, nx, nz) = self.wall_surface[w - self.n_fluid];
         let d_w = (sx - self.x[w]) * nx + (sz - self.z[w]) * nz;
         let (dx, dz) = self.sep(i, w);

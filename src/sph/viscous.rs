@@ -3,8 +3,9 @@
 //! implicit or explicit, in the Morris et al. (1997) form
 //!   m a_i = sum_j K_ij (u_i - u_j),  K_ij = m^2 (eta_i + eta_j) / (rho_i rho_j) r_ij.gradW_ij / (r^2 + (0.1h)^2),
 //! with the Morris no-slip wall velocity (see `Particles::no_slip_factor`, eta_w = eta_i). K is symmetric and non-positive, so
-//! backward Euler, (m/dt) u* - sum_j K_ij (u*_i - u*_j) = (m/dt) u~, is one symmetric
-//! positive definite system shared by both velocity components, solved by PETSc with the
+//! backward Euler, (m/dt) u* - sum_j K_ij (u*_i - u*_j) = (m/dt) u~, is a symmetric
+//! positive definite system per velocity component (they differ only in the walls'
+//! diagonal share, since walls hold the tangential component only), solved by PETSc with the
 //! options prefix `visc_` (-visc_ksp_type, -visc_pc_type, ...). eta' is lagged: it comes
 //! from u^n and P^n, which keeps the system linear; with eta_max = 1e8 the explicit
 //! limit 0.125 rho h^2 / eta' is about 1e-10 s, which is why implicit is the default.
@@ -38,8 +39,8 @@ pub fn shear_rates(p: &Particles, nl: &NeighbourList, k: &CubicSpline, rho0: f64
                 let (du, dw) = if j < nf {
                     (p.u[j] - p.u[i], p.w[j] - p.w[i])
                 } else {
-                    let beta = p.no_slip_factor(i, j);
-                    (beta * (p.u[j] - p.u[i]), beta * (p.w[j] - p.w[i]))
+                    let (bx, bz) = p.no_slip_factor(i, j);
+                    (bx * (p.u[j] - p.u[i]), bz * (p.w[j] - p.w[i]))
                 };
                 su_x += v * du * gx;
                 su_z += v * du * gz;
@@ -89,8 +90,8 @@ pub fn explicit_acceleration(p: &Particles, nl: &NeighbourList, k: &CubicSpline,
             let (du, dw) = if j < nf {
                 (p.u[i] - p.u[j], p.w[i] - p.w[j])
             } else {
-                let beta = p.no_slip_factor(i, j);
-                (beta * (p.u[i] - p.u[j]), beta * (p.w[i] - p.w[j]))
+                let (bx, bz) = p.no_slip_factor(i, j);
+                (bx * (p.u[i] - p.u[j]), bz * (p.w[i] - p.w[j]))
             };
             sx += c * du;
             sz += c * dw;
@@ -152,6 +153,9 @@ impl ImplicitViscosity {
         let mut vals = vec![0.0f64; nnz];
         // sum over walls of beta |K_iw| / m times the wall velocity, per component
         let mut wall_rhs = vec![(0.0f64, 0.0f64); nf];
+        // and beta |K_iw| / m itself, the walls' share of each component's diagonal
+        let mut wall_diag = vec![(0.0f64, 0.0f64); nf];
+        let mut diag_at = vec![0usize; nf];
         {
             let mut rows: Vec<(&mut [i32], &mut [f64])> = Vec::with_capacity(nf);
             let (mut cr, mut vr) = (cols.as_mut_slice(), vals.as_mut_slice());
@@ -163,7 +167,7 @@ impl ImplicitViscosity {
                 vr = vt;
             }
             let pr: &Particles = p;
-            rows.into_par_iter().zip(wall_rhs.par_iter_mut()).enumerate().for_each(|(i, ((rc, rv), wr))| {
+            rows.into_par_iter().zip(wall_rhs.par_iter_mut()).zip(wall_diag.par_iter_mut()).enumerate().for_each(|(i, (((rc, rv), wr), wd))| {
                 // Rows are divided by m: (1/dt) u_i + sum_j |K_ij|/m (u_i - u_j).
                 let mut diag = 1.0 / dt;
                 let mut pos = 0;
@@ -176,10 +180,11 @@ impl ImplicitViscosity {
                     if j < nf {
                         diag += c;
                     } else {
-                        let cb = c * pr.no_slip_factor(i, j);
-                        diag += cb;
-                        wr.0 += cb * pr.u[j];
-                        wr.1 += cb * pr.w[j];
+                        let (bx, bz) = pr.no_slip_factor(i, j);
+                        wd.0 += c * bx;
+                        wd.1 += c * bz;
+                        wr.0 += c * bx * pr.u[j];
+                        wr.1 += c * bz * pr.w[j];
                     }
                     if j < nf {
                         if diag_pos == usize::MAX && j > i {
@@ -198,10 +203,19 @@ impl ImplicitViscosity {
                 rv[diag_pos] = diag;
             });
         }
-        let mat = Mat::from_csr(nf, &row_ptr, &cols, &vals)?;
-        self.ksp.set_operator(&mat)?;
+        for i in 0..nf {
+            let (a, b) = (row_ptr[i] as usize, row_ptr[i + 1] as usize);
+            diag_at[i] = a + cols[a..b].iter().position(|&c| c == i as i32).unwrap();
+        }
         let mut out = Vec::with_capacity(2);
         for comp in 0..2 {
+            // The components differ only in the walls' diagonal share.
+            let mut vals_c = vals.clone();
+            for i in 0..nf {
+                vals_c[diag_at[i]] += if comp == 0 { wall_diag[i].0 } else { wall_diag[i].1 };
+            }
+            let mat = Mat::from_csr(nf, &row_ptr, &cols, &vals_c)?;
+            self.ksp.set_operator(&mat)?;
             let v = if comp == 0 { &mut p.u } else { &mut p.w };
             let rhs: Vec<f64> = v[..nf].iter().zip(&wall_rhs).map(|(x, wr)| x / dt + if comp == 0 { wr.0 } else { wr.1 }).collect();
             let b = Vector::from_slice(&rhs)?;
