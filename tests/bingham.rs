@@ -95,7 +95,7 @@ fn slope_speeds(tau_y: f64) -> (f64, f64, f64) {
 fn bingham_layer_on_a_slope_rests_below_the_yield_and_flows_above() {
     let _petsc = common::init();
     let (ratio_rest, rest_half, rest_end) = slope_speeds(700.0);
-    let (ratio_flow, flow_half, flow_end) = slope_speeds(300.0);
+    let (ratio_flow, flow_half, flow_end) = slope_speeds(100.0);
     println!(
         "bingham slope: rho g h sin(theta) / tau_y = {ratio_rest:.2}: max |u| {rest_half:.2e} -> {rest_end:.2e} m/s; ratio {ratio_flow:.2}: {flow_half:.3} -> {flow_end:.3} m/s"
     );
@@ -103,4 +103,5 @@ fn bingham_layer_on_a_slope_rests_below_the_yield_and_flows_above() {
     assert!(rest_end < 1e-3, "below the yield the layer rests: max |u| = {rest_end} m/s");
     assert!(rest_end <= 1.5 * rest_half + 1e-5, "no creep that grows in time: {rest_half} -> {rest_end}");
     assert!(flow_end > 100.0 * rest_end.max(1e-4), "above the yield the layer flows: {flow_end} m/s");
+    assert!(flow_end > flow_half, "and accelerates towards its steady state: {flow_half} -> {flow_end}");
 }
