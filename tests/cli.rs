@@ -117,3 +117,49 @@ fn bad_scene_is_one_clear_error() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("colour") && err.contains("line") && !err.contains("panicked"), "{err}");
 }
+
+#[test]
+fn rheology_frames_and_viscous_summary() {
+    let text = std::fs::read_to_string(case("bingham_couette.toml")).unwrap().replace("end = 2.0", "end = 0.05").replace("interval = 0.1", "interval = 0.025");
+    let scene = tmp("couette.toml");
+    std::fs::write(&scene, text).unwrap();
+    let nc = tmp("couette.nc");
+    let summary = tmp("couette.json");
+    let out = runout()
+        .args(["run", scene.to_str().unwrap(), "-q", "--out", nc.to_str().unwrap(), "--summary", summary.to_str().unwrap(), "--", "-visc_ksp_type", "minres"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    assert_eq!(s["rheology"], "bingham");
+    assert_eq!(s["viscous"]["ksp_type"], "minres", "the viscous solve reads -visc_ options");
+    assert!(s["viscous"]["iterations_mean"].as_f64().unwrap() >= 1.0);
+    assert!(s["timings"]["viscous"].as_f64().unwrap() > 0.0);
+    assert_eq!(s["petsc_options"]["ksp_type"], "cg", "the pressure solve keeps its own options");
+    let f = netcdf::open(&nc).unwrap();
+    for (v, units) in [("viscosity_eff", "Pa s"), ("shear_rate", "s-1"), ("yielded", "1")] {
+        let var = f.variable(v).unwrap_or_else(|| panic!("variable {v}"));
+        let u: String = var.attribute("units").unwrap().value().unwrap().try_into().unwrap();
+        assert_eq!(u, units);
+    }
+    let n_fluid = s["particles"]["fluid"].as_u64().unwrap() as usize;
+    let eta: Vec<f64> = f.variable("viscosity_eff").unwrap().get_values((2, ..)).unwrap();
+    assert!(eta[..n_fluid].iter().all(|e| e.is_finite() && *e >= 1.0), "fluid eta' >= eta");
+    assert!(eta[n_fluid..].iter().all(|e| e.is_nan()), "walls carry NaN");
+    let yielded: Vec<f64> = f.variable("yielded").unwrap().get_values((2, ..)).unwrap();
+    assert!(yielded[..n_fluid].iter().filter(|&&y| y == 1.0).count() > n_fluid / 2, "the sheared gap is yielded");
+}
+
+#[test]
+fn newtonian_scene_has_no_rheology_output() {
+    let scene = short_dam_break();
+    let nc = tmp("newtonian.nc");
+    let summary = tmp("newtonian.json");
+    let out = runout().args(["run", scene.to_str().unwrap(), "-q", "--out", nc.to_str().unwrap(), "--summary", summary.to_str().unwrap()]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    assert!(s["viscous"].is_null());
+    assert_eq!(s["timings"]["viscous"].as_f64().unwrap(), 0.0);
+    let f = netcdf::open(&nc).unwrap();
+    assert!(f.variable("viscosity_eff").is_none());
+}
