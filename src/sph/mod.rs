@@ -1,7 +1,9 @@
 //! SPH building blocks: kernel, neighbours, particles and the physical effects.
+pub mod csr;
 pub mod density;
 pub mod forces;
 pub mod free_surface;
+pub mod gradient;
 pub mod kernel;
 pub mod neighbours;
 pub mod particles;

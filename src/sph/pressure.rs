@@ -14,7 +14,9 @@
 //! surface particle is pure Neumann and singular: it gets the constant null space.
 
 use super::density::DensityField;
+use super::csr::Csr;
 use super::free_surface::SurfaceRow;
+use super::gradient::Moment;
 use super::kernel::CubicSpline;
 use super::neighbours::NeighbourList;
 use super::particles::Particles;
@@ -75,26 +77,9 @@ impl PpeSystem {
             .par_iter()
             .map(|&i| 1 + nl.of(i as usize).iter().filter(|&&j| (j as usize) < nf && unknown_of[j as usize] >= 0).count() as i32)
             .collect();
-        let mut row_ptr = Vec::with_capacity(counts.len() + 1);
-        row_ptr.push(0i32);
-        for c in &counts {
-            row_ptr.push(row_ptr.last().unwrap() + c);
-        }
-        let nnz = *row_ptr.last().unwrap() as usize;
-        let mut cols = vec![0i32; nnz];
-        let mut vals = vec![0.0f64; nnz];
-        let mut rows: Vec<(&mut [i32], &mut [f64])> = Vec::with_capacity(counts.len());
-        {
-            let (mut cr, mut vr) = (cols.as_mut_slice(), vals.as_mut_slice());
-            for &c in &counts {
-                let (c_head, c_tail) = cr.split_at_mut(c as usize);
-                let (v_head, v_tail) = vr.split_at_mut(c as usize);
-                rows.push((c_head, v_head));
-                cr = c_tail;
-                vr = v_tail;
-            }
-        }
-        let rhs: Vec<f64> = rows
+        let mut csr = Csr::with_counts(&counts);
+        let rhs: Vec<f64> = csr
+            .rows_mut()
             .into_par_iter()
             .zip(particle_of.par_iter())
             .map(|((rc, rv), &i)| {
@@ -152,6 +137,7 @@ impl PpeSystem {
             })
             .collect();
         let singular = !particle_of.is_empty() && surface.iter().all(|r| *r == SurfaceRow::Interior);
+        let Csr { row_ptr, cols, vals } = csr;
         PpeSystem { particle_of, unknown_of, row_ptr, cols, vals, rhs, singular }
     }
 }
@@ -215,13 +201,14 @@ impl PressureSolver {
 ///   grad P_i = sum_j V_j (P_j - P_i) B_i grad_i W_ij,  B_i = [sum_j V_j (x_j - x_i) (x) grad_i W_ij]^-1.
 /// It is exact for linear pressure fields on truncated supports (free surface, walls),
 /// where the symmetric form pushes surface particles with a spurious force of order g.
-/// Particles with a near-singular moment matrix (isolated splashes) use B = I.
+/// Particles with a near-singular moment matrix (isolated splashes) use B = I
+/// (see `gradient::Moment`).
 pub fn pressure_acceleration_corrected(p: &Particles, nl: &NeighbourList, k: &CubicSpline, rho0: f64) -> (Vec<f64>, Vec<f64>) {
     let nf = p.n_fluid;
     (0..nf)
         .into_par_iter()
         .map(|i| {
-            let (mut m00, mut m01, mut m10, mut m11) = (0.0, 0.0, 0.0, 0.0);
+            let mut moment = Moment::default();
             let (mut sx, mut sz) = (0.0, 0.0);
             for &j in nl.of(i) {
                 let j = j as usize;
@@ -229,23 +216,12 @@ pub fn pressure_acceleration_corrected(p: &Particles, nl: &NeighbourList, k: &Cu
                 let v = p.mass / rho_j;
                 let (dx, dz) = p.sep(i, j);
                 let (gx, gz) = k.grad(dx, dz, (dx * dx + dz * dz).sqrt());
-                // (x_j - x_i) (x) grad W
-                m00 -= v * dx * gx;
-                m01 -= v * dx * gz;
-                m10 -= v * dz * gx;
-                m11 -= v * dz * gz;
+                moment.add(v, dx, dz, gx, gz);
                 let dp = v * (p.pressure[j] - p.pressure[i]);
                 sx += dp * gx;
                 sz += dp * gz;
             }
-            // With M_ab = sum V (x_j - x_i)_a gradW_b, a linear field gives s = M^T grad P,
-            // so grad P = M^-T s. M ~ I in full support; det < 0.25 means too few neighbours.
-            let det = m00 * m11 - m01 * m10;
-            let (gpx, gpz) = if det.abs() > 0.25 {
-                ((m11 * sx - m10 * sz) / det, (-m01 * sx + m00 * sz) / det)
-            } else {
-                (sx, sz)
-            };
+            let (gpx, gpz) = moment.solve(sx, sz);
             let rho = p.density[i];
             (-gpx / rho, -gpz / rho)
         })

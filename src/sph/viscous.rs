@@ -10,6 +10,8 @@
 //! from u^n and P^n, which keeps the system linear; with eta_max = 1e8 the explicit
 //! limit 0.125 rho h^2 / eta' is about 1e-10 s, which is why implicit is the default.
 
+use super::csr::Csr;
+use super::gradient::Moment;
 use super::kernel::CubicSpline;
 use super::neighbours::NeighbourList;
 use super::particles::Particles;
@@ -24,7 +26,7 @@ pub fn shear_rates(p: &Particles, nl: &NeighbourList, k: &CubicSpline, rho0: f64
     (0..nf)
         .into_par_iter()
         .map(|i| {
-            let (mut m00, mut m01, mut m10, mut m11) = (0.0, 0.0, 0.0, 0.0);
+            let mut moment = Moment::default();
             // s_ab = sum V (u_j - u_i)_a gradW_b
             let (mut su_x, mut su_z, mut sw_x, mut sw_z) = (0.0, 0.0, 0.0, 0.0);
             for &j in nl.of(i) {
@@ -32,10 +34,7 @@ pub fn shear_rates(p: &Particles, nl: &NeighbourList, k: &CubicSpline, rho0: f64
                 let v = p.mass / if j < nf { p.density[j] } else { rho0 };
                 let (dx, dz) = p.sep(i, j);
                 let (gx, gz) = k.grad(dx, dz, (dx * dx + dz * dz).sqrt());
-                m00 -= v * dx * gx;
-                m01 -= v * dx * gz;
-                m10 -= v * dz * gx;
-                m11 -= v * dz * gz;
+                moment.add(v, dx, dz, gx, gz);
                 let (du, dw) = if j < nf {
                     (p.u[j] - p.u[i], p.w[j] - p.w[i])
                 } else {
@@ -47,17 +46,8 @@ pub fn shear_rates(p: &Particles, nl: &NeighbourList, k: &CubicSpline, rho0: f64
                 sw_x += v * dw * gx;
                 sw_z += v * dw * gz;
             }
-            // grad f = M^-T s (see pressure_acceleration_corrected)
-            let det = m00 * m11 - m01 * m10;
-            let solve = |sx: f64, sz: f64| {
-                if det.abs() > 0.25 {
-                    ((m11 * sx - m10 * sz) / det, (-m01 * sx + m00 * sz) / det)
-                } else {
-                    (sx, sz)
-                }
-            };
-            let (ux, uz) = solve(su_x, su_z);
-            let (wx, wz) = solve(sw_x, sw_z);
+            let (ux, uz) = moment.solve(su_x, su_z);
+            let (wx, wz) = moment.solve(sw_x, sw_z);
             shear_rate(ux, uz, wx, wz)
         })
         .collect()
@@ -143,31 +133,15 @@ impl ImplicitViscosity {
     pub fn solve(&mut self, p: &mut Particles, nl: &NeighbourList, k: &CubicSpline, eta: &[f64], rho0: f64, dt: f64) -> crate::petsc::Result<ViscousStats> {
         let nf = p.n_fluid;
         let counts: Vec<i32> = (0..nf).into_par_iter().map(|i| 1 + nl.of(i).iter().filter(|&&j| (j as usize) < nf).count() as i32).collect();
-        let mut row_ptr = Vec::with_capacity(nf + 1);
-        row_ptr.push(0i32);
-        for c in &counts {
-            row_ptr.push(row_ptr.last().unwrap() + c);
-        }
-        let nnz = *row_ptr.last().unwrap() as usize;
-        let mut cols = vec![0i32; nnz];
-        let mut vals = vec![0.0f64; nnz];
+        let mut csr = Csr::with_counts(&counts);
         // sum over walls of beta |K_iw| / m times the wall velocity, per component
         let mut wall_rhs = vec![(0.0f64, 0.0f64); nf];
         // and beta |K_iw| / m itself, the walls' share of each component's diagonal
         let mut wall_diag = vec![(0.0f64, 0.0f64); nf];
         let mut diag_at = vec![0usize; nf];
         {
-            let mut rows: Vec<(&mut [i32], &mut [f64])> = Vec::with_capacity(nf);
-            let (mut cr, mut vr) = (cols.as_mut_slice(), vals.as_mut_slice());
-            for &c in &counts {
-                let (ch, ct) = cr.split_at_mut(c as usize);
-                let (vh, vt) = vr.split_at_mut(c as usize);
-                rows.push((ch, vh));
-                cr = ct;
-                vr = vt;
-            }
             let pr: &Particles = p;
-            rows.into_par_iter().zip(wall_rhs.par_iter_mut()).zip(wall_diag.par_iter_mut()).enumerate().for_each(|(i, (((rc, rv), wr), wd))| {
+            csr.rows_mut().into_par_iter().zip(wall_rhs.par_iter_mut()).zip(wall_diag.par_iter_mut()).enumerate().for_each(|(i, (((rc, rv), wr), wd))| {
                 // Rows are divided by m: (1/dt) u_i + sum_j |K_ij|/m (u_i - u_j).
                 let mut diag = 1.0 / dt;
                 let mut pos = 0;
@@ -203,6 +177,7 @@ impl ImplicitViscosity {
                 rv[diag_pos] = diag;
             });
         }
+        let Csr { row_ptr, cols, vals } = csr;
         for i in 0..nf {
             let (a, b) = (row_ptr[i] as usize, row_ptr[i + 1] as usize);
             diag_at[i] = a + cols[a..b].iter().position(|&c| c == i as i32).unwrap();
