@@ -8,4 +8,5 @@ pub mod petsc;
 pub mod run;
 pub mod scene;
 pub mod simulation;
+pub mod terrain;
 pub mod sph;

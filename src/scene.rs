@@ -4,6 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 use crate::rheology::Rheology;
+use crate::terrain::{release_sites, Profile};
 use crate::sph::free_surface::SurfaceCondition;
 use crate::sph::ppe_source::SourceKind;
 use std::path::Path;
@@ -47,6 +48,15 @@ pub struct Scene {
     /// Periodic boundaries (an effect: absent means none).
     #[serde(default)]
     pub periodic: Option<Periodic>,
+    /// Terrain profile sampled with wall particles.
+    #[serde(default)]
+    pub terrain: Option<TerrainSpec>,
+    /// The loaded terrain profile (from `terrain`, resolved when the scene is read).
+    #[serde(skip)]
+    pub profile: Option<Profile>,
+    /// Release zones: polygons filled with fluid where they lie above the terrain.
+    #[serde(default, rename = "release")]
+    pub releases: Vec<Release>,
     /// Rectangles filled with fluid particles.
     #[serde(default, rename = "fluid_block")]
     pub fluid_blocks: Vec<Rect>,
@@ -284,6 +294,24 @@ impl Default for Output {
     }
 }
 
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TerrainSpec {
+    /// CSV of (x, z) points, relative to the scene file.
+    #[serde(default)]
+    pub profile: Option<String>,
+    /// Inline (x, z) points.
+    #[serde(default)]
+    pub points: Option<Vec<[f64; 2]>>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Release {
+    /// Polygon vertices (x, z) in m, in order.
+    pub polygon: Vec<[f64; 2]>,
+}
+
 #[derive(Debug, Clone, Copy, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Periodic {
@@ -332,12 +360,26 @@ impl Scene {
     pub fn from_file(path: &Path) -> Result<Scene, SceneError> {
         let p = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|source| SceneError::Read { path: p.clone(), source })?;
-        Scene::from_str(&text, &p)
+        Scene::from_str_in(&text, &p, path.parent().unwrap_or(Path::new(".")))
     }
 
-    /// Parses and validates scene text; `origin` names it in error messages.
+    /// Parses and validates scene text; `origin` names it in error messages. Files the
+    /// scene names (a terrain CSV) are read relative to the working directory.
     pub fn from_str(text: &str, origin: &str) -> Result<Scene, SceneError> {
-        let scene: Scene = toml::from_str(text).map_err(|e| SceneError::Parse { path: origin.to_string(), message: parse_message(&e, text) })?;
+        Scene::from_str_in(text, origin, Path::new("."))
+    }
+
+    /// As `from_str`, with files the scene names read relative to `base`.
+    pub fn from_str_in(text: &str, origin: &str, base: &Path) -> Result<Scene, SceneError> {
+        let mut scene: Scene = toml::from_str(text).map_err(|e| SceneError::Parse { path: origin.to_string(), message: parse_message(&e, text) })?;
+        if let Some(t) = &scene.terrain {
+            let invalid = |message: String| SceneError::Invalid { path: origin.to_string(), key: "terrain".into(), message };
+            scene.profile = Some(match (&t.profile, &t.points) {
+                (Some(file), None) => Profile::from_csv(&base.join(file)).map_err(invalid)?,
+                (None, Some(points)) => Profile::new(points, "terrain.points").map_err(invalid)?,
+                _ => return Err(invalid("needs exactly one of `profile` (a CSV file) or `points`".into())),
+            });
+        }
         scene.validate(origin)?;
         Ok(scene)
     }
@@ -419,8 +461,23 @@ impl Scene {
                 return bad("periodic.x", format!("the period {l} m must be a whole number of dx = {}", self.resolution.dx));
             }
         }
-        if self.fluid_blocks.is_empty() {
-            return bad("fluid_block", "at least one [[fluid_block]] is required".into());
+        if self.fluid_blocks.is_empty() && self.releases.is_empty() {
+            return bad("fluid_block", "at least one [[fluid_block]] or [[release]] is required".into());
+        }
+        for (k, r) in self.releases.iter().enumerate() {
+            let key = format!("release[{k}].polygon");
+            if r.polygon.len() < 3 || !r.polygon.iter().flatten().all(|v| v.is_finite()) {
+                return bad(&key, format!("needs at least three finite (x, z) vertices, got {}", r.polygon.len()));
+            }
+            if let Some(p) = &self.profile {
+                let (x0, x1) = p.x_range();
+                if r.polygon.iter().any(|v| v[0] < x0 || v[0] > x1) {
+                    return bad(&key, format!("lies outside the terrain profile, which spans x = {x0} to {x1} m"));
+                }
+            }
+            if release_sites(&r.polygon, self.resolution.dx, self.profile.as_ref()).is_empty() {
+                return bad(&key, "holds no particle above the terrain: the release zone lies under the terrain (or is thinner than dx)".into());
+            }
         }
         let check_rect = |key: String, min: [f64; 2], max: [f64; 2]| -> Result<(), SceneError> {
             if !(min.iter().chain(max.iter()).all(|v| v.is_finite())) {

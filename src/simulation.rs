@@ -109,8 +109,9 @@ impl Simulation {
         let g = (scene.gravity[0].powi(2) + scene.gravity[1].powi(2)).sqrt();
         let mut forces: Vec<Box<dyn Force>> = vec![Box::new(Gravity(scene.gravity))];
         if particles.n_wall() > 0 {
-            // Energy scale of the flow: the tallest fluid block under gravity.
-            let height = scene.fluid_blocks.iter().map(|b| b.max[1] - b.min[1]).fold(0.0, f64::max);
+            // Energy scale of the flow: the height of the fluid's extent under gravity.
+            let zs = &particles.z[..particles.n_fluid];
+            let height = zs.iter().cloned().fold(f64::NEG_INFINITY, f64::max) - zs.iter().cloned().fold(f64::INFINITY, f64::min) + dx;
             forces.push(Box::new(WallRepulsion { r0: dx, strength: 10.0 * g.max(1e-3) * height }));
         }
         let h = scene.h();

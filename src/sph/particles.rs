@@ -2,6 +2,7 @@
 //! 0..n_fluid), wall particles after them; walls never move.
 
 use crate::scene::{Rect, Scene, Side};
+use crate::terrain::release_sites;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[repr(u8)]
@@ -113,6 +114,9 @@ impl Particles {
         for r in &scene.fluid_blocks {
             fill_rect(r, dx, &mut fluid);
         }
+        for r in &scene.releases {
+            fluid.extend(release_sites(&r.polygon, dx, scene.profile.as_ref()));
+        }
         let mut wall: Vec<(f64, f64)> = Vec::new();
         let mut surface: Vec<(f64, f64, f64, f64)> = Vec::new();
         let mut velocity: Vec<(f64, f64)> = Vec::new();
@@ -134,6 +138,13 @@ impl Particles {
                     surface.push((sx, sz, (sx - x) / d, (sz - z) / d));
                     velocity.push((b.velocity[0], b.velocity[1]));
                 }
+            }
+        }
+        if let Some(profile) = &scene.profile {
+            for (site, s) in profile.wall_sites(dx, layers as f64 * dx) {
+                wall.push(site);
+                surface.push(s);
+                velocity.push((0.0, 0.0));
             }
         }
         for r in &scene.walls {

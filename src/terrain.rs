@@ -1,0 +1,238 @@
+//! Terrain profiles and release zones for debris-flow scenes.
+//!
+//! A profile is a polyline of (x, z) points: horizontal distance and elevation in metres,
+//! x strictly increasing, given inline or in a CSV file (two numeric columns, optional
+//! header line, '#' comments). It is sampled with wall particles in a band of
+//! `layers` dx below the surface, measured perpendicular to the polyline, so steep
+//! slopes get as many layers as flat ones. A release zone is a polygon filled with
+//! fluid particles where it lies above the terrain.
+
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// A terrain polyline, validated.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Profile {
+    pub x: Vec<f64>,
+    pub z: Vec<f64>,
+}
+
+impl Profile {
+    /// Checks the points: at least two, finite, x strictly increasing. `origin` names
+    /// where they came from in the error.
+    pub fn new(points: &[[f64; 2]], origin: &str) -> Result<Profile, String> {
+        if points.len() < 2 {
+            return Err(format!("{origin}: a terrain profile needs at least two points, got {}", points.len()));
+        }
+        for (k, p) in points.iter().enumerate() {
+            if !(p[0].is_finite() && p[1].is_finite()) {
+                return Err(format!("{origin}: point {} ({}, {}) is not finite", k + 1, p[0], p[1]));
+            }
+            if k > 0 && p[0] <= points[k - 1][0] {
+                return Err(format!(
+                    "{origin}: x must increase strictly along the profile; point {} has x = {} after x = {}",
+                    k + 1,
+                    p[0],
+                    points[k - 1][0]
+                ));
+            }
+        }
+        Ok(Profile { x: points.iter().map(|p| p[0]).collect(), z: points.iter().map(|p| p[1]).collect() })
+    }
+
+    /// Reads a two-column CSV (x, z); errors name the file and the line.
+    pub fn from_csv(path: &Path) -> Result<Profile, String> {
+        let name = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read terrain profile {name}: {e}"))?;
+        let mut points = Vec::new();
+        let mut header_allowed = true;
+        for (n, line) in text.lines().enumerate() {
+            let line = line.trim();
+            if line.is_empty() || line.starts_with('#') {
+                continue;
+            }
+            let cells: Vec<&str> = line.split(',').map(|c| c.trim()).collect();
+            let parsed: Option<Vec<f64>> = cells.iter().map(|c| c.parse::<f64>().ok()).collect();
+            match parsed {
+                Some(v) if v.len() == 2 => points.push([v[0], v[1]]),
+                Some(v) => return Err(format!("{name}, line {}: expected two columns x, z, found {}", n + 1, v.len())),
+                None if header_allowed => {}
+                None => return Err(format!("{name}, line {}: non-numeric cell in {line:?}", n + 1)),
+            }
+            header_allowed = false;
+        }
+        Profile::new(&points, &name)
+    }
+
+    pub fn x_range(&self) -> (f64, f64) {
+        (self.x[0], *self.x.last().unwrap())
+    }
+
+    /// Terrain elevation at x (linear between points); None outside the profile.
+    pub fn elevation(&self, x: f64) -> Option<f64> {
+        let (a, b) = self.x_range();
+        if x < a || x > b {
+            return None;
+        }
+        let k = self.x.partition_point(|&v| v <= x).clamp(1, self.x.len() - 1);
+        let t = (x - self.x[k - 1]) / (self.x[k] - self.x[k - 1]);
+        Some(self.z[k - 1] + t * (self.z[k] - self.z[k - 1]))
+    }
+
+    /// Nearest point of the polyline to (x, z) and its distance.
+    pub fn nearest(&self, x: f64, z: f64) -> ((f64, f64), f64) {
+        let mut best = ((self.x[0], self.z[0]), f64::INFINITY);
+        for k in 1..self.x.len() {
+            let (ax, az, bx, bz) = (self.x[k - 1], self.z[k - 1], self.x[k], self.z[k]);
+            let (ex, ez) = (bx - ax, bz - az);
+            let t = (((x - ax) * ex + (z - az) * ez) / (ex * ex + ez * ez)).clamp(0.0, 1.0);
+            let (px, pz) = (ax + t * ex, az + t * ez);
+            let d = ((x - px).powi(2) + (z - pz).powi(2)).sqrt();
+            if d < best.1 {
+                best = ((px, pz), d);
+            }
+        }
+        best
+    }
+
+    /// Wall sites on the dx lattice (cell centres of a grid anchored at the origin) in a
+    /// band `depth` thick below the terrain, each with its nearest surface point and the
+    /// unit normal from the site towards the surface.
+    pub fn wall_sites(&self, dx: f64, depth: f64) -> Vec<((f64, f64), (f64, f64, f64, f64))> {
+        let (x0, x1) = self.x_range();
+        let zmin = self.z.iter().cloned().fold(f64::INFINITY, f64::min) - depth - dx;
+        let zmax = self.z.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+        let (i0, i1) = ((x0 / dx).floor() as i64, (x1 / dx).ceil() as i64);
+        let (j0, j1) = ((zmin / dx).floor() as i64, (zmax / dx).ceil() as i64);
+        let mut out = Vec::new();
+        for i in i0..i1 {
+            let x = (i as f64 + 0.5) * dx;
+            let Some(zt) = self.elevation(x) else { continue };
+            for j in j0..=j1 {
+                let z = (j as f64 + 0.5) * dx;
+                if z >= zt {
+                    continue;
+                }
+                let ((sx, sz), d) = self.nearest(x, z);
+                if d > depth || d < 1e-12 {
+                    continue;
+                }
+                out.push(((x, z), (sx, sz, (sx - x) / d, (sz - z) / d)));
+            }
+        }
+        out
+    }
+}
+
+/// Whether (x, z) lies inside the polygon (even-odd rule).
+pub fn inside_polygon(poly: &[[f64; 2]], x: f64, z: f64) -> bool {
+    let mut inside = false;
+    let n = poly.len();
+    for k in 0..n {
+        let (a, b) = (poly[k], poly[(k + n - 1) % n]);
+        if (a[1] > z) != (b[1] > z) && x < (b[0] - a[0]) * (z - a[1]) / (b[1] - a[1]) + a[0] {
+            inside = !inside;
+        }
+    }
+    inside
+}
+
+/// Fluid sites of a release polygon on the dx lattice that lie above the terrain by at
+/// least dx/2 (so they start clear of the wall particles).
+pub fn release_sites(poly: &[[f64; 2]], dx: f64, terrain: Option<&Profile>) -> Vec<(f64, f64)> {
+    let (mut xmin, mut xmax, mut zmin, mut zmax) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    for p in poly {
+        xmin = xmin.min(p[0]);
+        xmax = xmax.max(p[0]);
+        zmin = zmin.min(p[1]);
+        zmax = zmax.max(p[1]);
+    }
+    let mut out = Vec::new();
+    for i in (xmin / dx).floor() as i64..(xmax / dx).ceil() as i64 {
+        for j in (zmin / dx).floor() as i64..(zmax / dx).ceil() as i64 {
+            let (x, z) = ((i as f64 + 0.5) * dx, (j as f64 + 0.5) * dx);
+            if !inside_polygon(poly, x, z) {
+                continue;
+            }
+            if let Some(t) = terrain {
+                match t.elevation(x) {
+                    Some(zt) if z > zt && t.nearest(x, z).1 >= 0.5 * dx - 1e-12 => {}
+                    _ => continue,
+                }
+            }
+            out.push((x, z));
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn slope() -> Profile {
+        Profile::new(&[[0.0, 1.0], [1.0, 0.0], [3.0, 0.0]], "test").unwrap()
+    }
+
+    #[test]
+    fn profile_validation_names_the_problem() {
+        assert!(Profile::new(&[[0.0, 1.0]], "p").unwrap_err().contains("at least two"));
+        assert!(Profile::new(&[[0.0, 1.0], [0.0, 2.0]], "p").unwrap_err().contains("increase strictly"));
+        assert!(Profile::new(&[[0.0, 1.0], [1.0, f64::NAN]], "p").unwrap_err().contains("not finite"));
+    }
+
+    #[test]
+    fn csv_errors_name_file_and_line() {
+        let dir = std::env::temp_dir().join(format!("runout-terrain-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let good = dir.join("good.csv");
+        std::fs::write(&good, "# a slope\nx,z\n0,1\n1,0\n3,0\n").unwrap();
+        assert_eq!(Profile::from_csv(&good).unwrap(), slope());
+        let bad = dir.join("bad.csv");
+        std::fs::write(&bad, "x,z\n0,1\n1,abc\n").unwrap();
+        let e = Profile::from_csv(&bad).unwrap_err();
+        assert!(e.contains("bad.csv") && e.contains("line 3") && e.contains("non-numeric"), "{e}");
+        let unsorted = dir.join("unsorted.csv");
+        std::fs::write(&unsorted, "0,1\n2,0\n1,0\n").unwrap();
+        assert!(Profile::from_csv(&unsorted).unwrap_err().contains("increase strictly"));
+    }
+
+    #[test]
+    fn elevation_and_nearest() {
+        let p = slope();
+        assert_eq!(p.elevation(0.5), Some(0.5));
+        assert_eq!(p.elevation(2.0), Some(0.0));
+        assert_eq!(p.elevation(3.5), None);
+        let ((sx, sz), d) = p.nearest(2.0, -0.3);
+        assert!((sx - 2.0).abs() < 1e-12 && sz.abs() < 1e-12 && (d - 0.3).abs() < 1e-12);
+    }
+
+    #[test]
+    fn wall_band_is_perpendicular_and_below() {
+        let p = slope();
+        let dx = 0.05;
+        let sites = p.wall_sites(dx, 4.0 * dx);
+        assert!(!sites.is_empty());
+        for ((x, z), (sx, sz, nx, nz)) in &sites {
+            assert!(*z < p.elevation(*x).unwrap(), "below the terrain");
+            let d = ((sx - x).powi(2) + (sz - z).powi(2)).sqrt();
+            assert!(d <= 4.0 * dx + 1e-12);
+            assert!((nx * nx + nz * nz - 1.0).abs() < 1e-12 && *nz > 0.0, "normal points up into the fluid");
+        }
+        // On the flat part the band holds exactly four layers per column.
+        let column = sites.iter().filter(|((x, _), _)| (x - 2.025).abs() < 1e-9).count();
+        assert_eq!(column, 4);
+    }
+
+    #[test]
+    fn release_fills_the_polygon_above_the_terrain_only() {
+        let p = slope();
+        let poly = [[0.0, 1.5], [0.6, 1.5], [0.6, 0.0], [0.0, 0.0]];
+        let sites = release_sites(&poly, 0.05, Some(&p));
+        assert!(!sites.is_empty());
+        for (x, z) in &sites {
+            assert!(*z > p.elevation(*x).unwrap() && inside_polygon(&poly, *x, *z));
+        }
+        assert!(release_sites(&[[1.5, -0.5], [2.5, -0.5], [2.0, -0.1]], 0.05, Some(&p)).is_empty(), "under the terrain");
+    }
+}
