@@ -18,6 +18,18 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Explain a scene: particle counts, active effects, the time step and what limits
+    /// it, and a cost estimate from a few timed steps.
+    Check {
+        /// Scene file (TOML).
+        scene: PathBuf,
+        /// Steps to time for the cost estimate.
+        #[arg(long, default_value_t = 5)]
+        steps: u32,
+        /// PETSc options, after `--`.
+        #[arg(last = true, value_name = "PETSC_OPTIONS")]
+        petsc: Vec<String>,
+    },
     /// Run a scene (the built-in small dam break when SCENE is omitted).
     Run {
         /// Scene file (TOML); see cases/ for examples.
@@ -53,6 +65,40 @@ fn main() -> ExitCode {
 fn real_main() -> Result<ExitCode> {
     let cli = Cli::parse();
     match cli.command {
+        Command::Check { scene, steps, petsc } => {
+            let s = Scene::from_file(&scene)?;
+            runout::petsc::initialize(&petsc)?;
+            let mut sim = runout::simulation::Simulation::new(s)?;
+            let p = &sim.particles;
+            println!("scene      {} ({})", sim.scene.name, scene.display());
+            println!("particles  {} fluid, {} wall (dx = {} m, h/dx = {})", p.n_fluid, p.n_wall(), sim.scene.resolution.dx, sim.scene.resolution.h_factor);
+            println!("effects    {}", sim.effects().join(", "));
+            let (dt, limit) = sim.dt_estimate();
+            let end = sim.scene.time.end;
+            let n_steps = (end / dt).ceil();
+            println!("time step  {dt:.3e} s, limited by {} (about {n_steps:.0} steps to t = {end} s)", limit.as_str());
+            let started = std::time::Instant::now();
+            let mut done = 0;
+            while done < steps && sim.time < end {
+                sim.advance(end)?;
+                done += 1;
+            }
+            let per_step = started.elapsed().as_secs_f64() / done.max(1) as f64;
+            let t = &sim.timings;
+            println!(
+                "cost       {:.2} ms per step over {done} steps (neighbours {:.2}, density {:.2}, PPE {:.2}, viscous {:.2}, other {:.2}): about {:.0} s for the run",
+                1e3 * per_step,
+                1e3 * t.neighbours / done.max(1) as f64,
+                1e3 * t.density / done.max(1) as f64,
+                1e3 * (t.ppe_assemble + t.ppe_solve) / done.max(1) as f64,
+                1e3 * t.viscous / done.max(1) as f64,
+                1e3 * t.other / done.max(1) as f64,
+                per_step * n_steps
+            );
+            drop(sim);
+            runout::petsc::finalize()?;
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Run { scene, out, summary, quiet, force, petsc } => {
             for path in out.iter().chain(summary.iter()) {
                 if path.exists() && !force {

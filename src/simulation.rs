@@ -189,6 +189,30 @@ impl Simulation {
         self.pressure.pc_type()
     }
 
+    /// Every effect this scene runs, in pipeline order (what `runout check` lists).
+    pub fn effects(&self) -> Vec<String> {
+        let mut e: Vec<String> = self.force_names().iter().map(|s| s.to_string()).collect();
+        if let Some(rs) = &self.rheology {
+            e.push(format!("rheology ({})", rs.model.name()));
+        }
+        e.push(format!("pressure projection (source {:?}, gradient {:?})", self.scene.pressure.source, self.scene.pressure.gradient).to_lowercase());
+        e.push(format!("free surface ({:?}, threshold {})", self.scene.free_surface.condition, self.scene.free_surface.threshold).to_lowercase());
+        if self.particles.period.is_some() {
+            e.push("periodic x".into());
+        }
+        e
+    }
+
+    /// The step the scene will take and what limits it: the fixed dt, or the adaptive
+    /// one at the dam-break front speed 2 sqrt(g H) of the fluid's height H.
+    pub fn dt_estimate(&self) -> (f64, Limit) {
+        let p = &self.particles;
+        let zs = &p.z[..p.n_fluid];
+        let height = zs.iter().cloned().fold(f64::NEG_INFINITY, f64::max) - zs.iter().cloned().fold(f64::INFINITY, f64::min) + p.spacing;
+        let g = (self.scene.gravity[0].powi(2) + self.scene.gravity[1].powi(2)).sqrt();
+        self.stepper.choose(2.0 * (g * height).sqrt(), g)
+    }
+
     pub fn force_names(&self) -> Vec<&'static str> {
         let mut names: Vec<&'static str> = self.forces.iter().map(|f| f.name()).collect();
         if let Some(rs) = &self.rheology {

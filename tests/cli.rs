@@ -163,3 +163,17 @@ fn newtonian_scene_has_no_rheology_output() {
     let f = netcdf::open(&nc).unwrap();
     assert!(f.variable("viscosity_eff").is_none());
 }
+
+#[test]
+fn check_explains_a_scene() {
+    let out = runout().args(["check", &case("laigle2007.toml"), "--steps", "2"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("3364 fluid"), "{text}");
+    assert!(text.contains("viscosity_implicit") && text.contains("rheology (bingham)"), "{text}");
+    assert!(text.contains("limited by fixed") && text.contains("1500 steps"), "{text}");
+    assert!(text.contains("ms per step"), "{text}");
+    let out = runout().args(["check", &case("dam_break.toml"), "--steps", "2"]).output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("limited by cfl") && !text.contains("rheology"), "{text}");
+}
