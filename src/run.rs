@@ -1,7 +1,7 @@
 //! Drives a simulation to its end time: output frames, progress, the summary.
 
 use crate::output::netcdf::FrameWriter;
-use crate::output::summary::{ParticleCounts, PetscOptions, PpeSummary, Summary, ViscousSummary};
+use crate::output::summary::{stop_time, ParticleCounts, PetscOptions, PpeSummary, Summary, ViscousSummary};
 use crate::scene::Scene;
 use crate::simulation::{SimError, Simulation};
 use anyhow::{Context, Result};
@@ -33,6 +33,7 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Option<SimError>
     let end = sim.scene.time.end;
     let interval = sim.scene.output.interval;
     let mut front = vec![[0.0, sim.front()]];
+    let mut energy = vec![[0.0, sim.kinetic_energy()]];
     if let Some(w) = writer.as_mut() {
         w.write_frame(&sim).context("writing NetCDF frame")?;
     }
@@ -71,6 +72,7 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Option<SimError>
         dt_max = dt_max.max(rep.dt);
         if sim.time >= target - 1e-6 * rep.dt {
             front.push([sim.time, sim.front()]);
+            energy.push([sim.time, sim.kinetic_energy()]);
             if let Some(w) = writer.as_mut() {
                 w.write_frame(&sim).context("writing NetCDF frame")?;
             }
@@ -96,6 +98,8 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Option<SimError>
         dt_max_s: dt_max,
         runout_m: front.last().map(|f| f[1]).unwrap_or(0.0),
         front,
+        stopped_at_s: stop_time(&energy),
+        kinetic_energy: energy,
         ppe: PpeSummary {
             iterations_mean: it_sum as f64 / steps as f64,
             iterations_max: it_max,

@@ -43,6 +43,8 @@ fn petsc_options_after_double_dash_override_the_defaults() {
     assert_eq!(s["petsc_options"]["pc_type"], "gamg");
     assert_eq!(s["ppe"]["converged_all"], true);
     assert!(s["ppe"]["iterations_mean"].as_f64().unwrap() >= 1.0);
+    assert_eq!(s["kinetic_energy"].as_array().unwrap().len(), s["front"].as_array().unwrap().len());
+    assert!(s["stopped_at_s"].is_null(), "a collapsing column has not stopped at 0.05 s");
     for key in ["neighbours", "density", "ppe_assemble", "ppe_solve", "other"] {
         assert!(s["timings"][key].as_f64().unwrap() >= 0.0, "timings.{key}");
     }

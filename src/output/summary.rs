@@ -3,6 +3,31 @@
 use crate::simulation::Timings;
 use serde::Serialize;
 
+/// A flow counts as stopped once its kinetic energy is below this share of its peak.
+pub const STOP_KE_RATIO: f64 = 1e-3;
+
+/// The stop time of a kinetic-energy history (see `Summary::stopped_at_s`).
+pub fn stop_time(energy: &[[f64; 2]]) -> Option<f64> {
+    let (peak_at, peak) = energy.iter().enumerate().fold((0, 0.0f64), |best, (k, e)| if e[1] > best.1 { (k, e[1]) } else { best });
+    if peak <= 0.0 {
+        return None;
+    }
+    energy[peak_at..].iter().find(|e| e[1] < STOP_KE_RATIO * peak).map(|e| e[0])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stop_time_is_after_the_peak() {
+        let e = [[0.0, 0.0], [1.0, 5.0], [2.0, 10.0], [3.0, 0.5], [4.0, 0.009], [5.0, 0.001]];
+        assert_eq!(stop_time(&e), Some(4.0));
+        assert_eq!(stop_time(&e[..4]), None);
+        assert_eq!(stop_time(&[[0.0, 0.0], [1.0, 0.0]]), None);
+    }
+}
+
 #[derive(Debug, Clone, Serialize)]
 pub struct ParticleCounts {
     pub fluid: usize,
@@ -47,6 +72,11 @@ pub struct Summary {
     /// [t_s, x_front_m] for every output frame.
     pub front: Vec<[f64; 2]>,
     pub runout_m: f64,
+    /// [t_s, kinetic energy in J per metre of depth] for every output frame.
+    pub kinetic_energy: Vec<[f64; 2]>,
+    /// First frame after the kinetic-energy peak where it fell below
+    /// `STOP_KE_RATIO` of the peak: when the flow stopped (None: still moving).
+    pub stopped_at_s: Option<f64>,
     pub ppe: PpeSummary,
     /// Present when the viscous step is implicit.
     pub viscous: Option<ViscousSummary>,
