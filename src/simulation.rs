@@ -49,7 +49,11 @@ pub struct Timings {
     pub ppe_solve: f64,
     /// Shear rates, equivalent viscosity and the viscous step (0 without rheology).
     pub viscous: f64,
+    /// Everything else: predictor and corrector updates, wall pressures, pressure gradient.
     pub other: f64,
+    /// Seconds in each non-pressure force of the predictor (part of `other`); only the
+    /// forces a scene runs appear.
+    pub forces: std::collections::BTreeMap<&'static str, f64>,
 }
 
 /// What one step did.
@@ -291,7 +295,9 @@ impl Simulation {
         {
             let ctx = ForceContext { particles: &self.particles, neighbours: &self.neighbours, kernel: &self.kernel };
             for f in &self.forces {
+                let tf = Instant::now();
                 f.accumulate(&ctx, &mut ax, &mut az);
+                *self.timings.forces.entry(f.name()).or_insert(0.0) += tf.elapsed().as_secs_f64();
             }
         }
         let mut viscous_iterations = 0;

@@ -48,6 +48,9 @@ fn petsc_options_after_double_dash_override_the_defaults() {
     for key in ["neighbours", "density", "ppe_assemble", "ppe_solve", "other"] {
         assert!(s["timings"][key].as_f64().unwrap() >= 0.0, "timings.{key}");
     }
+    let forces = s["timings"]["forces"].as_object().unwrap();
+    let names: Vec<&str> = forces.keys().map(|k| k.as_str()).collect();
+    assert_eq!(names, ["gravity", "viscosity", "wall_repulsion"], "each force the scene runs, timed");
 }
 
 #[test]
@@ -162,6 +165,7 @@ fn newtonian_scene_has_no_rheology_output() {
     let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
     assert!(s["viscous"].is_null());
     assert_eq!(s["timings"]["viscous"].as_f64().unwrap(), 0.0);
+    assert!(s["timings"]["forces"].get("viscosity_implicit").is_none());
     let f = netcdf::open(&nc).unwrap();
     assert!(f.variable("viscosity_eff").is_none());
 }
