@@ -1,6 +1,7 @@
 //! Drives a simulation to its end time: output frames, progress, the summary.
 
 use crate::output::netcdf::FrameWriter;
+use crate::output::products::ProfileProducts;
 use crate::output::summary::{stop_time, ParticleCounts, PetscOptions, PpeSummary, Summary, ViscousSummary};
 use crate::scene::Scene;
 use crate::simulation::{SimError, Simulation};
@@ -34,6 +35,8 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Option<SimError>
     let interval = sim.scene.output.interval;
     let mut front = vec![[0.0, sim.front()]];
     let mut energy = vec![[0.0, sim.kinetic_energy()]];
+    let mut products = ProfileProducts::new(&sim);
+    products.frame(&sim);
     if let Some(w) = writer.as_mut() {
         w.write_frame(&sim).context("writing NetCDF frame")?;
     }
@@ -73,6 +76,7 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Option<SimError>
         if sim.time >= target - 1e-6 * rep.dt {
             front.push([sim.time, sim.front()]);
             energy.push([sim.time, sim.kinetic_energy()]);
+            products.frame(&sim);
             if let Some(w) = writer.as_mut() {
                 w.write_frame(&sim).context("writing NetCDF frame")?;
             }
@@ -100,6 +104,7 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Option<SimError>
         front,
         stopped_at_s: stop_time(&energy),
         kinetic_energy: energy,
+        along_x: products.finish(),
         ppe: PpeSummary {
             iterations_mean: it_sum as f64 / steps as f64,
             iterations_max: it_max,

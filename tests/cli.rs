@@ -183,3 +183,23 @@ fn check_explains_a_scene() {
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("limited by cfl") && !text.contains("rheology"), "{text}");
 }
+
+#[test]
+fn summary_carries_deposit_and_envelopes_along_x() {
+    let scene = short_dam_break();
+    let summary = tmp("along.json");
+    let out = runout().args(["run", scene.to_str().unwrap(), "-q", "--summary", summary.to_str().unwrap()]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    let a = &s["along_x"];
+    let get = |k: &str| -> Vec<f64> { a[k].as_array().unwrap().iter().map(|v| v.as_f64().unwrap_or(f64::NAN)).collect() };
+    let (x, depth, thick, speed) = (get("x"), get("max_flow_depth"), get("deposit_thickness"), get("max_speed"));
+    assert!(x.len() > 100 && depth.len() == x.len() && thick.len() == x.len() && speed.len() == x.len());
+    let dx = x[1] - x[0];
+    // The 0.1 m column: the deepest flow is its height, and the deposit holds its area.
+    let max_depth = depth.iter().cloned().fold(0.0, f64::max);
+    assert!((max_depth - 0.1).abs() < 0.005, "max flow depth {max_depth}");
+    let area: f64 = thick.iter().sum::<f64>() * dx;
+    assert!((area - 0.01).abs() < 0.001, "deposit area {area} m^2 vs the column's 0.01");
+    assert!(speed.iter().cloned().fold(0.0, f64::max) > 0.3, "the collapsing column moves");
+}

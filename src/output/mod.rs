@@ -1,2 +1,3 @@
 pub mod netcdf;
+pub mod products;
 pub mod summary;

@@ -1,6 +1,7 @@
 //! The run summary (JSON) that scripts and tests read.
 
 use crate::simulation::Timings;
+use super::products::AlongProfile;
 use serde::Serialize;
 
 /// A flow counts as stopped once its kinetic energy is below this share of its peak.
@@ -77,6 +78,8 @@ pub struct Summary {
     /// First frame after the kinetic-energy peak where it fell below
     /// `STOP_KE_RATIO` of the peak: when the flow stopped (None: still moving).
     pub stopped_at_s: Option<f64>,
+    /// Deposit and envelopes on a grid along x (see `products`).
+    pub along_x: AlongProfile,
     pub ppe: PpeSummary,
     /// Present when the viscous step is implicit.
     pub viscous: Option<ViscousSummary>,

@@ -1,0 +1,92 @@
+//! Results a hazard engineer needs, on a regular grid along x (spacing dx): flow depth
+//! and surface elevation per frame, and over the run the maximum flow depth, the maximum
+//! speed and the final deposit. The bed is the terrain profile where the scene has one,
+//! else the lowest fluid particle's level at the start (a flat floor).
+
+use crate::simulation::Simulation;
+use serde::Serialize;
+
+#[derive(Debug, Clone, Serialize)]
+pub struct AlongProfile {
+    /// Bin centres along x, m.
+    pub x: Vec<f64>,
+    /// Bed elevation, m.
+    pub bed_z: Vec<f64>,
+    /// Highest flow depth seen in each bin over the run, m.
+    pub max_flow_depth: Vec<f64>,
+    /// Highest fluid speed seen in each bin over the run, m/s.
+    pub max_speed: Vec<f64>,
+    /// Free-surface elevation at the last frame (NaN where no fluid), m.
+    pub final_surface_z: Vec<f64>,
+    /// Deposit thickness at the last frame (0 where no fluid), m.
+    pub deposit_thickness: Vec<f64>,
+}
+
+/// Accumulates the envelopes frame by frame.
+pub struct ProfileProducts {
+    x0: f64,
+    dx: f64,
+    out: AlongProfile,
+}
+
+impl ProfileProducts {
+    pub fn new(sim: &Simulation) -> ProfileProducts {
+        let p = &sim.particles;
+        let dx = sim.scene.resolution.dx;
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for i in 0..p.len() {
+            lo = lo.min(p.x[i]);
+            hi = hi.max(p.x[i]);
+        }
+        let (lo, hi) = match &sim.scene.profile {
+            Some(t) => t.x_range(),
+            None => (lo, hi),
+        };
+        let n = (((hi - lo) / dx).ceil() as usize).max(1);
+        let x: Vec<f64> = (0..n).map(|k| lo + (k as f64 + 0.5) * dx).collect();
+        let flat_bed = match &sim.scene.profile {
+            Some(_) => None,
+            None => Some(p.z[..p.n_fluid].iter().cloned().fold(f64::INFINITY, f64::min) - 0.5 * p.spacing),
+        };
+        let bed_z = x.iter().map(|&xi| match (&sim.scene.profile, flat_bed) {
+            (Some(t), _) => t.elevation(xi).unwrap_or(f64::NAN),
+            (None, Some(z)) => z,
+            _ => f64::NAN,
+        });
+        let bed_z: Vec<f64> = bed_z.collect();
+        let zeros = vec![0.0; n];
+        ProfileProducts {
+            x0: lo,
+            dx,
+            out: AlongProfile { x, bed_z, max_flow_depth: zeros.clone(), max_speed: zeros.clone(), final_surface_z: vec![f64::NAN; n], deposit_thickness: zeros },
+        }
+    }
+
+    /// Takes one frame: surface = highest fluid particle in the bin + dx/2.
+    pub fn frame(&mut self, sim: &Simulation) {
+        let p = &sim.particles;
+        let n = self.out.x.len();
+        let mut surface = vec![f64::NEG_INFINITY; n];
+        let mut speed = vec![0.0f64; n];
+        for i in 0..p.n_fluid {
+            let k = ((p.x[i] - self.x0) / self.dx).floor();
+            if k < 0.0 || k as usize >= n {
+                continue;
+            }
+            let k = k as usize;
+            surface[k] = surface[k].max(p.z[i] + 0.5 * p.spacing);
+            speed[k] = speed[k].max((p.u[i] * p.u[i] + p.w[i] * p.w[i]).sqrt());
+        }
+        for k in 0..n {
+            let depth = if surface[k].is_finite() { (surface[k] - self.out.bed_z[k]).max(0.0) } else { 0.0 };
+            self.out.max_flow_depth[k] = self.out.max_flow_depth[k].max(depth);
+            self.out.max_speed[k] = self.out.max_speed[k].max(speed[k]);
+            self.out.final_surface_z[k] = if surface[k].is_finite() { surface[k] } else { f64::NAN };
+            self.out.deposit_thickness[k] = depth;
+        }
+    }
+
+    pub fn finish(self) -> AlongProfile {
+        self.out
+    }
+}
