@@ -8,5 +8,6 @@ pub mod petsc;
 pub mod run;
 pub mod scene;
 pub mod simulation;
+pub mod sweep;
 pub mod terrain;
 pub mod sph;

@@ -18,6 +18,22 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Sensitivity sweep: run the scene and one-at-a-time variants, and print each
+    /// variant's run-out change against the base (like the seed paper's Table 3).
+    Sweep {
+        /// Scene file (TOML).
+        scene: PathBuf,
+        /// NAMES=xF,xF: scale the named parameters (viscosity, cohesion, friction,
+        /// yield_stress, density) together by each factor; repeat for more variations.
+        #[arg(long = "vary", value_name = "NAMES=xF,...", required = true)]
+        vary: Vec<String>,
+        /// Runs at a time (default: the number of cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// PETSc options for every run, after `--`.
+        #[arg(last = true, value_name = "PETSC_OPTIONS")]
+        petsc: Vec<String>,
+    },
     /// Explain a scene: particle counts, active effects, the time step and what limits
     /// it, and a cost estimate from a few timed steps.
     Check {
@@ -65,6 +81,17 @@ fn main() -> ExitCode {
 fn real_main() -> Result<ExitCode> {
     let cli = Cli::parse();
     match cli.command {
+        Command::Sweep { scene, vary, jobs, petsc } => {
+            Scene::from_file(&scene)?;
+            let variations = vary.iter().map(|v| runout::sweep::Variation::parse(v)).collect::<Result<Vec<_>>>()?;
+            let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
+            let rows = runout::sweep::run(&scene, &variations, jobs, &petsc)?;
+            print!("{}", runout::sweep::table(&rows));
+            if rows.iter().any(|r| r.error.is_some()) {
+                return Ok(ExitCode::FAILURE);
+            }
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Check { scene, steps, petsc } => {
             let s = Scene::from_file(&scene)?;
             runout::petsc::initialize(&petsc)?;

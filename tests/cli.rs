@@ -203,3 +203,18 @@ fn summary_carries_deposit_and_envelopes_along_x() {
     assert!((area - 0.01).abs() < 0.001, "deposit area {area} m^2 vs the column's 0.01");
     assert!(speed.iter().cloned().fold(0.0, f64::max) > 0.3, "the collapsing column moves");
 }
+
+#[test]
+fn sweep_prints_run_out_changes_against_the_base() {
+    let scene = short_dam_break();
+    let out = runout().args(["sweep", scene.to_str().unwrap(), "--vary", "viscosity=x0.5,x2", "--jobs", "2"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8_lossy(&out.stdout);
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 4, "{text}");
+    assert!(lines[1].starts_with("base") && lines[2].starts_with("viscosity x0.5") && lines[3].starts_with("viscosity x2"), "{text}");
+    assert!(lines[2].contains('%') && lines[3].contains('%'), "{text}");
+    let bad = runout().args(["sweep", scene.to_str().unwrap(), "--vary", "cohesion=x2"]).output().unwrap();
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("no cohesion to vary"));
+}

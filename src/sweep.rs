@@ -1,0 +1,193 @@
+//! Sensitivity sweeps: the base scene and one-at-a-time variants that scale named
+//! parameters by factors (`--vary cohesion,friction=x0.5,x2`), run as separate
+//! processes (PETSc is one per process) up to `jobs` at a time, compared by run-out
+//! like the seed paper's Table 3.
+
+use anyhow::{bail, Context, Result};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// One `--vary` argument: parameters scaled together by each factor in turn.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Variation {
+    pub names: Vec<String>,
+    pub factors: Vec<f64>,
+}
+
+impl Variation {
+    /// Parses "viscosity=x0.2,x5" or "cohesion,friction=x0.5,x2".
+    pub fn parse(spec: &str) -> Result<Variation> {
+        let (names, factors) = spec.split_once('=').with_context(|| format!("--vary {spec:?}: expected NAMES=xF,xF (e.g. viscosity=x0.2,x5)"))?;
+        let names: Vec<String> = names.split(',').map(|n| n.trim().to_string()).filter(|n| !n.is_empty()).collect();
+        if names.is_empty() {
+            bail!("--vary {spec:?}: no parameter named before '='");
+        }
+        for n in &names {
+            if !PARAMETERS.iter().any(|(p, _)| p == n) {
+                bail!("--vary {spec:?}: unknown parameter {n:?}; known: {}", PARAMETERS.iter().map(|(p, _)| *p).collect::<Vec<_>>().join(", "));
+            }
+        }
+        let factors = factors
+            .split(',')
+            .map(|f| {
+                let f = f.trim();
+                let v = f.strip_prefix('x').unwrap_or(f).parse::<f64>().ok().filter(|v| v.is_finite() && *v > 0.0);
+                v.with_context(|| format!("--vary {spec:?}: factor {f:?} is not a positive number like x0.5"))
+            })
+            .collect::<Result<Vec<f64>>>()?;
+        if factors.is_empty() {
+            bail!("--vary {spec:?}: no factor after '='");
+        }
+        Ok(Variation { names, factors })
+    }
+}
+
+/// Sweepable parameters and where they live in a scene (first path that exists).
+const PARAMETERS: [(&str, &[&str]); 5] = [
+    ("viscosity", &["fluid.rheology.viscosity", "fluid.viscosity"]),
+    ("cohesion", &["fluid.rheology.cohesion"]),
+    ("friction", &["fluid.rheology.friction_deg"]),
+    ("yield_stress", &["fluid.rheology.yield_stress"]),
+    ("density", &["fluid.density"]),
+];
+
+fn scale(doc: &mut toml::Value, name: &str, factor: f64) -> Result<()> {
+    let paths = PARAMETERS.iter().find(|(p, _)| *p == name).unwrap().1;
+    for path in paths {
+        let keys: Vec<&str> = path.split('.').collect();
+        if keys.iter().try_fold(&*doc, |n, k| n.get(k)).is_none() {
+            continue;
+        }
+        let node = keys.iter().fold(&mut *doc, |n, k| n.get_mut(k).expect("checked above"));
+        let v = node.as_float().or_else(|| node.as_integer().map(|i| i as f64)).with_context(|| format!("{path} is not a number"))?;
+        *node = toml::Value::Float(v * factor);
+        return Ok(());
+    }
+    bail!("the scene has no {name} to vary (looked for {})", paths.join(", "))
+}
+
+/// One run of the sweep and its outcome.
+#[derive(Debug, Clone)]
+pub struct SweepRow {
+    pub label: String,
+    pub runout_m: Option<f64>,
+    pub wall_s: f64,
+    pub error: Option<String>,
+}
+
+/// Runs the base scene and every variant; returns the base first.
+pub fn run(scene: &Path, variations: &[Variation], jobs: usize, petsc: &[String]) -> Result<Vec<SweepRow>> {
+    let text = std::fs::read_to_string(scene).with_context(|| format!("cannot read {}", scene.display()))?;
+    let mut doc: toml::Value = toml::from_str(&text).with_context(|| format!("{} is not valid TOML", scene.display()))?;
+    // Variant files live elsewhere: make the terrain CSV path absolute.
+    let base_dir = scene.parent().unwrap_or(Path::new(".")).canonicalize().unwrap_or_else(|_| PathBuf::from("."));
+    if let Some(p) = doc.get_mut("terrain").and_then(|t| t.get_mut("profile")) {
+        if let Some(s) = p.as_str() {
+            *p = toml::Value::String(base_dir.join(s).display().to_string());
+        }
+    }
+    let mut variants = vec![("base".to_string(), doc.clone())];
+    for v in variations {
+        for &f in &v.factors {
+            let mut d = doc.clone();
+            for n in &v.names {
+                scale(&mut d, n, f)?;
+            }
+            variants.push((format!("{} x{f}", v.names.join("+")), d));
+        }
+    }
+    let dir = std::env::temp_dir().join(format!("runout-sweep-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    let exe = std::env::current_exe()?;
+    let mut rows: Vec<Option<SweepRow>> = vec![None; variants.len()];
+    let mut pending: Vec<usize> = (0..variants.len()).rev().collect();
+    let mut running: Vec<(usize, std::process::Child, std::time::Instant)> = Vec::new();
+    while !pending.is_empty() || !running.is_empty() {
+        while running.len() < jobs.max(1) {
+            let Some(k) = pending.pop() else { break };
+            let scene_path = dir.join(format!("variant{k}.toml"));
+            std::fs::write(&scene_path, toml::to_string(&variants[k].1)?)?;
+            let child = Command::new(&exe)
+                .arg("run")
+                .arg(&scene_path)
+                .args(["--quiet", "--force", "--summary"])
+                .arg(dir.join(format!("variant{k}.json")))
+                .arg("--")
+                .args(petsc)
+                .stdout(std::process::Stdio::null())
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .context("cannot start a sweep run")?;
+            running.push((k, child, std::time::Instant::now()));
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+        let mut still = Vec::new();
+        for (k, mut child, started) in running.drain(..) {
+            match child.try_wait()? {
+                None => still.push((k, child, started)),
+                Some(status) => {
+                    let wall_s = started.elapsed().as_secs_f64();
+                    let summary: Option<serde_json::Value> =
+                        std::fs::read_to_string(dir.join(format!("variant{k}.json"))).ok().and_then(|t| serde_json::from_str(&t).ok());
+                    let mut error = summary.as_ref().and_then(|s| s["error"].as_str().map(String::from));
+                    if !status.success() && error.is_none() {
+                        let mut msg = String::new();
+                        if let Some(mut e) = child.stderr.take() {
+                            use std::io::Read;
+                            let _ = e.read_to_string(&mut msg);
+                        }
+                        error = Some(msg.trim().lines().last().unwrap_or("failed").to_string());
+                    }
+                    let runout_m = summary.as_ref().and_then(|s| s["runout_m"].as_f64());
+                    rows[k] = Some(SweepRow { label: variants[k].0.clone(), runout_m, wall_s, error });
+                }
+            }
+        }
+        running = still;
+    }
+    Ok(rows.into_iter().map(|r| r.unwrap()).collect())
+}
+
+/// The table: variant, run-out, change against the base, wall time.
+pub fn table(rows: &[SweepRow]) -> String {
+    let base = rows.first().and_then(|r| r.runout_m);
+    let mut out = format!("{:<28} {:>12} {:>10} {:>9}\n", "variant", "run-out (m)", "change", "wall (s)");
+    for r in rows {
+        let change = match (r.runout_m, base) {
+            (Some(v), Some(b)) if r.label != "base" && b != 0.0 => format!("{:+.1} %", 100.0 * (v - b) / b),
+            _ => "".into(),
+        };
+        let value = r.runout_m.map(|v| format!("{v:.3}")).unwrap_or_else(|| "failed".into());
+        out.push_str(&format!("{:<28} {:>12} {:>10} {:>9.1}", r.label, value, change, r.wall_s));
+        if let Some(e) = &r.error {
+            out.push_str(&format!("  ({e})"));
+        }
+        out.push('\n');
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_variations() {
+        assert_eq!(Variation::parse("viscosity=x0.2,x5").unwrap(), Variation { names: vec!["viscosity".into()], factors: vec![0.2, 5.0] });
+        let v = Variation::parse("cohesion,friction=x0.5,x2").unwrap();
+        assert_eq!(v.names, ["cohesion", "friction"]);
+        assert!(Variation::parse("colour=x2").unwrap_err().to_string().contains("unknown parameter"));
+        assert!(Variation::parse("viscosity=x-1").unwrap_err().to_string().contains("positive"));
+        assert!(Variation::parse("viscosity").is_err());
+    }
+
+    #[test]
+    fn scales_the_parameter_where_it_lives() {
+        let mut d: toml::Value = toml::from_str("[fluid]\ndensity = 1000.0\n[fluid.rheology]\nmodel = \"bingham\"\nviscosity = 20\ncohesion = 100.0\n").unwrap();
+        scale(&mut d, "viscosity", 5.0).unwrap();
+        scale(&mut d, "cohesion", 0.5).unwrap();
+        assert_eq!(d["fluid"]["rheology"]["viscosity"].as_float(), Some(100.0));
+        assert_eq!(d["fluid"]["rheology"]["cohesion"].as_float(), Some(50.0));
+        assert!(scale(&mut d, "friction", 2.0).unwrap_err().to_string().contains("no friction"));
+    }
+}
