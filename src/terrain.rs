@@ -95,29 +95,55 @@ impl Profile {
         best
     }
 
-    /// Wall sites on the dx lattice (cell centres of a grid anchored at the origin) in a
-    /// band `depth` thick below the terrain, each with its nearest surface point and the
-    /// unit normal from the site towards the surface.
+    /// Wall sites fitted to the terrain: stations every ~dx of arc length along the
+    /// polyline, each with layers at depths (l + 1/2) dx along the inward normal, down
+    /// to `depth`. Each site comes with its surface point and the unit normal towards
+    /// the fluid. (Lattice cells under a slope would make a staircase whose corners
+    /// kick particles sliding along the bed.) Normals are averaged at the vertices and
+    /// blended into each segment's own normal within 2 dx of its ends, so layers turn
+    /// smoothly round the bends.
     pub fn wall_sites(&self, dx: f64, depth: f64) -> Vec<((f64, f64), (f64, f64, f64, f64))> {
-        let (x0, x1) = self.x_range();
-        let zmin = self.z.iter().cloned().fold(f64::INFINITY, f64::min) - depth - dx;
-        let zmax = self.z.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-        let (i0, i1) = ((x0 / dx).floor() as i64, (x1 / dx).ceil() as i64);
-        let (j0, j1) = ((zmin / dx).floor() as i64, (zmax / dx).ceil() as i64);
-        let mut out = Vec::new();
-        for i in i0..i1 {
-            let x = (i as f64 + 0.5) * dx;
-            let Some(zt) = self.elevation(x) else { continue };
-            for j in j0..=j1 {
-                let z = (j as f64 + 0.5) * dx;
-                if z >= zt {
-                    continue;
-                }
-                let ((sx, sz), d) = self.nearest(x, z);
-                if d > depth || d < 1e-12 {
-                    continue;
-                }
-                out.push(((x, z), (sx, sz, (sx - x) / d, (sz - z) / d)));
+        let n_pts = self.x.len();
+        let seg_normal = |k: usize| {
+            let (ex, ez) = (self.x[k + 1] - self.x[k], self.z[k + 1] - self.z[k]);
+            let l = (ex * ex + ez * ez).sqrt();
+            (-ez / l, ex / l)
+        };
+        let vertex_normal: Vec<(f64, f64)> = (0..n_pts)
+            .map(|k| {
+                let (a, b) = (seg_normal(k.saturating_sub(1).min(n_pts - 2)), seg_normal(k.min(n_pts - 2)));
+                let (nx, nz) = (a.0 + b.0, a.1 + b.1);
+                let l = (nx * nx + nz * nz).sqrt();
+                (nx / l, nz / l)
+            })
+            .collect();
+        let seg_len: Vec<f64> = (0..n_pts - 1).map(|k| ((self.x[k + 1] - self.x[k]).powi(2) + (self.z[k + 1] - self.z[k]).powi(2)).sqrt()).collect();
+        let total: f64 = seg_len.iter().sum();
+        let stations = ((total / dx).round() as usize).max(1);
+        let ds = total / stations as f64;
+        let layers = ((depth / dx).round() as usize).max(1);
+        let mut out = Vec::with_capacity(stations * layers);
+        let (mut k, mut start) = (0usize, 0.0f64);
+        for m in 0..stations {
+            let s = (m as f64 + 0.5) * ds;
+            while k + 1 < seg_len.len() && s > start + seg_len[k] {
+                start += seg_len[k];
+                k += 1;
+            }
+            let t = ((s - start) / seg_len[k]).clamp(0.0, 1.0);
+            let (px, pz) = (self.x[k] + t * (self.x[k + 1] - self.x[k]), self.z[k] + t * (self.z[k + 1] - self.z[k]));
+            // The segment's normal, blended towards the vertex normals within 2 dx of
+            // the segment's ends.
+            let blend = (2.0 * dx).min(0.5 * seg_len[k]);
+            let (from_start, from_end) = (s - start, start + seg_len[k] - s);
+            let sn = seg_normal(k);
+            let (v, f) = if from_start < blend { (vertex_normal[k], from_start / blend) } else if from_end < blend { (vertex_normal[k + 1], from_end / blend) } else { (sn, 1.0) };
+            let (nx, nz) = ((1.0 - f) * v.0 + f * sn.0, (1.0 - f) * v.1 + f * sn.1);
+            let l = (nx * nx + nz * nz).sqrt();
+            let (nx, nz) = (nx / l, nz / l);
+            for layer in 0..layers {
+                let d = (layer as f64 + 0.5) * dx;
+                out.push(((px - d * nx, pz - d * nz), (px, pz, nx, nz)));
             }
         }
         out
@@ -166,6 +192,30 @@ pub fn release_sites(poly: &[[f64; 2]], dx: f64, terrain: Option<&Profile>) -> V
     out
 }
 
+/// Fluid sites between a pre-failure surface and the terrain below it (the post-failure
+/// surface), where the pre-failure surface lies above the terrain: the failing mass of
+/// a landslide or the loose deposit a debris flow mobilises. Sites keep dx/2 clear of
+/// the terrain, as for polygons.
+pub fn release_between(pre: &Profile, terrain: &Profile, dx: f64) -> Vec<(f64, f64)> {
+    let (a, b) = pre.x_range();
+    let (c, d) = terrain.x_range();
+    let mut out = Vec::new();
+    for i in (a.max(c) / dx).floor() as i64..(b.min(d) / dx).ceil() as i64 {
+        let x = (i as f64 + 0.5) * dx;
+        let (Some(top), Some(zt)) = (pre.elevation(x), terrain.elevation(x)) else { continue };
+        if top <= zt {
+            continue;
+        }
+        for j in (zt / dx).floor() as i64..(top / dx).ceil() as i64 {
+            let z = (j as f64 + 0.5) * dx;
+            if z > zt && z < top && terrain.nearest(x, z).1 >= 0.5 * dx - 1e-12 {
+                out.push((x, z));
+            }
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -208,20 +258,31 @@ mod tests {
     }
 
     #[test]
-    fn wall_band_is_perpendicular_and_below() {
+    fn wall_layers_follow_the_terrain() {
         let p = slope();
         let dx = 0.05;
         let sites = p.wall_sites(dx, 4.0 * dx);
-        assert!(!sites.is_empty());
+        let length = 2f64.sqrt() + 2.0;
+        assert_eq!(sites.len(), 4 * (length / dx).round() as usize);
         for ((x, z), (sx, sz, nx, nz)) in &sites {
-            assert!(*z < p.elevation(*x).unwrap(), "below the terrain");
+            assert!(*z < p.elevation(x.clamp(0.0, 3.0)).unwrap() + 1e-12, "below the terrain");
             let d = ((sx - x).powi(2) + (sz - z).powi(2)).sqrt();
-            assert!(d <= 4.0 * dx + 1e-12);
+            let l = d / dx - 0.5;
+            assert!(d <= 4.0 * dx && (l - l.round()).abs() < 1e-9, "layers at (l + 1/2) dx, got {d}");
             assert!((nx * nx + nz * nz - 1.0).abs() < 1e-12 && *nz > 0.0, "normal points up into the fluid");
         }
-        // On the flat part the band holds exactly four layers per column.
-        let column = sites.iter().filter(|((x, _), _)| (x - 2.025).abs() < 1e-9).count();
-        assert_eq!(column, 4);
+        // On the flat part the layers lie at dx/2, 3dx/2, ... below the surface.
+        let flat: Vec<_> = sites.iter().filter(|(_, (sx, _, _, _))| *sx > 2.0 + 2.0 * dx).collect();
+        for ((_, z), (_, sz, _, _)) in &flat {
+            let l = -z / dx - 0.5;
+            assert!(sz.abs() < 1e-12 && (l - l.round()).abs() < 1e-9, "z = {z}");
+        }
+        // Stations are about dx apart along the surface.
+        let mut xs: Vec<f64> = flat.iter().map(|(_, s)| s.0).collect();
+        xs.dedup();
+        for w in xs.windows(2) {
+            assert!((w[1] - w[0] - dx).abs() < 0.02 * dx, "spacing {}", w[1] - w[0]);
+        }
     }
 
     #[test]
@@ -234,5 +295,22 @@ mod tests {
             assert!(*z > p.elevation(*x).unwrap() && inside_polygon(&poly, *x, *z));
         }
         assert!(release_sites(&[[1.5, -0.5], [2.5, -0.5], [2.0, -0.1]], 0.05, Some(&p)).is_empty(), "under the terrain");
+    }
+
+    #[test]
+    fn release_between_profiles_fills_the_failing_mass() {
+        // A 0.4 m thick layer on the flat part, x in [1.5, 2.5]: area 0.4 m^2.
+        let bed = slope();
+        let pre = Profile::new(&[[0.0, 1.0], [1.0, 0.0], [1.5, 0.0], [1.5001, 0.4], [2.5, 0.4], [2.5001, 0.0], [3.0, 0.0]], "pre").unwrap();
+        let dx = 0.02;
+        let sites = release_between(&pre, &bed, dx);
+        let area = sites.len() as f64 * dx * dx;
+        assert!((area - 0.4).abs() < 0.03, "area {area}");
+        for (x, z) in &sites {
+            assert!((1.5..=2.5).contains(x) && *z > 0.0 && *z < 0.4);
+        }
+        // A pre-failure surface under the terrain releases nothing.
+        let low = Profile::new(&[[0.0, 0.5], [3.0, -1.0]], "low").unwrap();
+        assert!(release_between(&low, &bed, dx).is_empty());
     }
 }

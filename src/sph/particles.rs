@@ -2,7 +2,6 @@
 //! 0..n_fluid), wall particles after them; walls never move.
 
 use crate::scene::{Rect, Scene, Side};
-use crate::terrain::release_sites;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[repr(u8)]
@@ -115,7 +114,7 @@ impl Particles {
             fill_rect(r, dx, &mut fluid);
         }
         for r in &scene.releases {
-            fluid.extend(release_sites(&r.polygon, dx, scene.profile.as_ref()));
+            fluid.extend(r.sites(dx, scene.profile.as_ref()));
         }
         let mut wall: Vec<(f64, f64)> = Vec::new();
         let mut surface: Vec<(f64, f64, f64, f64)> = Vec::new();
@@ -187,6 +186,28 @@ impl Particles {
             period: scene.periodic.as_ref().map(|p| (p.x[0], p.x[1] - p.x[0])),
             wall_surface: surface,
             spacing: dx,
+        }
+    }
+}
+
+impl Particles {
+    /// Unit-test particles: fluid and wall sites at dx = 1, walls facing up.
+    #[cfg(test)]
+    pub fn for_test(fluid: &[(f64, f64)], walls: &[(f64, f64)]) -> Particles {
+        let n = fluid.len() + walls.len();
+        let (x, z) = fluid.iter().chain(walls).cloned().unzip();
+        Particles {
+            x,
+            z,
+            u: vec![0.0; n],
+            w: vec![0.0; n],
+            pressure: vec![0.0; n],
+            density: vec![1000.0; n],
+            n_fluid: fluid.len(),
+            mass: 1000.0,
+            spacing: 1.0,
+            period: None,
+            wall_surface: walls.iter().map(|&(x, z)| (x, z + 0.5, 0.0, 1.0)).collect(),
         }
     }
 }
