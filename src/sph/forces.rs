@@ -11,6 +11,10 @@ pub struct ForceContext<'a> {
     pub particles: &'a Particles,
     pub neighbours: &'a NeighbourList,
     pub kernel: &'a CubicSpline,
+    /// The step about to be taken, s.
+    pub dt: f64,
+    /// |g|, m/s^2.
+    pub gravity: f64,
 }
 
 pub trait Force: Send + Sync {
@@ -87,6 +91,9 @@ impl Force for NewtonianViscosity {
 ///   a_i = D sum_w [(r0/r)^12 - (r0/r)^4] (x_i - x_w) / r^2,
 /// so that a fast free-surface particle (p = 0, no pressure push from the wall) still
 /// cannot pass between wall particles. D ~ 10 g H scales with the flow's energy.
+/// The force is capped so that in one step it can at most stop the particle's approach
+/// to the wall and push it out at 2g: an uncapped LJ force on a large fixed step (or a
+/// particle rammed into the bed by the flow behind it) launches the particle.
 pub struct WallRepulsion {
     pub r0: f64,
     pub strength: f64,
@@ -101,6 +108,7 @@ impl Force for WallRepulsion {
         let nf = p.n_fluid;
         let r0 = self.r0;
         ax.par_iter_mut().zip(az.par_iter_mut()).enumerate().for_each(|(i, (ax, az))| {
+            let (mut fx, mut fz, mut approach) = (0.0, 0.0, 0.0f64);
             for &j in ctx.neighbours.of(i) {
                 let j = j as usize;
                 if j < nf {
@@ -114,8 +122,18 @@ impl Force for WallRepulsion {
                 let q2 = r0 * r0 / r2;
                 let q4 = q2 * q2;
                 let f = self.strength * (q4 * q4 * q4 - q4) / r2;
-                *ax += f * dx;
-                *az += f * dz;
+                fx += f * dx;
+                fz += f * dz;
+                // Speed of approach towards this wall particle.
+                let r = r2.sqrt();
+                approach = approach.max(-((p.u[i] - p.u[j]) * dx + (p.w[i] - p.w[j]) * dz) / r);
+            }
+            let f = (fx * fx + fz * fz).sqrt();
+            if f > 0.0 {
+                let cap = approach / ctx.dt + 2.0 * ctx.gravity;
+                let scale = if f > cap { cap / f } else { 1.0 };
+                *ax += fx * scale;
+                *az += fz * scale;
             }
         });
     }
