@@ -19,6 +19,8 @@ use crate::sph::kernel::CubicSpline;
 use crate::sph::neighbours::NeighbourList;
 use crate::sph::particles::Particles;
 use crate::sph::ppe_source::SourceTerm;
+use crate::sph::outflow::Outflow;
+use crate::sph::shifting::Shifting;
 use crate::sph::pressure::{pressure_acceleration, pressure_acceleration_corrected, PpeSystem, PressureSolver};
 use crate::sph::timestep::{Limit, TimeStepper};
 use crate::sph::viscous::{self, ImplicitViscosity};
@@ -49,6 +51,8 @@ pub struct Timings {
     pub ppe_solve: f64,
     /// Shear rates, equivalent viscosity and the viscous step (0 without rheology).
     pub viscous: f64,
+    /// Particle shifting (0 when the scene does not shift).
+    pub shifting: f64,
     /// Everything else: predictor and corrector updates, wall pressures, pressure gradient.
     pub other: f64,
     /// Seconds in each non-pressure force of the predictor (part of `other`); only the
@@ -95,6 +99,8 @@ pub struct Simulation {
     source: SourceTerm,
     deficiency: DeficiencyTable,
     rheology: Option<RheologyState>,
+    shifting: Option<Shifting>,
+    outflow: Option<Outflow>,
     a_max: f64,
     cfl_warned: bool,
 }
@@ -113,9 +119,9 @@ impl Simulation {
         let g = (scene.gravity[0].powi(2) + scene.gravity[1].powi(2)).sqrt();
         let mut forces: Vec<Box<dyn Force>> = vec![Box::new(Gravity(scene.gravity))];
         if particles.n_wall() > 0 {
-            // Energy scale of the flow: the height of the fluid's extent under gravity.
-            let zs = &particles.z[..particles.n_fluid];
-            let height = zs.iter().cloned().fold(f64::NEG_INFINITY, f64::max) - zs.iter().cloned().fold(f64::INFINITY, f64::min) + dx;
+            // Energy scale of the flow: its deepest column. (The whole vertical extent
+            // would make a long slope's repulsion stiff enough to launch toe particles.)
+            let height = deepest_column(&particles, dx);
             forces.push(Box::new(WallRepulsion { r0: dx, strength: 10.0 * g.max(1e-3) * height }));
         }
         let h = scene.h();
@@ -164,7 +170,9 @@ impl Simulation {
         let pressure = PressureSolver::new(&defaults)?;
         let source = SourceTerm { kind: scene.pressure.source, relaxation: scene.pressure.relaxation };
         let neighbours = NeighbourList::build_periodic(&particles.x, &particles.z, kernel.support(), particles.period);
+        let outflow = Outflow::new(&particles, 2.0 * kernel.h);
         Ok(Simulation {
+            shifting: scene.shifting.map(|s| Shifting { model: s.model, coefficient: s.coefficient() }),
             scene,
             particles,
             kernel,
@@ -180,6 +188,7 @@ impl Simulation {
             source,
             deficiency: DeficiencyTable::new(&kernel, dx),
             rheology,
+            outflow,
             a_max: g,
             cfl_warned: false,
         })
@@ -201,6 +210,9 @@ impl Simulation {
         }
         e.push(format!("pressure projection (source {:?}, gradient {:?})", self.scene.pressure.source, self.scene.pressure.gradient).to_lowercase());
         e.push(format!("free surface ({:?}, threshold {})", self.scene.free_surface.condition, self.scene.free_surface.threshold).to_lowercase());
+        if let Some(sh) = &self.shifting {
+            e.push(format!("particle shifting ({:?}, A = {})", sh.model, sh.coefficient).to_lowercase());
+        }
         if self.particles.period.is_some() {
             e.push("periodic x".into());
         }
@@ -208,11 +220,12 @@ impl Simulation {
     }
 
     /// The step the scene will take and what limits it: the fixed dt, or the adaptive
-    /// one at the dam-break front speed 2 sqrt(g H) of the fluid's height H.
+    /// one at the dam-break front speed 2 sqrt(g H) of the fluid's deepest column H (on
+    /// a long slope the flow is faster than that where it has fallen far; `check` then
+    /// underestimates the steps).
     pub fn dt_estimate(&self) -> (f64, Limit) {
         let p = &self.particles;
-        let zs = &p.z[..p.n_fluid];
-        let height = zs.iter().cloned().fold(f64::NEG_INFINITY, f64::max) - zs.iter().cloned().fold(f64::INFINITY, f64::min) + p.spacing;
+        let height = deepest_column(p, p.spacing);
         let g = (self.scene.gravity[0].powi(2) + self.scene.gravity[1].powi(2)).sqrt();
         self.stepper.choose(2.0 * (g * height).sqrt(), g)
     }
@@ -247,9 +260,20 @@ impl Simulation {
     }
 
     /// Largest x of any fluid particle.
+    /// Largest x of a fluid particle still in the domain.
     pub fn front(&self) -> f64 {
         let p = &self.particles;
-        p.x[..p.n_fluid].iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+        (0..p.n_fluid).filter(|&i| !self.is_lost(i)).map(|i| p.x[i]).fold(f64::NEG_INFINITY, f64::max)
+    }
+
+    /// Whether fluid particle i has left the domain (see `sph::outflow`).
+    pub fn is_lost(&self, i: usize) -> bool {
+        self.outflow.as_ref().is_some_and(|o| o.is_lost(i))
+    }
+
+    /// Fluid particles that have left the domain so far.
+    pub fn lost_particles(&self) -> usize {
+        self.outflow.as_ref().map_or(0, |o| o.lost())
     }
 
     /// Kinetic energy of the fluid (J per metre of depth).
@@ -293,7 +317,8 @@ impl Simulation {
         let mut ax = vec![0.0; nf];
         let mut az = vec![0.0; nf];
         {
-            let ctx = ForceContext { particles: &self.particles, neighbours: &self.neighbours, kernel: &self.kernel };
+            let g = (gravity[0] * gravity[0] + gravity[1] * gravity[1]).sqrt();
+            let ctx = ForceContext { particles: &self.particles, neighbours: &self.neighbours, kernel: &self.kernel, dt, gravity: g };
             for f in &self.forces {
                 let tf = Instant::now();
                 f.accumulate(&ctx, &mut ax, &mut az);
@@ -414,10 +439,25 @@ impl Simulation {
             a_max = a_max.max((dax * dax + daz * daz).sqrt());
         }
         p.wrap();
+        self.timings.other += t5.elapsed().as_secs_f64();
+        if let Some(sh) = &self.shifting {
+            let t6 = Instant::now();
+            sh.apply(p, &self.neighbours, &self.kernel, rho0, &density.surface, dt);
+            self.timings.shifting += t6.elapsed().as_secs_f64();
+        }
+        if let Some(out) = self.outflow.as_mut() {
+            let newly = out.apply(p);
+            if newly > 0 {
+                let msg = format!("{newly} fluid particle(s) left the domain the walls span at t = {:.4} s and were frozen there ({} in all)", self.time + dt, out.lost());
+                if self.warnings.len() < 20 {
+                    eprintln!("warning: {msg}");
+                    self.warnings.push(msg);
+                }
+            }
+        }
         self.a_max = a_max;
         self.time += dt;
         self.step += 1;
-        self.timings.other += t5.elapsed().as_secs_f64();
         Ok(StepReport {
             dt,
             limit,
@@ -428,4 +468,15 @@ impl Simulation {
             viscous_iterations,
         })
     }
+}
+
+/// The thickest vertical column of fluid at the start, on dx-wide bins in x.
+fn deepest_column(p: &Particles, dx: f64) -> f64 {
+    let mut columns: std::collections::HashMap<i64, (f64, f64)> = std::collections::HashMap::new();
+    for i in 0..p.n_fluid {
+        let c = columns.entry((p.x[i] / dx).floor() as i64).or_insert((f64::INFINITY, f64::NEG_INFINITY));
+        c.0 = c.0.min(p.z[i]);
+        c.1 = c.1.max(p.z[i]);
+    }
+    columns.values().map(|(lo, hi)| hi - lo + dx).fold(dx, f64::max)
 }
