@@ -4,7 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 use crate::rheology::Rheology;
-use crate::terrain::{release_sites, Profile};
+use crate::terrain::{release_between, release_sites, Profile};
 use crate::sph::free_surface::SurfaceCondition;
 use crate::sph::ppe_source::SourceKind;
 use std::path::Path;
@@ -45,6 +45,9 @@ pub struct Scene {
     pub viscous: Viscous,
     #[serde(default)]
     pub output: Output,
+    /// Particle shifting (an effect: absent means none).
+    #[serde(default)]
+    pub shifting: Option<ShiftingSpec>,
     /// Periodic boundaries (an effect: absent means none).
     #[serde(default)]
     pub periodic: Option<Periodic>,
@@ -144,6 +147,10 @@ pub struct Time {
     /// Largest adaptive step in s.
     #[serde(default)]
     pub dt_max: Option<f64>,
+    /// End the run at the first frame after the kinetic-energy peak where KE falls
+    /// below 1e-3 of that peak (the flow has stopped); `end` is then an upper bound.
+    #[serde(default)]
+    pub stop_at_rest: bool,
 }
 
 fn default_cfl() -> f64 {
@@ -308,8 +315,59 @@ pub struct TerrainSpec {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Release {
-    /// Polygon vertices (x, z) in m, in order.
-    pub polygon: Vec<[f64; 2]>,
+    /// Polygon vertices (x, z) in m, in order: fluid where it lies above the terrain.
+    #[serde(default)]
+    pub polygon: Option<Vec<[f64; 2]>>,
+    /// Pre-failure surface, a CSV of (x, z) relative to the scene file: fluid between it
+    /// and the terrain (the post-failure surface) wherever it lies above the terrain.
+    #[serde(default)]
+    pub pre_failure: Option<String>,
+    /// The pre-failure surface given inline.
+    #[serde(default)]
+    pub pre_failure_points: Option<Vec<[f64; 2]>>,
+    /// The loaded pre-failure profile (resolved when the scene is read).
+    #[serde(skip)]
+    pub pre_failure_profile: Option<Profile>,
+}
+
+impl Release {
+    /// Fluid sites of this release on the dx lattice.
+    pub fn sites(&self, dx: f64, terrain: Option<&Profile>) -> Vec<(f64, f64)> {
+        match (&self.polygon, &self.pre_failure_profile, terrain) {
+            (Some(poly), _, _) => release_sites(poly, dx, terrain),
+            (None, Some(pre), Some(bed)) => release_between(pre, bed, dx),
+            _ => Vec::new(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ShiftingSpec {
+    /// `skillen` (default; Skillen et al. 2013: D = A h |u| dt, A = 2) or `lind` (Lind et
+    /// al. 2012: D = A h^2, A = 0.5).
+    #[serde(default)]
+    pub model: ShiftModel,
+    /// A in the diffusion coefficient D (default: the model's).
+    #[serde(default)]
+    pub coefficient: Option<f64>,
+}
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ShiftModel {
+    Lind,
+    #[default]
+    Skillen,
+}
+
+impl ShiftingSpec {
+    pub fn coefficient(&self) -> f64 {
+        self.coefficient.unwrap_or(match self.model {
+            ShiftModel::Lind => 0.5,
+            ShiftModel::Skillen => 2.0,
+        })
+    }
 }
 
 #[derive(Debug, Clone, Copy, Serialize, Deserialize)]
@@ -379,6 +437,18 @@ impl Scene {
                 (None, Some(points)) => Profile::new(points, "terrain.points").map_err(invalid)?,
                 _ => return Err(invalid("needs exactly one of `profile` (a CSV file) or `points`".into())),
             });
+        }
+        for (k, r) in scene.releases.iter_mut().enumerate() {
+            let invalid = |message: String| SceneError::Invalid { path: origin.to_string(), key: format!("release[{k}]"), message };
+            r.pre_failure_profile = match (&r.polygon, &r.pre_failure, &r.pre_failure_points) {
+                (Some(_), None, None) => None,
+                (None, Some(file), None) => Some(Profile::from_csv(&base.join(file)).map_err(invalid)?),
+                (None, None, Some(points)) => Some(Profile::new(points, &format!("release[{k}].pre_failure_points")).map_err(invalid)?),
+                _ => return Err(invalid("needs exactly one of `polygon`, `pre_failure` (a CSV file) or `pre_failure_points`".into())),
+            };
+            if r.pre_failure_profile.is_some() && scene.profile.is_none() {
+                return Err(invalid("a pre-failure release needs a [terrain] (the post-failure surface) to fill down to".into()));
+            }
         }
         scene.validate(origin)?;
         Ok(scene)
@@ -451,6 +521,12 @@ impl Scene {
         if self.solver.max_it == 0 {
             return bad("solver.max_it", "must be at least 1".into());
         }
+        if let Some(sh) = &self.shifting {
+            let a = sh.coefficient();
+            if !(a.is_finite() && a > 0.0 && a <= 10.0) {
+                return bad("shifting.coefficient", format!("must lie in (0, 10], got {a}"));
+            }
+        }
         if let Some(per) = &self.periodic {
             let l = per.x[1] - per.x[0];
             if !(per.x.iter().all(|v| v.is_finite()) && l >= 2.0 * self.h() * 2.0) {
@@ -465,17 +541,23 @@ impl Scene {
             return bad("fluid_block", "at least one [[fluid_block]] or [[release]] is required".into());
         }
         for (k, r) in self.releases.iter().enumerate() {
-            let key = format!("release[{k}].polygon");
-            if r.polygon.len() < 3 || !r.polygon.iter().flatten().all(|v| v.is_finite()) {
-                return bad(&key, format!("needs at least three finite (x, z) vertices, got {}", r.polygon.len()));
-            }
-            if let Some(p) = &self.profile {
-                let (x0, x1) = p.x_range();
-                if r.polygon.iter().any(|v| v[0] < x0 || v[0] > x1) {
-                    return bad(&key, format!("lies outside the terrain profile, which spans x = {x0} to {x1} m"));
+            let key = match &r.polygon {
+                Some(poly) => {
+                    let key = format!("release[{k}].polygon");
+                    if poly.len() < 3 || !poly.iter().flatten().all(|v| v.is_finite()) {
+                        return bad(&key, format!("needs at least three finite (x, z) vertices, got {}", poly.len()));
+                    }
+                    if let Some(p) = &self.profile {
+                        let (x0, x1) = p.x_range();
+                        if poly.iter().any(|v| v[0] < x0 || v[0] > x1) {
+                            return bad(&key, format!("lies outside the terrain profile, which spans x = {x0} to {x1} m"));
+                        }
+                    }
+                    key
                 }
-            }
-            if release_sites(&r.polygon, self.resolution.dx, self.profile.as_ref()).is_empty() {
+                None => format!("release[{k}].pre_failure"),
+            };
+            if r.sites(self.resolution.dx, self.profile.as_ref()).is_empty() {
                 return bad(&key, "holds no particle above the terrain: the release zone lies under the terrain (or is thinner than dx)".into());
             }
         }
