@@ -30,6 +30,9 @@ enum Command {
         /// Runs at a time (default: the number of cores).
         #[arg(long)]
         jobs: Option<usize>,
+        /// Particle spacing (m) for every run instead of the scene's: a coarse sweep.
+        #[arg(long)]
+        dx: Option<f64>,
         /// PETSc options for every run, after `--`.
         #[arg(last = true, value_name = "PETSC_OPTIONS")]
         petsc: Vec<String>,
@@ -45,6 +48,19 @@ enum Command {
         /// PETSc options, after `--`.
         #[arg(last = true, value_name = "PETSC_OPTIONS")]
         petsc: Vec<String>,
+    },
+    /// Draw PNG pictures of a run from its NetCDF output: snapshots of the flow over the
+    /// terrain coloured by speed, and the final deposit against the pre- and
+    /// post-failure profiles.
+    Plot {
+        /// NetCDF output of `runout run --out`.
+        output: PathBuf,
+        /// Folder for snapshots.png and deposit.png (default: beside OUT.nc, named after it).
+        #[arg(long, value_name = "DIR")]
+        dir: Option<PathBuf>,
+        /// Snapshot panels, evenly spaced frames from the first to the last.
+        #[arg(long, default_value_t = 6)]
+        panels: usize,
     },
     /// Run a scene (the built-in small dam break when SCENE is omitted).
     Run {
@@ -81,14 +97,21 @@ fn main() -> ExitCode {
 fn real_main() -> Result<ExitCode> {
     let cli = Cli::parse();
     match cli.command {
-        Command::Sweep { scene, vary, jobs, petsc } => {
+        Command::Sweep { scene, vary, jobs, dx, petsc } => {
             Scene::from_file(&scene)?;
             let variations = vary.iter().map(|v| runout::sweep::Variation::parse(v)).collect::<Result<Vec<_>>>()?;
             let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
-            let rows = runout::sweep::run(&scene, &variations, jobs, &petsc)?;
+            let rows = runout::sweep::run(&scene, &variations, jobs, dx, &petsc)?;
             print!("{}", runout::sweep::table(&rows));
             if rows.iter().any(|r| r.error.is_some()) {
                 return Ok(ExitCode::FAILURE);
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Plot { output, dir, panels } => {
+            let dir = dir.unwrap_or_else(|| output.with_extension(""));
+            for path in runout::output::plot::plot(&output, &dir, panels)? {
+                println!("wrote {}", path.display());
             }
             Ok(ExitCode::SUCCESS)
         }
@@ -156,7 +179,23 @@ fn real_main() -> Result<ExitCode> {
                 println!("particles  {} fluid, {} wall", sum.particles.fluid, sum.particles.wall);
                 println!("steps      {} to t = {:.4} s in {:.2} s wall", sum.steps, sum.sim_time_s, sum.wall_time_s);
                 println!("PPE        {} + {}: {:.1} iterations mean, {} max", sum.petsc_options.ksp_type, sum.petsc_options.pc_type, sum.ppe.iterations_mean, sum.ppe.iterations_max);
-                println!("run-out    {:.4} m (front of the fluid at the last frame)", sum.runout_m);
+                println!("run-out    {:.4} m (front of the fluid at the last frame); deposit toe {:.4} m, moved {:.4} m", sum.runout_m, sum.deposit_toe_m, sum.toe_travel_m);
+                if let Some(t) = sum.stopped_at_s {
+                    println!("at rest    from t = {t:.3} s (kinetic energy below 1e-3 of its peak)");
+                }
+                if sum.particles.lost > 0 {
+                    println!("lost       {} fluid particles left the domain", sum.particles.lost);
+                }
+                let t = &sum.timings;
+                let mut stages = vec![format!("neighbours {:.2}", t.neighbours), format!("density {:.2}", t.density), format!("PPE assemble {:.2}", t.ppe_assemble), format!("PPE solve {:.2}", t.ppe_solve)];
+                if t.viscous > 0.0 {
+                    stages.push(format!("viscous {:.2}", t.viscous));
+                }
+                if t.shifting > 0.0 {
+                    stages.push(format!("shifting {:.2}", t.shifting));
+                }
+                stages.push(format!("other {:.2} (of which {})", t.other, t.forces.iter().map(|(k, v)| format!("{k} {v:.2}")).collect::<Vec<_>>().join(", ")));
+                println!("time (s)   {}", stages.join(", "));
                 if let Some(o) = &out {
                     println!("output     {}", o.display());
                 }

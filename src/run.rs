@@ -73,15 +73,19 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Option<SimError>
         visc_max = visc_max.max(rep.viscous_iterations);
         dt_min = dt_min.min(rep.dt);
         dt_max = dt_max.max(rep.dt);
+        // Envelopes every step: peaks between frames count.
+        products.frame(&sim);
         if sim.time >= target - 1e-6 * rep.dt {
             front.push([sim.time, sim.front()]);
             energy.push([sim.time, sim.kinetic_energy()]);
-            products.frame(&sim);
             if let Some(w) = writer.as_mut() {
                 w.write_frame(&sim).context("writing NetCDF frame")?;
             }
             while next_out <= sim.time + 1e-6 * rep.dt {
                 next_out += interval;
+            }
+            if sim.scene.time.stop_at_rest && stop_time(&energy).is_some() {
+                break;
             }
         }
         bar.set_position(((sim.time / end) * 1000.0) as u64);
@@ -92,19 +96,23 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Option<SimError>
         w.close().context("closing NetCDF output")?;
     }
     let steps = sim.step.max(1);
+    let along = products.finish();
     let summary = Summary {
         scene: sim.scene.name.clone(),
-        particles: ParticleCounts { fluid: sim.particles.n_fluid, wall: sim.particles.n_wall() },
+        particles: ParticleCounts { fluid: sim.particles.n_fluid, wall: sim.particles.n_wall(), lost: sim.lost_particles() },
         steps: sim.step,
         sim_time_s: sim.time,
         wall_time_s: started.elapsed().as_secs_f64(),
         dt_min_s: if dt_min.is_finite() { dt_min } else { 0.0 },
         dt_max_s: dt_max,
         runout_m: front.last().map(|f| f[1]).unwrap_or(0.0),
+        travel_m: front.last().map(|f| f[1] - front[0][1]).unwrap_or(0.0),
+        deposit_toe_m: along.deposit_toe_x,
+        toe_travel_m: along.deposit_toe_x - along.initial_toe_x,
         front,
         stopped_at_s: stop_time(&energy),
         kinetic_energy: energy,
-        along_x: products.finish(),
+        along_x: along,
         ppe: PpeSummary {
             iterations_mean: it_sum as f64 / steps as f64,
             iterations_max: it_max,

@@ -71,19 +71,44 @@ fn scale(doc: &mut toml::Value, name: &str, factor: f64) -> Result<()> {
 pub struct SweepRow {
     pub label: String,
     pub runout_m: Option<f64>,
+    /// How far the toe moved (the summary's toe_travel_m): the run-out distance the
+    /// change is measured on.
+    pub travel_m: Option<f64>,
     pub wall_s: f64,
     pub error: Option<String>,
 }
 
 /// Runs the base scene and every variant; returns the base first.
-pub fn run(scene: &Path, variations: &[Variation], jobs: usize, petsc: &[String]) -> Result<Vec<SweepRow>> {
+/// `dx`, when given, replaces the scene's resolution in every run (a coarse sweep).
+pub fn run(scene: &Path, variations: &[Variation], jobs: usize, dx: Option<f64>, petsc: &[String]) -> Result<Vec<SweepRow>> {
     let text = std::fs::read_to_string(scene).with_context(|| format!("cannot read {}", scene.display()))?;
     let mut doc: toml::Value = toml::from_str(&text).with_context(|| format!("{} is not valid TOML", scene.display()))?;
-    // Variant files live elsewhere: make the terrain CSV path absolute.
+    // Variant files live elsewhere: make the CSV paths the scene names absolute.
     let base_dir = scene.parent().unwrap_or(Path::new(".")).canonicalize().unwrap_or_else(|_| PathBuf::from("."));
-    if let Some(p) = doc.get_mut("terrain").and_then(|t| t.get_mut("profile")) {
+    let absolute = |p: &mut toml::Value| {
         if let Some(s) = p.as_str() {
             *p = toml::Value::String(base_dir.join(s).display().to_string());
+        }
+    };
+    if let Some(p) = doc.get_mut("terrain").and_then(|t| t.get_mut("profile")) {
+        absolute(p);
+    }
+    if let Some(releases) = doc.get_mut("release").and_then(|r| r.as_array_mut()) {
+        for r in releases {
+            if let Some(p) = r.get_mut("pre_failure") {
+                absolute(p);
+            }
+        }
+    }
+    if let Some(dx) = dx {
+        if !(dx.is_finite() && dx > 0.0) {
+            bail!("--dx must be a positive length in m, got {dx}");
+        }
+        match doc.get_mut("resolution").and_then(|r| r.as_table_mut()) {
+            Some(r) => {
+                r.insert("dx".into(), toml::Value::Float(dx));
+            }
+            None => bail!("the scene has no [resolution] table"),
         }
     }
     let mut variants = vec![("base".to_string(), doc.clone())];
@@ -139,7 +164,8 @@ pub fn run(scene: &Path, variations: &[Variation], jobs: usize, petsc: &[String]
                         error = Some(msg.trim().lines().last().unwrap_or("failed").to_string());
                     }
                     let runout_m = summary.as_ref().and_then(|s| s["runout_m"].as_f64());
-                    rows[k] = Some(SweepRow { label: variants[k].0.clone(), runout_m, wall_s, error });
+                    let travel_m = summary.as_ref().and_then(|s| s["toe_travel_m"].as_f64());
+                    rows[k] = Some(SweepRow { label: variants[k].0.clone(), runout_m, travel_m, wall_s, error });
                 }
             }
         }
@@ -149,16 +175,18 @@ pub fn run(scene: &Path, variations: &[Variation], jobs: usize, petsc: &[String]
 }
 
 /// The table: variant, run-out, change against the base, wall time.
+/// The sweep as a table: the front (leading particle) at the end, the run-out (how far
+/// the toe of the mass moved, stray particles aside), and its change against the base.
 pub fn table(rows: &[SweepRow]) -> String {
-    let base = rows.first().and_then(|r| r.runout_m);
-    let mut out = format!("{:<28} {:>12} {:>10} {:>9}\n", "variant", "run-out (m)", "change", "wall (s)");
+    let base = rows.first().and_then(|r| r.travel_m);
+    let mut out = format!("{:<28} {:>10} {:>12} {:>10} {:>9}\n", "variant", "front (m)", "run-out (m)", "change", "wall (s)");
     for r in rows {
-        let change = match (r.runout_m, base) {
+        let change = match (r.travel_m, base) {
             (Some(v), Some(b)) if r.label != "base" && b != 0.0 => format!("{:+.1} %", 100.0 * (v - b) / b),
             _ => "".into(),
         };
-        let value = r.runout_m.map(|v| format!("{v:.3}")).unwrap_or_else(|| "failed".into());
-        out.push_str(&format!("{:<28} {:>12} {:>10} {:>9.1}", r.label, value, change, r.wall_s));
+        let show = |v: Option<f64>| v.map(|v| format!("{v:.3}")).unwrap_or_else(|| "failed".into());
+        out.push_str(&format!("{:<28} {:>10} {:>12} {:>10} {:>9.1}", r.label, show(r.runout_m), show(r.travel_m), change, r.wall_s));
         if let Some(e) = &r.error {
             out.push_str(&format!("  ({e})"));
         }

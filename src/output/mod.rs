@@ -1,3 +1,4 @@
 pub mod netcdf;
+pub mod plot;
 pub mod products;
 pub mod summary;

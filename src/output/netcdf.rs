@@ -90,6 +90,24 @@ impl FrameWriter {
                 v.put_attribute("comment", "lagged from the start of the step that produced the frame; NaN on wall particles")?;
             }
         }
+        // The terrain and any pre-failure surface, so plots and GIS users need no scene.
+        let mut profiles = Vec::new();
+        if let Some(t) = &sim.scene.profile {
+            profiles.push(("terrain", "terrain (post-failure) surface", t));
+        }
+        if let Some(pre) = sim.scene.releases.iter().find_map(|r| r.pre_failure_profile.as_ref()) {
+            profiles.push(("pre_failure", "pre-failure surface (terrain plus the failing mass)", pre));
+        }
+        for (name, long, prof) in profiles {
+            let dim = format!("{name}_point");
+            file.add_dimension(&dim, prof.x.len())?;
+            for (axis, data, what) in [("x", &prof.x, "horizontal distance"), ("z", &prof.z, "elevation")] {
+                let mut v = file.add_variable::<f64>(&format!("{name}_{axis}"), &[dim.as_str()])?;
+                v.put_attribute("long_name", format!("{long}: {what}").as_str())?;
+                v.put_attribute("units", "m")?;
+                v.put_values(data.as_slice(), ..)?;
+            }
+        }
         {
             let mut f = file.add_variable::<f64>("front", &["time"])?;
             f.put_attribute("long_name", "largest x of any fluid particle")?;

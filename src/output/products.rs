@@ -1,6 +1,6 @@
 //! Results a hazard engineer needs, on a regular grid along x (spacing dx): flow depth
-//! and surface elevation per frame, and over the run the maximum flow depth, the maximum
-//! speed and the final deposit. The bed is the terrain profile where the scene has one,
+//! and surface elevation per frame, and over the run the maximum flow depth, speed and
+//! pressure (the basal load) and the final deposit. The bed is the terrain profile where the scene has one,
 //! else the lowest fluid particle's level at the start (a flat floor).
 
 use crate::simulation::Simulation;
@@ -16,11 +16,20 @@ pub struct AlongProfile {
     pub max_flow_depth: Vec<f64>,
     /// Highest fluid speed seen in each bin over the run, m/s.
     pub max_speed: Vec<f64>,
+    /// Highest fluid pressure seen in each bin over the run (the basal load), Pa.
+    pub max_pressure: Vec<f64>,
     /// Free-surface elevation at the last frame (NaN where no fluid), m.
     pub final_surface_z: Vec<f64>,
     /// Deposit thickness at the last frame (0 where no fluid), m.
     pub deposit_thickness: Vec<f64>,
+    /// Toe of the mass at the start and at the end: the largest x where the fluid is at
+    /// least `TOE_DEPTH` dx thick (so stray particles ahead of the flow do not count), m.
+    pub initial_toe_x: f64,
+    pub deposit_toe_x: f64,
 }
+
+/// Thickness, in dx, that counts as flow for the toe.
+pub const TOE_DEPTH: f64 = 2.0;
 
 /// Accumulates the envelopes frame by frame.
 pub struct ProfileProducts {
@@ -58,7 +67,7 @@ impl ProfileProducts {
         ProfileProducts {
             x0: lo,
             dx,
-            out: AlongProfile { x, bed_z, max_flow_depth: zeros.clone(), max_speed: zeros.clone(), final_surface_z: vec![f64::NAN; n], deposit_thickness: zeros },
+            out: AlongProfile { x, bed_z, max_flow_depth: zeros.clone(), max_speed: zeros.clone(), max_pressure: zeros.clone(), final_surface_z: vec![f64::NAN; n], deposit_thickness: zeros, initial_toe_x: f64::NAN, deposit_toe_x: f64::NAN },
         }
     }
 
@@ -68,7 +77,11 @@ impl ProfileProducts {
         let n = self.out.x.len();
         let mut surface = vec![f64::NEG_INFINITY; n];
         let mut speed = vec![0.0f64; n];
+        let mut pressure = vec![0.0f64; n];
         for i in 0..p.n_fluid {
+            if sim.is_lost(i) {
+                continue;
+            }
             let k = ((p.x[i] - self.x0) / self.dx).floor();
             if k < 0.0 || k as usize >= n {
                 continue;
@@ -76,14 +89,21 @@ impl ProfileProducts {
             let k = k as usize;
             surface[k] = surface[k].max(p.z[i] + 0.5 * p.spacing);
             speed[k] = speed[k].max((p.u[i] * p.u[i] + p.w[i] * p.w[i]).sqrt());
+            pressure[k] = pressure[k].max(p.pressure[i]);
         }
         for k in 0..n {
             let depth = if surface[k].is_finite() { (surface[k] - self.out.bed_z[k]).max(0.0) } else { 0.0 };
             self.out.max_flow_depth[k] = self.out.max_flow_depth[k].max(depth);
             self.out.max_speed[k] = self.out.max_speed[k].max(speed[k]);
+            self.out.max_pressure[k] = self.out.max_pressure[k].max(pressure[k]);
             self.out.final_surface_z[k] = if surface[k].is_finite() { surface[k] } else { f64::NAN };
             self.out.deposit_thickness[k] = depth;
         }
+        let toe = (0..n).rev().find(|&k| self.out.deposit_thickness[k] >= TOE_DEPTH * self.dx - 1e-9).map(|k| self.out.x[k] + 0.5 * self.dx).unwrap_or(f64::NAN);
+        if self.out.initial_toe_x.is_nan() {
+            self.out.initial_toe_x = toe;
+        }
+        self.out.deposit_toe_x = toe;
     }
 
     pub fn finish(self) -> AlongProfile {

@@ -33,6 +33,8 @@ mod tests {
 pub struct ParticleCounts {
     pub fluid: usize,
     pub wall: usize,
+    /// Fluid particles that left the domain the walls span (frozen where they left).
+    pub lost: usize,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -72,7 +74,15 @@ pub struct Summary {
     pub dt_max_s: f64,
     /// [t_s, x_front_m] for every output frame.
     pub front: Vec<[f64; 2]>,
+    /// Front position (largest fluid x) at the end, m.
     pub runout_m: f64,
+    /// How far the front moved over the run, m.
+    pub travel_m: f64,
+    /// Toe of the deposit at the end: the largest x where it is at least 2 dx thick, m.
+    pub deposit_toe_m: f64,
+    /// How far the toe moved from the initial mass's: the run-out distance (the sweep's
+    /// measure; stray particles ahead of the flow do not move it), m.
+    pub toe_travel_m: f64,
     /// [t_s, kinetic energy in J per metre of depth] for every output frame.
     pub kinetic_energy: Vec<[f64; 2]>,
     /// First frame after the kinetic-energy peak where it fell below
