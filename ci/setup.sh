@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Installs what runout needs on Debian 12: PETSc 3.18 (with hypre, MUMPS, OpenMPI),
-# netCDF, libclang for bindgen, pkg-config. Idempotent and quick when already installed.
+# netCDF, libclang for bindgen, pkg-config, and a font for `runout plot` labels.
+# Idempotent and quick when already installed.
 set -euo pipefail
-PACKAGES=(libpetsc-real3.18-dev libnetcdf-dev netcdf-bin libclang-dev pkg-config)
+PACKAGES=(libpetsc-real3.18-dev libnetcdf-dev netcdf-bin libclang-dev pkg-config fonts-dejavu-core)
 missing=()
 for p in "${PACKAGES[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -218,3 +218,85 @@ fn sweep_prints_run_out_changes_against_the_base() {
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("no cohesion to vary"));
 }
+
+#[test]
+fn an_effect_that_is_off_costs_nothing_and_one_that_is_on_is_timed() {
+    // The dam break made inviscid runs no viscous pass and no shifting; the same scene
+    // with [shifting] spends time in it and lists it as an effect.
+    let plain = tmp("inviscid.toml");
+    std::fs::write(&plain, std::fs::read_to_string(short_dam_break()).unwrap().replace("viscosity = 1.0e-3", "viscosity = 0.0")).unwrap();
+    let shifted = tmp("shifted.toml");
+    std::fs::write(&shifted, std::fs::read_to_string(&plain).unwrap() + "\n[shifting]\nmodel = \"skillen\"\n").unwrap();
+    let mut timings = Vec::new();
+    for scene in [&plain, &shifted] {
+        let summary = tmp(&format!("effects-{}.json", scene.file_stem().unwrap().to_string_lossy()));
+        let out = runout().args(["run", scene.to_str().unwrap(), "-q", "--force", "--summary", summary.to_str().unwrap()]).output().unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+        timings.push(s["timings"].clone());
+    }
+    assert_eq!(timings[0]["shifting"].as_f64(), Some(0.0));
+    assert_eq!(timings[0]["viscous"].as_f64(), Some(0.0));
+    assert!(timings[1]["shifting"].as_f64().unwrap() > 0.0, "{}", timings[1]);
+    let forces: Vec<&str> = timings[0]["forces"].as_object().unwrap().keys().map(|k| k.as_str()).collect();
+    assert_eq!(forces, ["gravity", "wall_repulsion"]);
+    let out = runout().args(["check", shifted.to_str().unwrap(), "--steps", "1"]).output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("particle shifting (skillen, a = 2)"), "{text}");
+}
+
+#[test]
+fn newtonian_and_bingham_scenes_show_different_effects() {
+    let effects = |name: &str| -> String {
+        let out = runout().args(["check", &case(name), "--steps", "1"]).output().unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        String::from_utf8_lossy(&out.stdout).lines().find(|l| l.starts_with("effects")).unwrap().to_string()
+    };
+    let water = effects("dam_break.toml");
+    let mud = effects("bayi_gully.toml");
+    // Water: a constant viscosity, explicit, with no rheology state.
+    assert!(water.contains("viscosity,") && !water.contains("viscosity_implicit") && !water.contains("rheology"), "{water}");
+    assert!(mud.contains("viscosity_implicit") && mud.contains("rheology (bingham)"), "{mud}");
+}
+
+#[test]
+fn plot_draws_snapshots_and_the_deposit_from_the_netcdf_alone() {
+    let nc = tmp("plot.nc");
+    let out = runout().args(["run", &case("slope_release.toml"), "-q", "--force", "--out", nc.to_str().unwrap()]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let dir = tmp("plots");
+    let _ = std::fs::remove_dir_all(&dir);
+    let out = runout().args(["plot", nc.to_str().unwrap(), "--dir", dir.to_str().unwrap(), "--panels", "3"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    for (name, min_height) in [("snapshots.png", 3 * 180), ("deposit.png", 420)] {
+        let bytes = std::fs::read(dir.join(name)).unwrap();
+        assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{name} is a PNG");
+        // IHDR: width and height, big-endian, at bytes 16..24.
+        let w = u32::from_be_bytes(bytes[16..20].try_into().unwrap());
+        let h = u32::from_be_bytes(bytes[20..24].try_into().unwrap());
+        assert!(w == 1400 && h >= min_height as u32, "{name}: {w} x {h}");
+        assert!(bytes.len() > 20_000, "{name} has content ({} bytes)", bytes.len());
+    }
+    // The terrain travels in the file.
+    let f = netcdf::open(&nc).unwrap();
+    assert!(f.variable("terrain_x").is_some() && f.variable("terrain_z").is_some());
+    let bad = runout().args(["plot", "/nonexistent.nc"]).output().unwrap();
+    assert!(!bad.status.success() && String::from_utf8_lossy(&bad.stderr).contains("cannot open /nonexistent.nc"));
+}
+
+#[test]
+fn stop_at_rest_ends_the_run_when_the_flow_has_stopped() {
+    // The Bingham slope layer below its yield ratio barely moves: its kinetic energy
+    // peaks at the start-up transient and decays, so the run ends long before `end`.
+    let text = std::fs::read_to_string(case("slope_release.toml")).unwrap().replace("end = 2.0", "end = 30.0\nstop_at_rest = true").replace("cohesion = 100.0", "cohesion = 2000.0");
+    let scene = tmp("rest.toml");
+    std::fs::write(&scene, text).unwrap();
+    let summary = tmp("rest.json");
+    let out = runout().args(["run", scene.to_str().unwrap(), "-q", "--force", "--summary", summary.to_str().unwrap()]).current_dir(env!("CARGO_MANIFEST_DIR")).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    let stopped = s["stopped_at_s"].as_f64().expect("the flow stops");
+    let t_end = s["sim_time_s"].as_f64().unwrap();
+    println!("stop_at_rest: stopped at {stopped} s, run ended at {t_end} s");
+    assert!((t_end - stopped).abs() < 1e-9 && t_end < 30.0, "ended at {t_end}, stopped at {stopped}");
+}

@@ -45,3 +45,62 @@ fn release_under_the_terrain_is_refused() {
     let e = Scene::from_str(&text, "outside.toml").unwrap_err().to_string();
     assert!(e.contains("outside the terrain profile"), "{e}");
 }
+
+/// A release between pre- and post-failure profiles: a 0.3 m thick layer on the slope
+/// of `slope_release.toml`, given inline.
+fn layered_scene(pre: &str) -> String {
+    std::fs::read_to_string(common::case("slope_release.toml"))
+        .unwrap()
+        .replace("polygon = [[0.05, 1.17], [0.5, 0.9], [0.5, 1.1], [0.05, 1.37]]", &format!("pre_failure_points = {pre}"))
+}
+
+#[test]
+fn release_between_pre_and_post_failure_profiles() {
+    // The layer's top lies 0.3 m (measured vertically) above the bed for x in [0.1, 0.6].
+    let scene = Scene::from_str(&layered_scene("[[0.0, 1.2], [0.1, 1.14], [0.1001, 1.44], [0.6, 1.14], [0.6001, 0.84], [2.0, 0.0], [5.0, 0.0]]"), "layer.toml").unwrap();
+    let _petsc = common::init();
+    let sim = Simulation::new(scene).unwrap();
+    let p = &sim.particles;
+    let area = p.n_fluid as f64 * p.spacing * p.spacing;
+    // 0.5 m x 0.3 m, less the dx/2 the fluid keeps clear of the bed along the slope.
+    let expect = 0.5 * 0.3 - 0.5 * p.spacing * 0.5 * (1.0f64 + 0.6f64.powi(2)).sqrt();
+    println!("release between profiles: {} particles, area {area:.4} m^2 (expected {expect:.4})", p.n_fluid);
+    assert!((area - expect).abs() < 0.05 * expect, "area {area} vs {expect}");
+    for i in 0..p.n_fluid {
+        assert!(p.x[i] > 0.1 && p.x[i] < 0.6, "x = {}", p.x[i]);
+    }
+}
+
+#[test]
+fn pre_failure_release_errors_name_the_key() {
+    // Entirely under the terrain.
+    let e = Scene::from_str(&layered_scene("[[0.0, 1.0], [2.0, -0.2], [5.0, -0.5]]"), "under.toml").unwrap_err().to_string();
+    assert!(e.contains("release[0].pre_failure") && e.contains("under the terrain"), "{e}");
+    // A release that needs a terrain to fill down to.
+    let no_terrain = layered_scene("[[0.0, 1.5], [1.0, 1.5]]").replace("[terrain]\npoints = [[0.0, 1.2], [2.0, 0.0], [5.0, 0.0]]", "");
+    let e = Scene::from_str(&no_terrain, "bare.toml").unwrap_err().to_string();
+    assert!(e.contains("release[0]") && e.contains("needs a [terrain]"), "{e}");
+    // Both forms at once.
+    let both = layered_scene("[[0.0, 1.5], [1.0, 1.5]]").replace("pre_failure_points", "polygon = [[0.05, 1.17], [0.5, 0.9], [0.5, 1.1]]\npre_failure_points");
+    let e = Scene::from_str(&both, "both.toml").unwrap_err().to_string();
+    assert!(e.contains("exactly one of `polygon`, `pre_failure`"), "{e}");
+    // A missing CSV names the file.
+    let missing = layered_scene("[[0.0, 1.5], [1.0, 1.5]]").replace("pre_failure_points = [[0.0, 1.5], [1.0, 1.5]]", "pre_failure = \"nowhere.csv\"");
+    let e = Scene::from_str(&missing, "missing.toml").unwrap_err().to_string();
+    assert!(e.contains("nowhere.csv"), "{e}");
+}
+
+#[test]
+fn gully_scenes_are_reconstructed_at_the_papers_scale() {
+    // The seed: Bayi 5,177 fluid particles at dx = 3 m, Wenjia 4,126.
+    for (name, paper) in [("bayi_gully.toml", 5177.0), ("wenjia_gully.toml", 4126.0)] {
+        let scene = common::load(name);
+        assert_eq!(scene.resolution.dx, 3.0);
+        let n = scene.releases.iter().map(|r| r.sites(3.0, scene.profile.as_ref()).len()).sum::<usize>() as f64;
+        println!("{name}: {n} fluid particles (paper {paper})");
+        assert!((n - paper).abs() < 0.06 * paper, "{name}: {n} fluid particles vs the paper's {paper}");
+        let t = scene.profile.as_ref().unwrap();
+        let (x0, x1) = t.x_range();
+        assert!(x1 - x0 > 2500.0, "{name}: the profile spans {} m", x1 - x0);
+    }
+}
