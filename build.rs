@@ -8,6 +8,7 @@ const INSTALL_HINT: &str = "runout needs PETSc 3.18 and netCDF: run `bash ci/set
 
 fn main() {
     println!("cargo:rerun-if-changed=build.rs");
+    git_revision();
     println!("cargo:rerun-if-changed=src/petsc/wrapper.h");
     let petsc = match pkg_config::Config::new().atleast_version("3.18").probe("PETSc") {
         Ok(lib) => lib,
@@ -27,7 +28,7 @@ fn main() {
         .header("src/petsc/wrapper.h")
         .parse_callbacks(Box::new(bindgen::CargoCallbacks::new()))
         .allowlist_function(
-            "Petsc(Initialize|Finalize|Initialized|PushErrorHandler|ReturnErrorHandler|ErrorMessage|OptionsSetValue|OptionsHasName|OptionsLeft|OptionsAllUsed|OptionsLeftGet|OptionsLeftRestore|Free|ViewerBinaryOpen|ViewerDestroy)",
+            "Petsc(Initialize|Finalize|Initialized|PushErrorHandler|ReturnErrorHandler|ErrorMessage|OptionsSetValue|OptionsHasName|OptionsLeft|OptionsAllUsed|OptionsLeftGet|OptionsLeftRestore|OptionsGetAll|Free|ViewerBinaryOpen|ViewerDestroy)",
         )
         .allowlist_function(
             "Mat(CreateSeqAIJ|SeqAIJSetPreallocationCSR|Destroy|SetNullSpace|NullSpaceCreate|NullSpaceDestroy|NullSpaceRemove|Mult|View|GetSize|IsSymmetric|SetOption)",
@@ -39,7 +40,7 @@ fn main() {
             "KSP(Create|Destroy|SetOperators|SetType|GetType|GetPC|SetTolerances|GetTolerances|SetInitialGuessNonzero|SetFromOptions|SetOptionsPrefix|Solve|GetIterationNumber|GetConvergedReason|GetConvergedReasonString|GetResidualNorm|SetReusePreconditioner|SetUp)",
         )
         .allowlist_function("PC(SetType|GetType|HYPRESetType|HYPREGetType|FactorSetMatSolverType)")
-        .allowlist_var("ompi_mpi_comm_self")
+        .allowlist_var("ompi_mpi_comm_self|PetscTrFree")
         .allowlist_var("PETSC_DECIDE|PETSC_DEFAULT")
         .allowlist_type("NormType|KSPConvergedReason|MatOption|PetscFileMode|PetscBool")
         .rustified_enum("NormType|KSPConvergedReason|MatOption|PetscFileMode|PetscBool")
@@ -58,4 +59,26 @@ fn main() {
     };
     let out = PathBuf::from(env::var("OUT_DIR").unwrap()).join("petsc_bindings.rs");
     bindings.write_to_file(out).expect("write PETSc bindings");
+}
+
+/// The git revision the build comes from ("-dirty" with uncommitted changes; "unknown"
+/// outside a checkout), for the output's `source` attribute.
+fn git_revision() {
+    let git = |args: &[&str]| std::process::Command::new("git").args(args).output().ok().filter(|o| o.status.success());
+    let rev = match git(&["rev-parse", "--short=12", "HEAD"]) {
+        Some(o) => {
+            let mut r = String::from_utf8_lossy(&o.stdout).trim().to_string();
+            if git(&["diff", "--quiet", "HEAD", "--", "src", "build.rs", "Cargo.toml"]).is_none() {
+                r.push_str("-dirty");
+            }
+            r
+        }
+        None => "unknown".to_string(),
+    };
+    println!("cargo:rustc-env=RUNOUT_GIT_REV={rev}");
+    for f in [".git/HEAD", ".git/index"] {
+        if std::path::Path::new(f).exists() {
+            println!("cargo:rerun-if-changed={f}");
+        }
+    }
 }

@@ -19,3 +19,11 @@ fi
 if [ "$(id -u)" -eq 0 ]; then
   export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
 fi
+
+# Python for the output check (ci/check_output.py): xarray and netCDF4 from PyPI into a
+# local virtual environment (.venv, git-ignored). Quick when already there.
+if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c "import xarray, netCDF4" 2>/dev/null; then
+  echo "ci/setup.sh: creating .venv with xarray and netCDF4"
+  python3 -m venv .venv
+  .venv/bin/pip install -q --disable-pip-version-check xarray netCDF4
+fi

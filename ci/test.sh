@@ -5,3 +5,4 @@ cd "$(dirname "$0")/.."
 source ci/setup.sh
 cargo build --release --locked 2>/dev/null || cargo build --release
 cargo test --release
+bash ci/check_cases.sh

@@ -75,6 +75,14 @@ enum Command {
         /// Overwrite an existing --out or --summary file.
         #[arg(long)]
         force: bool,
+        /// Override a scene value, KEY=VALUE in TOML (e.g. --set time.end=10 --set
+        /// fluid.rheology.cohesion=2000); repeatable.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Continue from the last frame of this output: into it, or into --out when
+        /// that names another file (the frames so far are copied there first).
+        #[arg(long, value_name = "OUT.nc")]
+        restart: Option<PathBuf>,
         /// No progress bar and no result lines.
         #[arg(long, short)]
         quiet: bool,
@@ -149,23 +157,26 @@ fn real_main() -> Result<ExitCode> {
             runout::petsc::finalize()?;
             Ok(ExitCode::SUCCESS)
         }
-        Command::Run { scene, out, summary, quiet, force, petsc } => {
+        Command::Run { scene, out, summary, quiet, force, set, restart, petsc } => {
             for path in out.iter().chain(summary.iter()) {
-                if path.exists() && !force {
+                let continued = restart.as_ref().is_some_and(|r| r == path);
+                if path.exists() && !force && !continued {
                     anyhow::bail!("{} exists; pass --force to overwrite it", path.display());
                 }
             }
             let (scene_obj, text, origin) = match &scene {
                 Some(path) => {
-                    let s = Scene::from_file(path)?;
-                    (s, std::fs::read_to_string(path)?, path.display().to_string())
+                    let (s, text) = Scene::from_file_with(path, &set)?;
+                    (s, text, path.display().to_string())
                 }
+                None if !set.is_empty() => anyhow::bail!("--set needs a scene file"),
                 None => (Scene::default_scene(), DEFAULT_SCENE.to_string(), "built-in default scene".to_string()),
             };
             runout::petsc::initialize(&petsc)?;
             let command = std::env::args().collect::<Vec<_>>().join(" ");
-            let opts = runout::run::RunOptions { out: out.clone(), quiet, command, scene_text: text };
-            let (mut sum, failure) = runout::run::run(scene_obj, &opts)?;
+            runout::run::catch_interrupts()?;
+            let opts = runout::run::RunOptions { out: out.clone().or_else(|| restart.clone()), quiet, command, scene_text: text, restart };
+            let (mut sum, outcome) = runout::run::run(scene_obj, &opts)?;
             sum.petsc_options.unused = runout::petsc::unused_options();
             if let Some(path) = &summary {
                 let json = serde_json::to_string_pretty(&sum)?;
@@ -202,11 +213,17 @@ fn real_main() -> Result<ExitCode> {
             }
             drop(opts);
             runout::petsc::finalize()?;
-            if let Some(e) = failure {
-                eprintln!("error: {e}");
-                return Ok(ExitCode::FAILURE);
+            match outcome {
+                runout::run::Outcome::Completed => Ok(ExitCode::SUCCESS),
+                runout::run::Outcome::Failed(e) => {
+                    eprintln!("error: {e}");
+                    Ok(ExitCode::FAILURE)
+                }
+                runout::run::Outcome::Interrupted => {
+                    eprintln!("error: {}", sum.error.as_deref().unwrap_or("interrupted"));
+                    Ok(ExitCode::from(130))
+                }
             }
-            Ok(ExitCode::SUCCESS)
         }
     }
 }

@@ -1,14 +1,24 @@
-//! Drives a simulation to its end time: output frames, progress, the summary.
+//! Drives a simulation to its end time: output frames, progress, the summary, restarts
+//! and interruption.
 
-use crate::output::netcdf::FrameWriter;
+use crate::output::netcdf::{read_restart, FrameDiagnostics, FrameWriter, OutputMeta};
 use crate::output::products::ProfileProducts;
 use crate::output::summary::{stop_time, ParticleCounts, PetscOptions, PpeSummary, Summary, ViscousSummary};
 use crate::scene::Scene;
 use crate::simulation::{SimError, Simulation};
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
+
+/// Set by the SIGINT/SIGTERM handler: the run stops after the step in progress.
+pub static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+
+/// Installs the Ctrl-C / SIGTERM handler (once per process).
+pub fn catch_interrupts() -> Result<()> {
+    ctrlc::set_handler(|| INTERRUPTED.store(true, Ordering::SeqCst)).context("cannot install the SIGINT/SIGTERM handler")
+}
 
 pub struct RunOptions {
     pub out: Option<PathBuf>,
@@ -17,29 +27,69 @@ pub struct RunOptions {
     pub command: String,
     /// The scene text, recorded in the output.
     pub scene_text: String,
+    /// Continue from the last frame of this output (into `out` when given and
+    /// different, else into this file).
+    pub restart: Option<PathBuf>,
 }
 
-/// Runs the scene to its end time. A failed step still yields a summary (with `error`
-/// set) so the caller can write it before reporting the failure.
-pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Option<SimError>)> {
+/// How a run ended.
+#[derive(Debug)]
+pub enum Outcome {
+    Completed,
+    Failed(SimError),
+    /// SIGINT or SIGTERM: stopped after a whole step, output closed.
+    Interrupted,
+}
+
+/// Runs the scene to its end time. A failed or interrupted run still yields a summary
+/// (with `error` set) so the caller can write it before reporting.
+pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Outcome)> {
     let started = Instant::now();
     let mut sim = Simulation::new(scene)?;
-    let mut writer = match &opts.out {
-        Some(path) => Some(
-            FrameWriter::create(path, &sim, &opts.scene_text, &opts.command)
-                .with_context(|| format!("cannot create NetCDF output {}", path.display()))?,
-        ),
-        None => None,
-    };
+    let mut products = ProfileProducts::new(&sim);
     let end = sim.scene.time.end;
     let interval = sim.scene.output.interval;
-    let mut front = vec![[0.0, sim.front()]];
-    let mut energy = vec![[0.0, sim.kinetic_energy()]];
-    let mut products = ProfileProducts::new(&sim);
-    products.frame(&sim);
-    if let Some(w) = writer.as_mut() {
-        w.write_frame(&sim).context("writing NetCDF frame")?;
-    }
+    let (mut front, mut energy);
+    let mut writer = match &opts.restart {
+        Some(from) => {
+            let r = read_restart(from, sim.particles.n_fluid)?;
+            if r.state.time >= end - 1e-9 * interval {
+                bail!("{} already reaches t = {} s, the scene's end; raise time.end to continue", from.display(), r.state.time);
+            }
+            sim.restore(&r.state)?;
+            products.frame(&sim);
+            products.restore(&r.max_flow_depth, &r.max_speed, &r.max_pressure, r.initial_toe_x);
+            front = r.front;
+            energy = r.energy;
+            let target = match &opts.out {
+                Some(out) if out != from => {
+                    std::fs::copy(from, out).with_context(|| format!("cannot copy {} to {}", from.display(), out.display()))?;
+                    out.clone()
+                }
+                _ => from.clone(),
+            };
+            let w = FrameWriter::append(&target, &sim)?;
+            if w.frames() != r.frames {
+                bail!("{} changed while it was read", target.display());
+            }
+            Some(w)
+        }
+        None => {
+            products.frame(&sim);
+            front = vec![[0.0, sim.front()]];
+            energy = vec![[0.0, sim.kinetic_energy()]];
+            match &opts.out {
+                Some(path) => {
+                    let petsc_options = crate::petsc::all_options();
+                    let meta = OutputMeta { scene_text: &opts.scene_text, command: &opts.command, petsc_options: &petsc_options };
+                    let mut w = FrameWriter::create(path, &sim, &products, &meta).with_context(|| format!("cannot create NetCDF output {}", path.display()))?;
+                    w.write_frame(&sim, &products, &FrameDiagnostics::default()).context("writing NetCDF frame")?;
+                    Some(w)
+                }
+                None => None,
+            }
+        }
+    };
     let bar = if opts.quiet {
         ProgressBar::hidden()
     } else {
@@ -53,18 +103,34 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Option<SimError>
     let (mut it_sum, mut it_max, mut unk_sum, mut res_max) = (0u64, 0u32, 0u64, 0.0f64);
     let (mut visc_sum, mut visc_max) = (0u64, 0u32);
     let (mut dt_min, mut dt_max) = (f64::INFINITY, 0.0f64);
+    // Since the previous frame: steps, PPE and viscous iterations, worst residual, wall time.
+    let (mut f_steps, mut f_its, mut f_visc, mut f_res, mut f_wall) = (0u64, 0u64, 0u64, 0.0f64, 0.0f64);
     let mut next_out = interval;
-    let mut failure = None;
+    while next_out <= sim.time + 1e-9 * interval {
+        next_out += interval;
+    }
+    let steps_before = sim.step;
+    let mut outcome = Outcome::Completed;
     // A step counts as reaching an output time within a small fraction of dt.
     while sim.time < end - 1e-9 * interval {
+        if INTERRUPTED.load(Ordering::SeqCst) {
+            outcome = Outcome::Interrupted;
+            break;
+        }
         let target = next_out.min(end);
+        let t_step = Instant::now();
         let rep = match sim.advance(target) {
             Ok(r) => r,
             Err(e) => {
-                failure = Some(e);
+                outcome = Outcome::Failed(e);
                 break;
             }
         };
+        f_wall += t_step.elapsed().as_secs_f64();
+        f_steps += 1;
+        f_its += rep.ppe_iterations as u64;
+        f_visc += rep.viscous_iterations as u64;
+        f_res = f_res.max(rep.ppe_residual);
         it_sum += rep.ppe_iterations as u64;
         it_max = it_max.max(rep.ppe_iterations);
         unk_sum += rep.ppe_unknowns as u64;
@@ -79,8 +145,18 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Option<SimError>
             front.push([sim.time, sim.front()]);
             energy.push([sim.time, sim.kinetic_energy()]);
             if let Some(w) = writer.as_mut() {
-                w.write_frame(&sim).context("writing NetCDF frame")?;
+                let n = f_steps.max(1) as f64;
+                let diag = FrameDiagnostics {
+                    steps: f_steps,
+                    ppe_iterations_mean: f_its as f64 / n,
+                    ppe_residual_max: f_res,
+                    viscous_iterations_mean: f_visc as f64 / n,
+                    step_wall_time_s: f_wall / n,
+                    dt_s: rep.dt,
+                };
+                w.write_frame(&sim, &products, &diag).context("writing NetCDF frame")?;
             }
+            (f_steps, f_its, f_visc, f_res, f_wall) = (0, 0, 0, 0.0, 0.0);
             while next_out <= sim.time + 1e-6 * rep.dt {
                 next_out += interval;
             }
@@ -95,8 +171,13 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Option<SimError>
     if let Some(w) = writer {
         w.close().context("closing NetCDF output")?;
     }
-    let steps = sim.step.max(1);
+    let steps = (sim.step - steps_before).max(1);
     let along = products.finish();
+    let error = match &outcome {
+        Outcome::Completed => None,
+        Outcome::Failed(e) => Some(e.to_string()),
+        Outcome::Interrupted => Some(format!("interrupted (SIGINT/SIGTERM) at t = {} s after step {}; the output holds every frame up to then", sim.time, sim.step)),
+    };
     let summary = Summary {
         scene: sim.scene.name.clone(),
         particles: ParticleCounts { fluid: sim.particles.n_fluid, wall: sim.particles.n_wall(), lost: sim.lost_particles() },
@@ -116,7 +197,7 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Option<SimError>
         ppe: PpeSummary {
             iterations_mean: it_sum as f64 / steps as f64,
             iterations_max: it_max,
-            converged_all: failure.is_none(),
+            converged_all: !matches!(outcome, Outcome::Failed(_)),
             unknowns_mean: unk_sum as f64 / steps as f64,
             residual_max: res_max,
         },
@@ -131,7 +212,7 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Option<SimError>
         forces: sim.force_names(),
         petsc_options: PetscOptions { ksp_type: sim.ksp_type(), pc_type: sim.pc_type(), unused: Vec::new() },
         warnings: sim.warnings.clone(),
-        error: failure.as_ref().map(|e| e.to_string()),
+        error,
     };
-    Ok((summary, failure))
+    Ok((summary, outcome))
 }

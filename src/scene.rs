@@ -45,6 +45,10 @@ pub struct Scene {
     pub viscous: Viscous,
     #[serde(default)]
     pub output: Output,
+    /// Where the profile lies on a map (optional): puts easting/northing on the gridded
+    /// products.
+    #[serde(default)]
+    pub georeference: Option<Georeference>,
     /// Particle shifting (an effect: absent means none).
     #[serde(default)]
     pub shifting: Option<ShiftingSpec>,
@@ -289,6 +293,9 @@ pub struct Output {
     /// Simulated time between output frames in s (the first frame is t = 0).
     #[serde(default = "default_interval")]
     pub interval: f64,
+    /// Spacing (m) of the gridded products along x (default: dx).
+    #[serde(default)]
+    pub grid_spacing: Option<f64>,
 }
 
 fn default_interval() -> f64 {
@@ -297,7 +304,7 @@ fn default_interval() -> f64 {
 
 impl Default for Output {
     fn default() -> Self {
-        Output { interval: default_interval() }
+        Output { interval: default_interval(), grid_spacing: None }
     }
 }
 
@@ -339,6 +346,54 @@ impl Release {
             _ => Vec::new(),
         }
     }
+}
+
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Georeference {
+    /// Map coordinates (easting, northing) in m of the point x = 0 of the profile.
+    pub origin: [f64; 2],
+    /// Direction of +x on the map, degrees clockwise from grid north.
+    pub azimuth_deg: f64,
+    /// EPSG code of the map projection: WGS 84 / UTM, 32601-32660 (north) or
+    /// 32701-32760 (south); the Wenchuan area is zone 48N, 32648.
+    pub epsg: u32,
+}
+
+impl Georeference {
+    /// Map coordinates of profile distance x.
+    pub fn map(&self, x: f64) -> (f64, f64) {
+        let a = self.azimuth_deg.to_radians();
+        (self.origin[0] + x * a.sin(), self.origin[1] + x * a.cos())
+    }
+
+    /// CF grid_mapping attributes for the EPSG code.
+    pub fn grid_mapping(&self) -> Result<Vec<(&'static str, GridMappingValue)>, String> {
+        let (zone, south) = match self.epsg {
+            32601..=32660 => (self.epsg - 32600, false),
+            32701..=32760 => (self.epsg - 32700, true),
+            e => return Err(format!("EPSG:{e} is not supported: give a WGS 84 / UTM code, 32601-32660 (north) or 32701-32760 (south)")),
+        };
+        use GridMappingValue::{Number, Text};
+        Ok(vec![
+            ("grid_mapping_name", Text("transverse_mercator".into())),
+            ("longitude_of_central_meridian", Number(-183.0 + 6.0 * zone as f64)),
+            ("latitude_of_projection_origin", Number(0.0)),
+            ("scale_factor_at_central_meridian", Number(0.9996)),
+            ("false_easting", Number(500000.0)),
+            ("false_northing", Number(if south { 10000000.0 } else { 0.0 })),
+            ("semi_major_axis", Number(6378137.0)),
+            ("inverse_flattening", Number(298.257223563)),
+            ("epsg_code", Text(format!("EPSG:{}", self.epsg))),
+            ("long_name", Text(format!("WGS 84 / UTM zone {zone}{}", if south { "S" } else { "N" }))),
+        ])
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum GridMappingValue {
+    Number(f64),
+    Text(String),
 }
 
 #[derive(Debug, Clone, Copy, Serialize, Deserialize)]
@@ -419,6 +474,41 @@ impl Scene {
         let p = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|source| SceneError::Read { path: p.clone(), source })?;
         Scene::from_str_in(&text, &p, path.parent().unwrap_or(Path::new(".")))
+    }
+
+    /// As `from_file`, with `key.path=value` overrides applied first (`--set` on the
+    /// command line): the value is TOML (`time.end=10`, `fluid.rheology.model="bingham"`).
+    /// Returns the scene and the text it was read from, overrides included.
+    pub fn from_file_with(path: &Path, overrides: &[String]) -> Result<(Scene, String), SceneError> {
+        let p = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| SceneError::Read { path: p.clone(), source })?;
+        if overrides.is_empty() {
+            let scene = Scene::from_str_in(&text, &p, path.parent().unwrap_or(Path::new(".")))?;
+            return Ok((scene, text));
+        }
+        let invalid = |key: &str, message: String| SceneError::Invalid { path: p.clone(), key: key.to_string(), message };
+        let mut doc: toml::Value = toml::from_str(&text).map_err(|e| SceneError::Parse { path: p.clone(), message: parse_message(&e, &text) })?;
+        for o in overrides {
+            let Some((key, value)) = o.split_once('=') else {
+                return Err(invalid(o, "an override is KEY=VALUE, e.g. time.end=10".into()));
+            };
+            let key = key.trim();
+            let value: toml::Value = toml::from_str::<toml::Table>(&format!("v = {}", value.trim()))
+                .map_err(|e| invalid(key, format!("value {value:?} is not TOML: {}", e.message())))?
+                .remove("v")
+                .expect("parsed above");
+            let parts: Vec<&str> = key.split('.').collect();
+            let mut node = &mut doc;
+            for part in &parts[..parts.len() - 1] {
+                let table = node.as_table_mut().ok_or_else(|| invalid(key, format!("{part} is not a table")))?;
+                node = table.entry(part.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
+            }
+            let table = node.as_table_mut().ok_or_else(|| invalid(key, "does not name a table key".into()))?;
+            table.insert(parts[parts.len() - 1].to_string(), value);
+        }
+        let text = format!("# {p} with --set {}\n{}", overrides.join(" --set "), toml::to_string(&doc).expect("a TOML value serialises"));
+        let scene = Scene::from_str_in(&text, &p, path.parent().unwrap_or(Path::new(".")))?;
+        Ok((scene, text))
     }
 
     /// Parses and validates scene text; `origin` names it in error messages. Files the
@@ -508,6 +598,17 @@ impl Scene {
             return bad("time.force", format!("must lie in (0, 1], got {}", self.time.force));
         }
         positive("output.interval", self.output.interval)?;
+        if let Some(g) = self.output.grid_spacing {
+            positive("output.grid_spacing", g)?;
+        }
+        if let Some(geo) = &self.georeference {
+            if !(geo.origin.iter().all(|v| v.is_finite()) && geo.azimuth_deg.is_finite()) {
+                return bad("georeference", "origin and azimuth_deg must be finite".into());
+            }
+            if let Err(e) = geo.grid_mapping() {
+                return bad("georeference.epsg", e);
+            }
+        }
         if !(self.free_surface.threshold > 0.0 && self.free_surface.threshold < 1.0) {
             return bad("free_surface.threshold", format!("must lie in (0, 1), got {}", self.free_surface.threshold));
         }

@@ -60,6 +60,20 @@ pub struct Timings {
     pub forces: std::collections::BTreeMap<&'static str, f64>,
 }
 
+/// The state a restart needs, read from an output frame (fluid particles only).
+#[derive(Debug, Clone, Default)]
+pub struct SavedState {
+    pub time: f64,
+    pub step: u64,
+    pub a_max: f64,
+    pub x: Vec<f64>,
+    pub z: Vec<f64>,
+    pub u: Vec<f64>,
+    pub w: Vec<f64>,
+    pub pressure: Vec<f64>,
+    pub density: Vec<f64>,
+}
+
 /// What one step did.
 #[derive(Debug, Clone)]
 pub struct StepReport {
@@ -202,6 +216,11 @@ impl Simulation {
         self.pressure.pc_type()
     }
 
+    /// The pressure solver in use, as PETSc options.
+    pub fn pressure_solver_settings(&self) -> String {
+        self.pressure.settings()
+    }
+
     /// Every effect this scene runs, in pipeline order (what `runout check` lists).
     pub fn effects(&self) -> Vec<String> {
         let mut e: Vec<String> = self.force_names().iter().map(|s| s.to_string()).collect();
@@ -269,6 +288,40 @@ impl Simulation {
     /// Whether fluid particle i has left the domain (see `sph::outflow`).
     pub fn is_lost(&self, i: usize) -> bool {
         self.outflow.as_ref().is_some_and(|o| o.is_lost(i))
+    }
+
+    /// Largest acceleration of the last step (the next adaptive step's force limit).
+    pub fn a_max(&self) -> f64 {
+        self.a_max
+    }
+
+    /// Puts the simulation in a saved state (a restart from an output frame): the fluid
+    /// particles' positions, velocities, pressure and density, the time, the step count
+    /// and the last step's largest acceleration. The neighbour list is rebuilt at the
+    /// restored positions (the uninterrupted run had it from the last predictor's x*,
+    /// which differs only in pairs at the edge of the support, where W vanishes).
+    pub fn restore(&mut self, state: &SavedState) -> Result<(), SimError> {
+        let p = &mut self.particles;
+        let nf = p.n_fluid;
+        for (name, v) in [("x", &state.x), ("z", &state.z), ("u", &state.u), ("w", &state.w), ("pressure", &state.pressure), ("density", &state.density)] {
+            if v.len() != nf {
+                return Err(SimError::Setup(format!("the restart frame has {} values of {name} for {nf} fluid particles", v.len())));
+            }
+        }
+        p.x[..nf].copy_from_slice(&state.x);
+        p.z[..nf].copy_from_slice(&state.z);
+        p.u[..nf].copy_from_slice(&state.u);
+        p.w[..nf].copy_from_slice(&state.w);
+        p.pressure[..nf].copy_from_slice(&state.pressure);
+        p.density[..nf].copy_from_slice(&state.density);
+        self.time = state.time;
+        self.step = state.step;
+        self.a_max = state.a_max;
+        self.neighbours = NeighbourList::build_periodic(&p.x, &p.z, self.kernel.support(), p.period);
+        if let Some(out) = self.outflow.as_mut() {
+            out.apply(p);
+        }
+        Ok(())
     }
 
     /// Fluid particles that have left the domain so far.
@@ -448,7 +501,12 @@ impl Simulation {
         if let Some(out) = self.outflow.as_mut() {
             let newly = out.apply(p);
             if newly > 0 {
-                let msg = format!("{newly} fluid particle(s) left the domain the walls span at t = {:.4} s and were frozen there ({} in all)", self.time + dt, out.lost());
+                let (ex, ez) = out.last_exit.unwrap_or((f64::NAN, f64::NAN));
+                let msg = format!(
+                    "{newly} fluid particle(s) left the domain the walls span at t = {:.4} s (the last at x = {ex:.3}, z = {ez:.3} m) and were frozen there ({} in all)",
+                    self.time + dt,
+                    out.lost()
+                );
                 if self.warnings.len() < 20 {
                     eprintln!("warning: {msg}");
                     self.warnings.push(msg);

@@ -300,3 +300,44 @@ fn stop_at_rest_ends_the_run_when_the_flow_has_stopped() {
     println!("stop_at_rest: stopped at {stopped} s, run ended at {t_end} s");
     assert!((t_end - stopped).abs() < 1e-9 && t_end < 30.0, "ended at {t_end}, stopped at {stopped}");
 }
+
+#[test]
+fn georeferenced_gridded_products_carry_easting_northing_and_a_grid_mapping() {
+    let nc = tmp("geo.nc");
+    let out = runout()
+        .args(["run", &case("slope_release.toml"), "-q", "--force", "--out", nc.to_str().unwrap()])
+        .args(["--set", "time.end=0.05", "--set", "georeference.origin=[500000.0, 3400000.0]", "--set", "georeference.azimuth_deg=90.0", "--set", "georeference.epsg=32648"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let f = netcdf::open(&nc).unwrap();
+    let d: Vec<f64> = f.variable("distance").unwrap().get_values::<f64, _>(..).unwrap();
+    let e: Vec<f64> = f.variable("easting").unwrap().get_values::<f64, _>(..).unwrap();
+    let n: Vec<f64> = f.variable("northing").unwrap().get_values::<f64, _>(..).unwrap();
+    // Azimuth 90 degrees: the profile runs due east from the origin.
+    assert!((e[10] - (500000.0 + d[10])).abs() < 1e-6 && (n[10] - 3400000.0).abs() < 1e-6);
+    let crs = f.variable("crs").unwrap();
+    let attr = |k: &str| crs.attribute(k).unwrap().value().unwrap();
+    assert_eq!(attr("grid_mapping_name"), netcdf::AttributeValue::Str("transverse_mercator".into()));
+    assert_eq!(attr("longitude_of_central_meridian"), netcdf::AttributeValue::Double(105.0));
+    let depth = f.variable("flow_depth").unwrap();
+    assert_eq!(depth.attribute("grid_mapping").unwrap().value().unwrap(), netcdf::AttributeValue::Str("crs".into()));
+    // An EPSG code that is not WGS 84 / UTM is refused with the key.
+    let bad = runout().args(["run", &case("slope_release.toml"), "-q", "--set", "georeference.origin=[0.0, 0.0]", "--set", "georeference.azimuth_deg=0.0", "--set", "georeference.epsg=4326"]).output().unwrap();
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(!bad.status.success() && err.contains("georeference.epsg") && err.contains("EPSG:4326"), "{err}");
+}
+
+#[test]
+fn set_overrides_scene_values_and_names_bad_keys() {
+    let summary = tmp("set.json");
+    let out = runout().args(["run", &case("dam_break.toml"), "-q", "--force", "--summary", summary.to_str().unwrap(), "--set", "time.end=0.02"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    assert!((s["sim_time_s"].as_f64().unwrap() - 0.02).abs() < 1e-12);
+    let bad = runout().args(["run", &case("dam_break.toml"), "-q", "--set", "time.ennd=0.02"]).output().unwrap();
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(!bad.status.success() && err.contains("ennd"), "{err}");
+    let bad = runout().args(["run", &case("dam_break.toml"), "-q", "--set", "time.end"]).output().unwrap();
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("KEY=VALUE"));
+}

@@ -28,6 +28,7 @@ fn release_flows_down_the_profile_without_crossing_it() {
     let p = &sim.particles;
     println!("slope release: {} fluid, {} wall particles, {} steps, front {:.3} -> {:.3} m, deepest below terrain {:.4} m", p.n_fluid, p.n_wall(), sim.step, front0, sim.front(), max_below);
     assert!(max_below < 0.5 * p.spacing, "a fluid particle went {max_below} m below the terrain");
+    assert_eq!(sim.lost_particles(), 0, "no particle leaks out where the terrain meets the back wall");
     assert!(sim.front() > front0 + 0.2, "the release moves down the slope");
 }
 
@@ -38,7 +39,7 @@ fn release_under_the_terrain_is_refused() {
         .replace("polygon = [[0.05, 1.17], [0.5, 0.9], [0.5, 1.1], [0.05, 1.37]]", "polygon = [[2.5, -0.5], [3.5, -0.5], [3.0, -0.1]]");
     let e = Scene::from_str(&text, "under.toml").unwrap_err().to_string();
     assert!(e.contains("release[0].polygon") && e.contains("under the terrain"), "{e}");
-    let text = std::fs::read_to_string(common::case("slope_release.toml")).unwrap().replace("[[0.0, 1.2], [2.0, 0.0], [5.0, 0.0]]", "[[0.0, 1.2], [2.0, 0.0], [1.0, 0.0]]");
+    let text = std::fs::read_to_string(common::case("slope_release.toml")).unwrap().replace("[[-0.1, 1.26], [2.0, 0.0], [5.0, 0.0]]", "[[-0.1, 1.26], [2.0, 0.0], [1.0, 0.0]]");
     let e = Scene::from_str(&text, "unsorted.toml").unwrap_err().to_string();
     assert!(e.contains("terrain") && e.contains("increase strictly"), "{e}");
     let text = std::fs::read_to_string(common::case("slope_release.toml")).unwrap().replace("polygon = [[0.05, 1.17]", "polygon = [[-1.0, 1.17]");
@@ -77,7 +78,7 @@ fn pre_failure_release_errors_name_the_key() {
     let e = Scene::from_str(&layered_scene("[[0.0, 1.0], [2.0, -0.2], [5.0, -0.5]]"), "under.toml").unwrap_err().to_string();
     assert!(e.contains("release[0].pre_failure") && e.contains("under the terrain"), "{e}");
     // A release that needs a terrain to fill down to.
-    let no_terrain = layered_scene("[[0.0, 1.5], [1.0, 1.5]]").replace("[terrain]\npoints = [[0.0, 1.2], [2.0, 0.0], [5.0, 0.0]]", "");
+    let no_terrain = layered_scene("[[0.0, 1.5], [1.0, 1.5]]").replace("[terrain]\npoints = [[-0.1, 1.26], [2.0, 0.0], [5.0, 0.0]]", "");
     let e = Scene::from_str(&no_terrain, "bare.toml").unwrap_err().to_string();
     assert!(e.contains("release[0]") && e.contains("needs a [terrain]"), "{e}");
     // Both forms at once.

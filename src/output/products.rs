@@ -34,14 +34,20 @@ pub const TOE_DEPTH: f64 = 2.0;
 /// Accumulates the envelopes frame by frame.
 pub struct ProfileProducts {
     x0: f64,
+    /// Bin width: `[output] grid_spacing`, default dx.
     dx: f64,
+    /// Particle spacing dx (the toe's thickness scale).
+    spacing: f64,
     out: AlongProfile,
+    /// Flow depth and surface elevation (NaN without fluid) at the last `frame` call.
+    pub depth_now: Vec<f64>,
+    pub surface_now: Vec<f64>,
 }
 
 impl ProfileProducts {
     pub fn new(sim: &Simulation) -> ProfileProducts {
         let p = &sim.particles;
-        let dx = sim.scene.resolution.dx;
+        let dx = sim.scene.output.grid_spacing.unwrap_or(sim.scene.resolution.dx);
         let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
         for i in 0..p.len() {
             lo = lo.min(p.x[i]);
@@ -67,6 +73,9 @@ impl ProfileProducts {
         ProfileProducts {
             x0: lo,
             dx,
+            spacing: p.spacing,
+            depth_now: vec![0.0; n],
+            surface_now: vec![f64::NAN; n],
             out: AlongProfile { x, bed_z, max_flow_depth: zeros.clone(), max_speed: zeros.clone(), max_pressure: zeros.clone(), final_surface_z: vec![f64::NAN; n], deposit_thickness: zeros, initial_toe_x: f64::NAN, deposit_toe_x: f64::NAN },
         }
     }
@@ -98,12 +107,29 @@ impl ProfileProducts {
             self.out.max_pressure[k] = self.out.max_pressure[k].max(pressure[k]);
             self.out.final_surface_z[k] = if surface[k].is_finite() { surface[k] } else { f64::NAN };
             self.out.deposit_thickness[k] = depth;
+            self.depth_now[k] = depth;
+            self.surface_now[k] = self.out.final_surface_z[k];
         }
-        let toe = (0..n).rev().find(|&k| self.out.deposit_thickness[k] >= TOE_DEPTH * self.dx - 1e-9).map(|k| self.out.x[k] + 0.5 * self.dx).unwrap_or(f64::NAN);
+        let toe = (0..n).rev().find(|&k| self.out.deposit_thickness[k] >= TOE_DEPTH * self.spacing - 1e-9).map(|k| self.out.x[k] + 0.5 * self.dx).unwrap_or(f64::NAN);
         if self.out.initial_toe_x.is_nan() {
             self.out.initial_toe_x = toe;
         }
         self.out.deposit_toe_x = toe;
+    }
+
+    /// The products so far.
+    pub fn current(&self) -> &AlongProfile {
+        &self.out
+    }
+
+    /// Carries the envelopes of an earlier part of the run (a restart) forward.
+    pub fn restore(&mut self, max_flow_depth: &[f64], max_speed: &[f64], max_pressure: &[f64], initial_toe_x: f64) {
+        for (dst, src) in [(&mut self.out.max_flow_depth, max_flow_depth), (&mut self.out.max_speed, max_speed), (&mut self.out.max_pressure, max_pressure)] {
+            for (d, s) in dst.iter_mut().zip(src) {
+                *d = d.max(*s);
+            }
+        }
+        self.out.initial_toe_x = initial_toe_x;
     }
 
     pub fn finish(self) -> AlongProfile {

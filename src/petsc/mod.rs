@@ -144,6 +144,25 @@ pub fn unused_options() -> Vec<String> {
     }
 }
 
+/// Every option in PETSc's database (command line, PETSC_OPTIONS and what runout set),
+/// as PETSc prints them: "-ksp_type cg -pc_type hypre ...".
+pub fn all_options() -> String {
+    let mut text: *mut c_char = ptr::null_mut();
+    // SAFETY: PetscOptionsGetAll allocates the string with PetscMalloc; we copy it and
+    // give it back with PetscFree.
+    unsafe {
+        if ffi::PetscOptionsGetAll(ptr::null_mut(), &mut text) != 0 || text.is_null() {
+            return String::new();
+        }
+        let out = CStr::from_ptr(text).to_string_lossy().trim().to_string();
+        // PetscFree is a C macro over the PetscTrFree function pointer.
+        if let Some(free) = ffi::PetscTrFree {
+            free(text as *mut std::ffi::c_void, line!() as c_int, c"all_options".as_ptr(), c"runout".as_ptr());
+        }
+        out
+    }
+}
+
 /// A sequential AIJ (CSR) matrix.
 pub struct Mat {
     raw: ffi::Mat,
@@ -424,6 +443,14 @@ impl Ksp {
             check(ffi::KSPGetType(self.raw, &mut t), "KSPGetType")?;
             Ok(if t.is_null() { String::new() } else { CStr::from_ptr(t).to_string_lossy().into_owned() })
         }
+    }
+
+    /// (rtol, atol, dtol, max_it) in use (after options).
+    pub fn tolerances(&self) -> Result<(f64, f64, f64, i64)> {
+        let (mut rtol, mut atol, mut dtol, mut max_it): (f64, f64, f64, ffi::PetscInt) = (0.0, 0.0, 0.0, 0);
+        // SAFETY: valid KSP; plain out-parameters.
+        unsafe { check(ffi::KSPGetTolerances(self.raw, &mut rtol, &mut atol, &mut dtol, &mut max_it), "KSPGetTolerances")? };
+        Ok((rtol, atol, dtol, max_it as i64))
     }
 
     /// The PC type actually in use, with hypre's sub-type, e.g. "hypre/boomeramg".

@@ -14,6 +14,8 @@ pub struct Outflow {
     /// Where each lost fluid particle was frozen; None while it is in the domain.
     frozen: Vec<Option<(f64, f64)>>,
     lost: usize,
+    /// Where the latest particle left, for the warning.
+    pub last_exit: Option<(f64, f64)>,
 }
 
 impl Outflow {
@@ -29,7 +31,7 @@ impl Outflow {
             z0 = z0.min(p.z[i]);
         }
         let x_range = if p.period.is_some() { None } else { Some((x0 - margin, x1 + margin)) };
-        Some(Outflow { x_range, z_min: z0 - margin, frozen: vec![None; p.n_fluid], lost: 0 })
+        Some(Outflow { x_range, z_min: z0 - margin, frozen: vec![None; p.n_fluid], lost: 0, last_exit: None })
     }
 
     /// Freezes particles that have left and holds the frozen ones in place. Returns how
@@ -46,6 +48,7 @@ impl Outflow {
                     continue;
                 }
                 self.frozen[i] = Some((p.x[i], p.z[i]));
+                self.last_exit = Some((p.x[i], p.z[i]));
                 newly += 1;
             }
             p.u[i] = 0.0;

@@ -160,6 +160,19 @@ impl PressureSolver {
         self.ksp.pc_type().unwrap_or_default()
     }
 
+    /// The solver in use, as PETSc options: "-ksp_type cg -pc_type hypre ...".
+    pub fn settings(&self) -> String {
+        let pc = self.pc_type();
+        let pc = match pc.split_once('/') {
+            Some((p, h)) => format!("-pc_type {p} -pc_hypre_type {h}"),
+            None => format!("-pc_type {pc}"),
+        };
+        match self.ksp.tolerances() {
+            Ok((rtol, atol, _, max_it)) => format!("-ksp_type {} {pc} -ksp_rtol {rtol:e} -ksp_atol {atol:e} -ksp_max_it {max_it}", self.ksp_type()),
+            Err(_) => format!("-ksp_type {} {pc}", self.ksp_type()),
+        }
+    }
+
     /// Solves the system, warm-started from `guess` (one value per unknown), and returns
     /// the pressure of every unknown with PETSc's statistics. A singular system gets
     /// the constant null space, its right-hand side projected onto the range, and its

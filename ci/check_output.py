@@ -1,0 +1,92 @@
+#!/usr/bin/env python3
+"""Checks a runout NetCDF output the way an xarray or GIS user meets it.
+
+Usage: check_output.py OUT.nc SUMMARY.json
+
+Opens the file with xarray with every warning an error, checks the dimensions, the
+CF attributes and the units, and recomputes the run-out from the data alone: the
+front (largest x of a fluid particle still in the domain) and the deposit toe (the
+largest distance where the gridded flow depth is at least 2 dx), which must equal the
+summary's `runout_m` and `deposit_toe_m`.
+"""
+import json
+import sys
+import warnings
+
+import numpy as np
+import xarray as xr
+
+warnings.simplefilter("error")
+
+
+def fail(msg):
+    print(f"check_output: FAIL: {msg}")
+    sys.exit(1)
+
+
+def main(nc, summary_path):
+    ds = xr.open_dataset(nc)
+    with open(summary_path) as f:
+        summary = json.load(f)
+    for attr in ["Conventions", "title", "source", "history", "references", "scene", "petsc_options"]:
+        if attr not in ds.attrs:
+            fail(f"global attribute {attr} missing")
+    if ds.attrs["Conventions"] != "CF-1.8":
+        fail(f"Conventions = {ds.attrs['Conventions']}")
+    if "git" not in ds.attrs["source"]:
+        fail(f"source has no git revision: {ds.attrs['source']}")
+    for dim in ["time", "particle", "distance"]:
+        if dim not in ds.sizes:
+            fail(f"dimension {dim} missing")
+    # `time` is the coordinate of the frames: seconds since the start of the run.
+    t = ds["time"]
+    if "time" not in ds.coords or t.attrs.get("units") != "s" or t.attrs.get("axis") != "T" or t.attrs.get("standard_name") != "time":
+        fail(f"time is not a CF time coordinate in s: {t.attrs}")
+    if not np.all(np.diff(t.values) > 0) or t.values[0] != 0.0:
+        fail("frame times do not start at 0 and increase")
+    for name, var in ds.variables.items():
+        if name == "crs":
+            continue
+        if "units" not in var.attrs:
+            fail(f"{name} has no units")
+        if "long_name" not in var.attrs and "standard_name" not in var.attrs:
+            fail(f"{name} has neither long_name nor standard_name")
+    expected = {"x": "m", "z": "m", "u": "m s-1", "w": "m s-1", "pressure": "Pa", "density": "kg m-3",
+                "flow_depth": "m", "max_speed": "m s-1", "max_pressure": "Pa", "kinetic_energy": "J m-1"}
+    for name, units in expected.items():
+        if ds[name].attrs.get("units") != units:
+            fail(f"{name} units {ds[name].attrs.get('units')!r}, expected {units!r}")
+    if ds["x"].dims != ("time", "particle") or ds["flow_depth"].dims != ("time", "distance"):
+        fail("frame variables are not on (time, particle) / (time, distance)")
+    if ds["x"].encoding.get("zlib") is not True or ds["x"].encoding.get("shuffle") is not True:
+        fail(f"x is not deflate+shuffle compressed: {ds['x'].encoding}")
+
+    # The run-out from the data alone.
+    last = ds.isel(time=-1)
+    fluid = (ds["kind"] == 0).values
+    x = last["x"].values[fluid]
+    u = last["u"].values[fluid]
+    w = last["w"].values[fluid]
+    z = last["z"].values[fluid]
+    walls = ds.isel(time=0)
+    wx = walls["x"].values[~fluid]
+    wz = walls["z"].values[~fluid]
+    margin = 2.0 * ds.attrs["dx_m"] * ds.attrs["h_over_dx"]
+    in_domain = (x >= wx.min() - margin) & (x <= wx.max() + margin) & (z >= wz.min() - margin)
+    front = x[in_domain].max()
+    if abs(front - summary["runout_m"]) > 1e-9:
+        fail(f"front from the data {front} != summary runout_m {summary['runout_m']}")
+    depth = last["flow_depth"].values
+    thick = np.nonzero(depth >= 2.0 * ds.attrs["dx_m"] - 1e-9)[0]
+    spacing = float(ds["distance"][1] - ds["distance"][0])
+    toe = float(ds["distance"][thick[-1]]) + 0.5 * spacing
+    if abs(toe - summary["deposit_toe_m"]) > 1e-9:
+        fail(f"deposit toe from the data {toe} != summary deposit_toe_m {summary['deposit_toe_m']}")
+    if not np.all(np.isfinite(x)) or np.abs(np.hypot(u, w)).max() > 1e3:
+        fail("non-finite or absurd fluid state in the last frame")
+    print(f"check_output: OK: {nc}: {ds.sizes['time']} frames, {int(fluid.sum())} fluid particles, "
+          f"front {front:.4f} m and deposit toe {toe:.4f} m equal the summary's")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1], sys.argv[2])

@@ -1,0 +1,130 @@
+//! The NetCDF output survives interruption: a SIGKILL at any moment leaves a file that
+//! opens with the frames synced before it (equal to the uninterrupted run's), Ctrl-C
+//! closes the file and writes the summary, and a restart continues the run.
+use std::path::PathBuf;
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+fn runout() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_runout"))
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("runout-output-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    let p = d.join(name);
+    let _ = std::fs::remove_file(&p);
+    p
+}
+
+/// The slope release, `end` s long with a frame every 0.05 s.
+fn scene(end: f64) -> PathBuf {
+    let text = std::fs::read_to_string(format!("{}/cases/slope_release.toml", env!("CARGO_MANIFEST_DIR")))
+        .unwrap()
+        .replace("end = 2.0", &format!("end = {end}"))
+        .replace("interval = 0.1", "interval = 0.05");
+    let p = tmp(&format!("slope-{end}.toml"));
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn frames(path: &PathBuf) -> (Vec<f64>, Vec<Vec<f64>>) {
+    let f = netcdf::open(path).unwrap_or_else(|e| panic!("{} does not open: {e}", path.display()));
+    let time: Vec<f64> = f.variable("time").unwrap().get_values::<f64, _>(..).unwrap();
+    let x = f.variable("x").unwrap();
+    let xs = (0..time.len()).map(|k| x.get_values::<f64, _>((k, ..)).unwrap()).collect();
+    (time, xs)
+}
+
+#[test]
+fn sigkill_at_random_times_leaves_every_synced_frame() {
+    let sc = scene(1.0);
+    let reference = tmp("reference.nc");
+    let t0 = Instant::now();
+    let out = runout().args(["run", sc.to_str().unwrap(), "-q", "--out", reference.to_str().unwrap()]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let full = t0.elapsed().as_secs_f64();
+    let (ref_t, ref_x) = frames(&reference);
+    assert_eq!(ref_t.len(), 21);
+    // Kill times spread over the run, varied from run to run.
+    let mut seed = std::process::id() as u64 ^ 0x9e37_79b9_7f4a_7c15;
+    let mut kept = Vec::new();
+    for k in 0..4 {
+        seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        let frac = 0.15 + 0.7 * ((seed >> 33) as f64 / (1u64 << 31) as f64);
+        let at = Duration::from_secs_f64(frac * full * (k as f64 + 1.0) / 4.0 + 0.2);
+        let path = tmp(&format!("killed{k}.nc"));
+        let mut child = runout().args(["run", sc.to_str().unwrap(), "-q", "--out", path.to_str().unwrap()]).spawn().unwrap();
+        std::thread::sleep(at);
+        let _ = child.kill(); // SIGKILL
+        child.wait().unwrap();
+        if !path.exists() {
+            continue; // killed before the file was created
+        }
+        let (t, x) = frames(&path);
+        assert!(t.len() <= ref_t.len());
+        for (j, (tj, xj)) in t.iter().zip(&x).enumerate() {
+            assert_eq!(*tj, ref_t[j], "frame {j} time");
+            assert_eq!(xj, &ref_x[j], "frame {j} of the killed run equals the uninterrupted one");
+        }
+        println!("SIGKILL after {:.2} s: {} of {} frames, all equal to the uninterrupted run", at.as_secs_f64(), t.len(), ref_t.len());
+        kept.push(t.len());
+    }
+    assert!(kept.iter().any(|&n| n > 1 && n < ref_t.len()), "some kill fell mid-run: {kept:?}");
+}
+
+#[test]
+fn sigint_closes_the_output_and_writes_the_summary() {
+    let sc = scene(5.0);
+    let (nc, json) = (tmp("interrupted.nc"), tmp("interrupted.json"));
+    let child = runout().args(["run", sc.to_str().unwrap(), "-q", "--out", nc.to_str().unwrap(), "--summary", json.to_str().unwrap()]).spawn().unwrap();
+    std::thread::sleep(Duration::from_secs(3));
+    let status = Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
+    assert!(status.success());
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(130), "interrupted runs exit 130");
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert!(s["error"].as_str().unwrap().contains("interrupted"), "{}", s["error"]);
+    let (t, _) = frames(&nc);
+    assert!(!t.is_empty() && *t.last().unwrap() < 5.0);
+    // Closed normally: the file was rewritten as compressed NetCDF-4.
+    let f = netcdf::open(&nc).unwrap();
+    assert!(f.root().is_some(), "NetCDF-4 after a clean close");
+    println!("SIGINT: {} frames to t = {}, exit 130, summary written", t.len(), t.last().unwrap());
+}
+
+#[test]
+fn restart_continues_the_run_as_if_uninterrupted() {
+    let full = tmp("full.nc");
+    let out = runout().args(["run", scene(1.0).to_str().unwrap(), "-q", "--out", full.to_str().unwrap()]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let first = tmp("first.nc");
+    let out = runout().args(["run", scene(0.5).to_str().unwrap(), "-q", "--out", first.to_str().unwrap()]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    // Continue the first half into a new file, then into the same one.
+    let second = tmp("second.nc");
+    let summary = tmp("restart.json");
+    let out = runout()
+        .args(["run", scene(1.0).to_str().unwrap(), "-q", "--restart", first.to_str().unwrap(), "--out", second.to_str().unwrap(), "--summary", summary.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let (t_full, x_full) = frames(&full);
+    let (t_rest, x_rest) = frames(&second);
+    assert_eq!(t_full, t_rest, "the same frame times");
+    let mut worst: f64 = 0.0;
+    for (a, b) in x_full.iter().zip(&x_rest) {
+        for (p, q) in a.iter().zip(b) {
+            worst = worst.max((p - q).abs());
+        }
+    }
+    println!("restart at t = 0.5 s: largest position difference at t = 1 s is {worst:.2e} m");
+    // The restart rebuilds the neighbour list at x rather than the previous x*: pairs at
+    // the edge of the support, where W vanishes, differ; that is all.
+    assert!(worst < 1e-6, "restart differs from the uninterrupted run by {worst} m");
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    assert_eq!(s["front"].as_array().unwrap().len(), 21, "the summary covers the whole run");
+    // Restarting a file that already reaches the end is refused.
+    let again = runout().args(["run", scene(1.0).to_str().unwrap(), "-q", "--restart", second.to_str().unwrap()]).output().unwrap();
+    assert!(!again.status.success() && String::from_utf8_lossy(&again.stderr).contains("raise time.end"));
+}
