@@ -160,6 +160,10 @@ fn real_main() -> Result<ExitCode> {
         Command::Run { scene, out, summary, quiet, force, set, restart, petsc } => {
             for path in out.iter().chain(summary.iter()) {
                 let continued = restart.as_ref().is_some_and(|r| r == path);
+                // netcdf-c unlinks a file it fails to create: never hand it a device.
+                if path.exists() && !path.is_file() && out.as_ref() == Some(path) {
+                    anyhow::bail!("{} exists and is not a regular file; give --out a file path", path.display());
+                }
                 if path.exists() && !force && !continued {
                     anyhow::bail!("{} exists; pass --force to overwrite it", path.display());
                 }
@@ -204,6 +208,9 @@ fn real_main() -> Result<ExitCode> {
                 }
                 if t.shifting > 0.0 {
                     stages.push(format!("shifting {:.2}", t.shifting));
+                }
+                if t.output > 0.0 {
+                    stages.push(format!("output {:.2}", t.output));
                 }
                 stages.push(format!("other {:.2} (of which {})", t.other, t.forces.iter().map(|(k, v)| format!("{k} {v:.2}")).collect::<Vec<_>>().join(", ")));
                 println!("time (s)   {}", stages.join(", "));

@@ -52,7 +52,7 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Outcome)> {
     let (mut front, mut energy);
     let mut writer = match &opts.restart {
         Some(from) => {
-            let r = read_restart(from, sim.particles.n_fluid)?;
+            let r = read_restart(from, &sim.scene.name, sim.particles.n_fluid)?;
             if r.state.time >= end - 1e-9 * interval {
                 bail!("{} already reaches t = {} s, the scene's end; raise time.end to continue", from.display(), r.state.time);
             }
@@ -154,7 +154,9 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Outcome)> {
                     step_wall_time_s: f_wall / n,
                     dt_s: rep.dt,
                 };
+                let tw = Instant::now();
                 w.write_frame(&sim, &products, &diag).context("writing NetCDF frame")?;
+                sim.timings.output += tw.elapsed().as_secs_f64();
             }
             (f_steps, f_its, f_visc, f_res, f_wall) = (0, 0, 0, 0.0, 0.0);
             while next_out <= sim.time + 1e-6 * rep.dt {
@@ -169,7 +171,9 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Outcome)> {
     }
     bar.finish_and_clear();
     if let Some(w) = writer {
+        let tw = Instant::now();
         w.close().context("closing NetCDF output")?;
+        sim.timings.output += tw.elapsed().as_secs_f64();
     }
     let steps = (sim.step - steps_before).max(1);
     let along = products.finish();

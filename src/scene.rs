@@ -638,6 +638,40 @@ impl Scene {
                 return bad("periodic.x", format!("the period {l} m must be a whole number of dx = {}", self.resolution.dx));
             }
         }
+        // Bound the layout before anything is laid out: a huge extent against a tiny dx
+        // would otherwise loop or allocate without end.
+        let dx = self.resolution.dx;
+        let mut sites = 0.0;
+        for r in &self.fluid_blocks {
+            sites += ((r.max[0] - r.min[0]) * (r.max[1] - r.min[1]) / (dx * dx)).abs();
+        }
+        for r in &self.walls {
+            sites += ((r.max[0] - r.min[0]) * (r.max[1] - r.min[1]) / (dx * dx)).abs();
+        }
+        for b in &self.boxes {
+            sites += 2.0 * ((b.max[0] - b.min[0]).abs() + (b.max[1] - b.min[1]).abs()) / dx * (2.0 * self.resolution.h_factor + 2.0);
+        }
+        for r in &self.releases {
+            if let Some(poly) = &r.polygon {
+                let (xs, zs): (Vec<f64>, Vec<f64>) = poly.iter().map(|v| (v[0], v[1])).unzip();
+                let span = |v: &[f64]| v.iter().cloned().fold(f64::NEG_INFINITY, f64::max) - v.iter().cloned().fold(f64::INFINITY, f64::min);
+                sites += (span(&xs) * span(&zs) / (dx * dx)).abs();
+            }
+            if let Some(pre) = &r.pre_failure_profile {
+                let zs = &pre.z;
+                let (a, b) = pre.x_range();
+                let dz = zs.iter().cloned().fold(f64::NEG_INFINITY, f64::max) - zs.iter().cloned().fold(f64::INFINITY, f64::min);
+                sites += ((b - a) * dz.max(dx) / (dx * dx)).abs();
+            }
+        }
+        if let Some(t) = &self.profile {
+            let (a, b) = t.x_range();
+            let dz = t.z.iter().cloned().fold(f64::NEG_INFINITY, f64::max) - t.z.iter().cloned().fold(f64::INFINITY, f64::min);
+            sites += ((b - a) + dz) / dx * (2.0 * self.resolution.h_factor + 1.0);
+        }
+        if !(sites.is_finite() && sites <= MAX_SITES) {
+            return bad("resolution.dx", format!("lays out about {sites:.3e} particles at dx = {dx} m, more than {MAX_SITES:e}: raise dx or shrink the scene"));
+        }
         if self.fluid_blocks.is_empty() && self.releases.is_empty() {
             return bad("fluid_block", "at least one [[fluid_block]] or [[release]] is required".into());
         }
@@ -687,6 +721,9 @@ impl Scene {
     }
 }
 
+/// Largest number of particles a scene may lay out (a few KB each: tens of GB).
+const MAX_SITES: f64 = 2.0e7;
+
 /// toml's message with the line and column spelled out.
 fn parse_message(e: &toml::de::Error, text: &str) -> String {
     let msg = e.message().to_string();
@@ -694,7 +731,8 @@ fn parse_message(e: &toml::de::Error, text: &str) -> String {
         Some(span) => {
             let line = text[..span.start.min(text.len())].matches('\n').count() + 1;
             let col = span.start - text[..span.start.min(text.len())].rfind('\n').map(|p| p + 1).unwrap_or(0) + 1;
-            format!("line {line}, column {col}: {msg}")
+            let source = text.lines().nth(line - 1).unwrap_or("").trim();
+            format!("line {line}, column {col}: {}  (in `{source}`)", msg.trim().replace('\n', " "))
         }
         None => msg,
     }

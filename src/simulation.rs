@@ -53,6 +53,8 @@ pub struct Timings {
     pub viscous: f64,
     /// Particle shifting (0 when the scene does not shift).
     pub shifting: f64,
+    /// Writing output frames and closing (compressing) the output file (0 without --out).
+    pub output: f64,
     /// Everything else: predictor and corrector updates, wall pressures, pressure gradient.
     pub other: f64,
     /// Seconds in each non-pressure force of the predictor (part of `other`); only the

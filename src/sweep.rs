@@ -171,6 +171,7 @@ pub fn run(scene: &Path, variations: &[Variation], jobs: usize, dx: Option<f64>,
         }
         running = still;
     }
+    let _ = std::fs::remove_dir_all(&dir);
     Ok(rows.into_iter().map(|r| r.unwrap()).collect())
 }
 

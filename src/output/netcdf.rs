@@ -405,8 +405,18 @@ pub struct Restart {
     pub initial_toe_x: f64,
 }
 
-pub fn read_restart(path: &Path, n_fluid: usize) -> Result<Restart> {
+pub fn read_restart(path: &Path, scene_name: &str, n_fluid: usize) -> Result<Restart> {
     let f = netcdf::open(path).with_context(|| format!("cannot open {} to restart from", path.display()))?;
+    match f.attribute("scene_name").map(|a| a.value()) {
+        Some(Ok(netcdf::AttributeValue::Str(name))) if name == scene_name => {}
+        Some(Ok(netcdf::AttributeValue::Str(name))) => bail!("{} is an output of scene `{name}`, not `{scene_name}`: cannot restart from it", path.display()),
+        _ => bail!("{} has no scene_name attribute: not a runout output to restart from", path.display()),
+    }
+    let n_file = f.dimension("particle").map(|d| d.len()).unwrap_or(0);
+    let n_fluid_file = f.variable("kind").map(|k| k.get_values::<u8, _>(..).map(|v| v.iter().filter(|&&k| k == 0).count()).unwrap_or(0)).unwrap_or(0);
+    if n_fluid_file != n_fluid {
+        bail!("{} holds {n_fluid_file} fluid particles ({n_file} in all) but the scene lays out {n_fluid}: it comes from another version of the scene", path.display());
+    }
     let get = |name: &str| -> Result<Vec<f64>> { Ok(f.variable(name).with_context(|| format!("{} has no `{name}`: not a runout output", path.display()))?.get_values::<f64, _>(..)?) };
     let time = get("time")?;
     let Some(k) = time.len().checked_sub(1) else { bail!("{} holds no frame to restart from", path.display()) };

@@ -1,0 +1,104 @@
+//! Hard cases stay numerically stable. Each passes when, at every frame: no position or
+//! velocity is NaN or infinite; no fluid particle is inside a wall or below the
+//! terrain; every pressure solve converged (a step that does not converge is an error);
+//! and the kinetic energy stays below the potential energy released so far plus 2 % of
+//! the potential energy available (the fluid's, above the lowest wall particle): the
+//! start-up, where the pressure builds from zero on a lattice, gives a little.
+mod common;
+
+use runout::scene::Scene;
+use runout::simulation::Simulation;
+
+/// Potential energy of the fluid relative to z = 0 (J per metre of depth).
+fn potential(sim: &Simulation) -> f64 {
+    let p = &sim.particles;
+    let g = -sim.scene.gravity[1];
+    (0..p.n_fluid).filter(|&i| !sim.is_lost(i)).map(|i| p.mass * g * p.z[i]).sum()
+}
+
+/// Runs to `end` checking the criteria every `every` s; `inside_wall` says whether a
+/// point lies inside solid. Returns (largest (KE - PE released) / PE available, largest
+/// speed).
+fn run_checked(mut sim: Simulation, end: f64, every: f64, inside_wall: &dyn Fn(f64, f64) -> bool) -> (f64, f64) {
+    let pe0 = potential(&sim);
+    let p = &sim.particles;
+    let floor = p.z[p.n_fluid..].iter().cloned().fold(f64::INFINITY, f64::min);
+    let available = pe0 - p.n_fluid as f64 * p.mass * -sim.scene.gravity[1] * floor;
+    let (mut worst_excess, mut vmax): (f64, f64) = (f64::NEG_INFINITY, 0.0);
+    let mut t = 0.0;
+    while t < end - 1e-12 {
+        t = (t + every).min(end);
+        while sim.time < t - 1e-12 {
+            sim.advance(t).unwrap_or_else(|e| panic!("step failed at t = {}: {e}", sim.time));
+        }
+        let p = &sim.particles;
+        for i in 0..p.n_fluid {
+            assert!(p.x[i].is_finite() && p.z[i].is_finite() && p.u[i].is_finite() && p.w[i].is_finite(), "particle {i} not finite at t = {t}");
+            if !sim.is_lost(i) {
+                assert!(!inside_wall(p.x[i], p.z[i]), "fluid particle {i} inside solid at ({}, {}), t = {t}", p.x[i], p.z[i]);
+                vmax = vmax.max((p.u[i] * p.u[i] + p.w[i] * p.w[i]).sqrt());
+            }
+        }
+        let released = pe0 - potential(&sim);
+        let ke = sim.kinetic_energy();
+        worst_excess = worst_excess.max((ke - released) / available);
+        assert!(ke <= released + 0.02 * available, "kinetic energy {ke} exceeds the potential energy released {released} by more than 2 % of the {available} available, at t = {t}");
+    }
+    (worst_excess, vmax)
+}
+
+#[test]
+fn dam_break_overturning_on_the_far_wall() {
+    // The surge hits the right wall at t ~ 0.3 s, climbs it and overturns; splash
+    // particles fly off as single particles.
+    let _petsc = common::init();
+    let scene = common::load("dam_break.toml");
+    let sim = Simulation::new(scene).unwrap();
+    let (ratio, vmax) = run_checked(sim, 0.8, 0.02, &|x, z| z < 0.0 || ((x < 0.0 || x > 0.6) && z < 0.3));
+    println!("overturning dam break to 0.8 s: KE - PE released <= {:.2} % of the PE available, max speed {vmax:.2} m/s", 100.0 * ratio);
+}
+
+#[test]
+fn closed_tank_with_no_free_surface_stays_at_rest() {
+    // A box full of water: no free surface, so the PPE is singular (pressure defined up
+    // to a constant; the solver gets the constant null space).
+    let _petsc = common::init();
+    let text = "name = \"closed\"\n[fluid]\ndensity = 1000.0\nviscosity = 1.0\n[resolution]\ndx = 0.01\n[time]\nend = 0.5\ndt_max = 0.002\n\
+        [[fluid_block]]\nmin = [0.0, 0.0]\nmax = [0.2, 0.2]\n[[box]]\nmin = [0.0, 0.0]\nmax = [0.2, 0.2]\nsides = [\"left\", \"right\", \"bottom\", \"top\"]\n";
+    let sim = Simulation::new(Scene::from_str(text, "closed.toml").unwrap()).unwrap();
+    let outside = |x: f64, z: f64| !(0.0..=0.2).contains(&x) || !(0.0..=0.2).contains(&z);
+    let (_, vmax) = run_checked(sim, 0.5, 0.05, &outside);
+    let scale = (9.81f64 * 0.2).sqrt();
+    println!("closed tank: max |u| = {:.2e} sqrt(gH) over 0.5 s", vmax / scale);
+    assert!(vmax < 1e-2 * scale, "the full tank moves: {vmax} m/s");
+}
+
+#[test]
+fn release_over_a_near_vertical_cliff_and_a_sharp_corner() {
+    // A plateau ending in an 88 degree cliff, a sharp foot, then a flat floor; the
+    // release sits at the cliff edge and falls 0.8 m as a thin, fragmenting sheet.
+    let _petsc = common::init();
+    let text = "name = \"cliff\"\n[fluid]\ndensity = 1800.0\n[fluid.rheology]\nmodel = \"bingham\"\nviscosity = 5.0\nyield_stress = 20.0\n\
+        [resolution]\ndx = 0.02\n[time]\nend = 1.5\n[terrain]\npoints = [[-0.1, 1.0], [0.5, 1.0], [0.528, 0.2], [0.6, 0.2], [3.0, 0.2]]\n\
+        [[release]]\npolygon = [[0.0, 1.0], [0.5, 1.0], [0.5, 1.2], [0.0, 1.2]]\n[[box]]\nmin = [0.0, 0.0]\nmax = [3.0, 2.0]\nsides = [\"left\"]\n";
+    let scene = Scene::from_str(text, "cliff.toml").unwrap();
+    let profile = scene.profile.clone().unwrap();
+    let sim = Simulation::new(scene).unwrap();
+    let below = move |x: f64, z: f64| profile.elevation(x).is_some_and(|zt| z < zt - 0.01) || (x < 0.0 && z < 2.0);
+    let (ratio, vmax) = run_checked(sim, 1.5, 0.05, &below);
+    println!("cliff: KE - PE released <= {:.2} % of the PE available, max speed {vmax:.2} m/s (free fall over 0.8 m: {:.2})", 100.0 * ratio, (2.0f64 * 9.81 * 0.8).sqrt());
+}
+
+#[test]
+fn coarse_and_narrow_kernels_stay_stable() {
+    // h/dx from 1.2 to 2 and dx 10 times coarser than the validated dam break.
+    let _petsc = common::init();
+    let base = std::fs::read_to_string(common::case("dam_break.toml")).unwrap();
+    for (dx, hf) in [(0.005, 1.2), (0.005, 1.5), (0.05, 2.0)] {
+        let text = base.replace("dx = 0.005", &format!("dx = {dx}")).replace("h_factor = 2.0", &format!("h_factor = {hf}")).replace("max = [0.1, 0.1]", if dx > 0.01 { "max = [0.2, 0.2]" } else { "max = [0.1, 0.1]" });
+        let sim = Simulation::new(Scene::from_str(&text, "variant.toml").unwrap()).unwrap();
+        let n = sim.particles.n_fluid;
+        let (ratio, vmax) = run_checked(sim, 0.25, 0.05, &|x, z| z < 0.0 || ((x < 0.0 || x > 0.6) && z < 0.3));
+        println!("dam break dx = {dx}, h/dx = {hf}: {n} fluid particles, KE - PE released <= {:.2} % of the PE available, max speed {vmax:.2}", 100.0 * ratio);
+    }
+}
