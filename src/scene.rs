@@ -45,6 +45,9 @@ pub struct Scene {
     pub viscous: Viscous,
     #[serde(default)]
     pub output: Output,
+    /// Wall boundary settings.
+    #[serde(default, rename = "walls")]
+    pub walls_spec: WallsSpec,
     /// Where the profile lies on a map (optional): puts easting/northing on the gridded
     /// products.
     #[serde(default)]
@@ -345,6 +348,25 @@ impl Release {
             (None, Some(pre), Some(bed)) => release_between(pre, bed, dx),
             _ => Vec::new(),
         }
+    }
+}
+
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WallsSpec {
+    /// The short-range Lennard-Jones wall repulsion (an effect; on by default). Off, only
+    /// the PPE's wall mirror keeps fluid out of the walls.
+    #[serde(default = "yes")]
+    pub repulsion: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+impl Default for WallsSpec {
+    fn default() -> Self {
+        WallsSpec { repulsion: true }
     }
 }
 

@@ -134,7 +134,7 @@ impl Simulation {
         }
         let g = (scene.gravity[0].powi(2) + scene.gravity[1].powi(2)).sqrt();
         let mut forces: Vec<Box<dyn Force>> = vec![Box::new(Gravity(scene.gravity))];
-        if particles.n_wall() > 0 {
+        if particles.n_wall() > 0 && scene.walls_spec.repulsion {
             // Energy scale of the flow: its deepest column. (The whole vertical extent
             // would make a long slope's repulsion stiff enough to launch toe particles.)
             let height = deepest_column(&particles, dx);

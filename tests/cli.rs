@@ -243,6 +243,13 @@ fn an_effect_that_is_off_costs_nothing_and_one_that_is_on_is_timed() {
     let out = runout().args(["check", shifted.to_str().unwrap(), "--steps", "1"]).output().unwrap();
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("particle shifting (skillen, a = 2)"), "{text}");
+    // The wall repulsion switched off is gone from the effects and the timings.
+    let summary = tmp("no-repulsion.json");
+    let out = runout().args(["run", plain.to_str().unwrap(), "-q", "--force", "--summary", summary.to_str().unwrap(), "--set", "walls.repulsion=false"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    let forces: Vec<&str> = s["timings"]["forces"].as_object().unwrap().keys().map(|k| k.as_str()).collect();
+    assert_eq!(forces, ["gravity"]);
 }
 
 #[test]
