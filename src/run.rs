@@ -49,7 +49,7 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Outcome)> {
     let mut products = ProfileProducts::new(&sim);
     let end = sim.scene.time.end;
     let interval = sim.scene.output.interval;
-    let (mut front, mut energy);
+    let (mut front, mut energy, mut bulk);
     let mut writer = match &opts.restart {
         Some(from) => {
             let r = read_restart(from, &sim.scene.name, sim.particles.n_fluid)?;
@@ -61,6 +61,7 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Outcome)> {
             products.restore(&r.max_flow_depth, &r.max_speed, &r.max_pressure, r.initial_toe_x);
             front = r.front;
             energy = r.energy;
+            bulk = r.energy_bulk;
             let target = match &opts.out {
                 Some(out) if out != from => {
                     std::fs::copy(from, out).with_context(|| format!("cannot copy {} to {}", from.display(), out.display()))?;
@@ -78,6 +79,7 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Outcome)> {
             products.frame(&sim);
             front = vec![[0.0, sim.front()]];
             energy = vec![[0.0, sim.kinetic_energy()]];
+            bulk = vec![[0.0, sim.kinetic_energy_bulk()]];
             match &opts.out {
                 Some(path) => {
                     let petsc_options = crate::petsc::all_options();
@@ -104,7 +106,7 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Outcome)> {
     let (mut visc_sum, mut visc_max) = (0u64, 0u32);
     let (mut dt_min, mut dt_max) = (f64::INFINITY, 0.0f64);
     // Since the previous frame: steps, PPE and viscous iterations, worst residual, wall time.
-    let (mut f_steps, mut f_its, mut f_visc, mut f_res, mut f_wall) = (0u64, 0u64, 0u64, 0.0f64, 0.0f64);
+    let (mut f_steps, mut f_its, mut f_visc, mut f_res, mut f_wall, mut f_vres) = (0u64, 0u64, 0u64, 0.0f64, 0.0f64, 0.0f64);
     let mut next_out = interval;
     while next_out <= sim.time + 1e-9 * interval {
         next_out += interval;
@@ -131,6 +133,7 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Outcome)> {
         f_its += rep.ppe_iterations as u64;
         f_visc += rep.viscous_iterations as u64;
         f_res = f_res.max(rep.ppe_residual);
+        f_vres = f_vres.max(rep.viscous_residual);
         it_sum += rep.ppe_iterations as u64;
         it_max = it_max.max(rep.ppe_iterations);
         unk_sum += rep.ppe_unknowns as u64;
@@ -144,6 +147,7 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Outcome)> {
         if sim.time >= target - 1e-6 * rep.dt {
             front.push([sim.time, sim.front()]);
             energy.push([sim.time, sim.kinetic_energy()]);
+            bulk.push([sim.time, sim.kinetic_energy_bulk()]);
             if let Some(w) = writer.as_mut() {
                 let n = f_steps.max(1) as f64;
                 let diag = FrameDiagnostics {
@@ -151,6 +155,7 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Outcome)> {
                     ppe_iterations_mean: f_its as f64 / n,
                     ppe_residual_max: f_res,
                     viscous_iterations_mean: f_visc as f64 / n,
+                    viscous_residual_max: f_vres,
                     step_wall_time_s: f_wall / n,
                     dt_s: rep.dt,
                 };
@@ -158,11 +163,11 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Outcome)> {
                 w.write_frame(&sim, &products, &diag).context("writing NetCDF frame")?;
                 sim.timings.output += tw.elapsed().as_secs_f64();
             }
-            (f_steps, f_its, f_visc, f_res, f_wall) = (0, 0, 0, 0.0, 0.0);
+            (f_steps, f_its, f_visc, f_res, f_wall, f_vres) = (0, 0, 0, 0.0, 0.0, 0.0);
             while next_out <= sim.time + 1e-6 * rep.dt {
                 next_out += interval;
             }
-            if sim.scene.time.stop_at_rest && stop_time(&energy).is_some() {
+            if sim.scene.time.stop_at_rest && stop_time(&bulk).is_some() {
                 break;
             }
         }
@@ -195,7 +200,7 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Outcome)> {
         deposit_toe_m: along.deposit_toe_x,
         toe_travel_m: along.deposit_toe_x - along.initial_toe_x,
         front,
-        stopped_at_s: stop_time(&energy),
+        stopped_at_s: stop_time(&bulk),
         kinetic_energy: energy,
         along_x: along,
         ppe: PpeSummary {

@@ -87,6 +87,9 @@ pub struct StepReport {
     pub surface_particles: usize,
     /// Iterations of the implicit viscous solve (both components), 0 when explicit.
     pub viscous_iterations: u32,
+    /// The larger final residual norm (preconditioned, as PETSc reports it) of the two
+    /// viscous solves, 0 when explicit.
+    pub viscous_residual: f64,
 }
 
 /// Per-particle rheology, kept when eta' varies or the viscous step is implicit.
@@ -331,6 +334,18 @@ impl Simulation {
         self.outflow.as_ref().map_or(0, |o| o.lost())
     }
 
+    /// Kinetic energy of the bulk of the fluid: all but the fastest 1 % of the particles
+    /// in the domain (J per metre of depth). A few stray particles sliding on down a
+    /// slope (their p ~ 0 leaves them no Coulomb friction) would otherwise keep a
+    /// deposit that is at rest from ever counting as stopped.
+    pub fn kinetic_energy_bulk(&self) -> f64 {
+        let p = &self.particles;
+        let mut v2: Vec<f64> = (0..p.n_fluid).filter(|&i| !self.is_lost(i)).map(|i| p.u[i] * p.u[i] + p.w[i] * p.w[i]).collect();
+        let keep = v2.len() - (0.01 * v2.len() as f64).ceil() as usize;
+        v2.sort_unstable_by(|a, b| a.total_cmp(b));
+        0.5 * p.mass * v2[..keep].iter().sum::<f64>()
+    }
+
     /// Kinetic energy of the fluid (J per metre of depth).
     pub fn kinetic_energy(&self) -> f64 {
         let p = &self.particles;
@@ -380,7 +395,7 @@ impl Simulation {
                 *self.timings.forces.entry(f.name()).or_insert(0.0) += tf.elapsed().as_secs_f64();
             }
         }
-        let mut viscous_iterations = 0;
+        let (mut viscous_iterations, mut viscous_residual) = (0, 0.0);
         if let Some(rs) = self.rheology.as_mut() {
             let tv = Instant::now();
             let p = &self.particles;
@@ -422,6 +437,7 @@ impl Simulation {
                 }
             }
             viscous_iterations = stats.iterations;
+            viscous_residual = stats.u.residual_norm.max(stats.w.residual_norm);
             self.timings.viscous += tv.elapsed().as_secs_f64();
         }
         for i in 0..nf {
@@ -526,6 +542,7 @@ impl Simulation {
             ppe_residual,
             surface_particles: density.surface.iter().filter(|&&s| s).count(),
             viscous_iterations,
+            viscous_residual,
         })
     }
 }

@@ -43,6 +43,7 @@ pub struct FrameDiagnostics {
     pub ppe_iterations_mean: f64,
     pub ppe_residual_max: f64,
     pub viscous_iterations_mean: f64,
+    pub viscous_residual_max: f64,
     pub step_wall_time_s: f64,
     pub dt_s: f64,
 }
@@ -65,14 +66,16 @@ const RHEOLOGY_FIELDS: [(&str, &str, &str); 3] = [
 ];
 
 /// Diagnostics on (time): (name, long_name, units).
-const DIAGNOSTICS: [(&str, &str, &str); 11] = [
+const DIAGNOSTICS: [(&str, &str, &str); 13] = [
     ("front", "largest x of any fluid particle in the domain", "m"),
     ("deposit_toe", "largest x where the fluid is at least 2 dx thick", "m"),
     ("kinetic_energy", "kinetic energy of the fluid per metre of depth", "J m-1"),
+    ("kinetic_energy_bulk", "kinetic energy of all but the fastest 1 % of the fluid particles (the rest criterion)", "J m-1"),
     ("steps", "time steps taken since the start", "1"),
     ("ppe_iterations", "pressure solve iterations per step since the previous frame (mean)", "1"),
     ("ppe_residual", "largest true relative residual of the pressure solves since the previous frame", "1"),
     ("viscous_iterations", "implicit viscous solve iterations per step since the previous frame (mean)", "1"),
+    ("viscous_residual", "largest final residual norm of the implicit viscous solves since the previous frame (as PETSc reports it)", "m s-1"),
     ("step_wall_time", "wall time per step since the previous frame (mean)", "s"),
     ("dt", "time step of the last step before the frame", "s"),
     ("max_acceleration", "largest particle acceleration of the last step (the next step's force limit)", "m s-2"),
@@ -97,6 +100,8 @@ pub struct FrameWriter {
     n: usize,
     /// The file is classic CDF-5 (a live run) and is rewritten as NetCDF-4 at close.
     classic: bool,
+    /// Opened to append to (a restart).
+    appended: bool,
 }
 
 fn put_text(v: &mut netcdf::VariableMut, name: &str, value: &str) -> Result<()> {
@@ -256,7 +261,7 @@ impl FrameWriter {
             file.variable_mut(&name).expect("defined above").put_values(&data, ..)?;
         }
         file.sync()?;
-        Ok(FrameWriter { file, path: path.to_path_buf(), frames: 0, n, classic: true })
+        Ok(FrameWriter { file, path: path.to_path_buf(), frames: 0, n, classic: true, appended: false })
     }
 
     /// Opens an existing output to append frames after its last one (a restart).
@@ -269,7 +274,7 @@ impl FrameWriter {
         }
         // Only NetCDF-4 files have a root group.
         let classic = file.root().is_none();
-        Ok(FrameWriter { file, path: path.to_path_buf(), frames, n, classic })
+        Ok(FrameWriter { file, path: path.to_path_buf(), frames, n, classic, appended: true })
     }
 
     pub fn write_frame(&mut self, sim: &Simulation, products: &ProfileProducts, diag: &FrameDiagnostics) -> Result<()> {
@@ -298,17 +303,24 @@ impl FrameWriter {
             ("front", sim.front()),
             ("deposit_toe", along.deposit_toe_x),
             ("kinetic_energy", sim.kinetic_energy()),
+            ("kinetic_energy_bulk", sim.kinetic_energy_bulk()),
             ("steps", sim.step as f64),
             ("ppe_iterations", diag.ppe_iterations_mean),
             ("ppe_residual", diag.ppe_residual_max),
             ("viscous_iterations", diag.viscous_iterations_mean),
+            ("viscous_residual", diag.viscous_residual_max),
             ("step_wall_time", diag.step_wall_time_s),
             ("dt", diag.dt_s),
             ("max_acceleration", sim.a_max()),
             ("lost_particles", sim.lost_particles() as f64),
         ];
         for (name, value) in scalars {
-            self.file.variable_mut(name).with_context(|| format!("no variable {name}"))?.put_value(value, [t])?;
+            match self.file.variable_mut(name) {
+                Some(mut v) => v.put_value(value, [t])?,
+                // A restart appending to an output written before this diagnostic existed.
+                None if self.appended => {}
+                None => bail!("no variable {name}"),
+            }
         }
         for (name, data) in [("max_flow_depth", &along.max_flow_depth), ("max_speed", &along.max_speed), ("max_pressure", &along.max_pressure), ("deposit_thickness", &along.deposit_thickness)] {
             self.file.variable_mut(name).with_context(|| format!("no variable {name}"))?.put_values(data.as_slice(), ..)?;
@@ -399,6 +411,7 @@ pub struct Restart {
     pub frames: usize,
     pub front: Vec<[f64; 2]>,
     pub energy: Vec<[f64; 2]>,
+    pub energy_bulk: Vec<[f64; 2]>,
     pub max_flow_depth: Vec<f64>,
     pub max_speed: Vec<f64>,
     pub max_pressure: Vec<f64>,
@@ -425,6 +438,8 @@ pub fn read_restart(path: &Path, scene_name: &str, n_fluid: usize) -> Result<Res
         Ok(v[..n_fluid.min(v.len())].to_vec())
     };
     let (front, energy, steps, a_max, toe) = (get("front")?, get("kinetic_energy")?, get("steps")?, get("max_acceleration")?, get("deposit_toe")?);
+    // Outputs written before the bulk kinetic energy was recorded fall back to the total.
+    let bulk = if f.variable("kinetic_energy_bulk").is_some() { get("kinetic_energy_bulk")? } else { energy.clone() };
     let state = SavedState {
         time: time[k],
         step: steps[k] as u64,
@@ -441,6 +456,7 @@ pub fn read_restart(path: &Path, scene_name: &str, n_fluid: usize) -> Result<Res
         frames: time.len(),
         front: time.iter().zip(&front).map(|(&t, &x)| [t, x]).collect(),
         energy: time.iter().zip(&energy).map(|(&t, &e)| [t, e]).collect(),
+        energy_bulk: time.iter().zip(&bulk).map(|(&t, &e)| [t, e]).collect(),
         max_flow_depth: get("max_flow_depth")?,
         max_speed: get("max_speed")?,
         max_pressure: get("max_pressure")?,

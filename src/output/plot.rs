@@ -260,10 +260,20 @@ fn draw_deposit(run: &Run, first: &Frame, last: &Frame, path: &Path) -> Result<(
     }
     let red = RGBColor(200, 30, 30);
     chart.draw_series(last.x.iter().zip(&last.z).map(|(&x, &z)| Circle::new((x, z), 1, red.mix(0.35).filled())))?;
-    chart
-        .draw_series(LineSeries::new(surface(last, run.dx), red.stroke_width(2)))?
-        .label(format!("simulated deposit surface, t = {:.1} s", last.time))
-        .legend(move |(a, b)| PathElement::new(vec![(a, b), (a + 20, b)], red.stroke_width(2)));
+    // One line per stretch of adjacent bins: no line across stretches without fluid.
+    let mut segments: Vec<Vec<(f64, f64)>> = Vec::new();
+    for (x, z) in surface(last, run.dx) {
+        match segments.last_mut() {
+            Some(seg) if x - seg.last().unwrap().0 < 2.5 * run.dx => seg.push((x, z)),
+            _ => segments.push(vec![(x, z)]),
+        }
+    }
+    for (k, seg) in segments.into_iter().enumerate() {
+        let series = chart.draw_series(LineSeries::new(seg, red.stroke_width(2)))?;
+        if k == 0 {
+            series.label(format!("simulated deposit surface, t = {:.1} s", last.time)).legend(move |(a, b)| PathElement::new(vec![(a, b), (a + 20, b)], red.stroke_width(2)));
+        }
+    }
     chart.configure_series_labels().position(SeriesLabelPosition::UpperRight).background_style(WHITE.mix(0.85)).border_style(BLACK).label_font(("sans-serif", 14)).draw()?;
     root.present()?;
     Ok(())

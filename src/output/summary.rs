@@ -85,8 +85,9 @@ pub struct Summary {
     pub toe_travel_m: f64,
     /// [t_s, kinetic energy in J per metre of depth] for every output frame.
     pub kinetic_energy: Vec<[f64; 2]>,
-    /// First frame after the kinetic-energy peak where it fell below
-    /// `STOP_KE_RATIO` of the peak: when the flow stopped (None: still moving).
+    /// First frame after the peak of the bulk kinetic energy (all but the fastest 1 % of
+    /// the particles) where it fell below `STOP_KE_RATIO` of that peak: when the flow
+    /// stopped (None: still moving).
     pub stopped_at_s: Option<f64>,
     /// Deposit and envelopes on a grid along x (see `products`).
     pub along_x: AlongProfile,
