@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Runs every shipped case for a few steps and checks its NetCDF output with xarray
 # (ci/check_output.py): it opens without warnings, carries the CF attributes and units,
-# and the run-out recomputed from the data equals the summary's.
+# and the run-out recomputed from the data equals the summary's. Then `runout solvers`
+# runs every default option set on every case.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 dir=$(mktemp -d)
@@ -11,4 +12,14 @@ for scene in cases/*.toml; do
   target/release/runout run "$scene" -q --set time.end=0.04 --set output.interval=0.02 \
     --out "$dir/$name.nc" --summary "$dir/$name.json"
   .venv/bin/python ci/check_output.py "$dir/$name.nc" "$dir/$name.json"
+  # Every solver option set of `runout solvers` runs on every case (2 steps each).
+  target/release/runout solvers "$scene" --steps 2 --json > "$dir/$name-solvers.json"
+  python3 - "$dir/$name-solvers.json" "$name" <<'PY'
+import json, sys
+rows = json.load(open(sys.argv[1]))
+bad = [r for r in rows if r["error"] is not None]
+if bad:
+    sys.exit(f"runout solvers on {sys.argv[2]}: {bad}")
+print(f"solvers: {sys.argv[2]}: {len(rows)} option sets converged: " + ", ".join(f"{r['ksp_type']}+{r['pc_type']} {r['iterations_mean']:.1f} its" for r in rows))
+PY
 done

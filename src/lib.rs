@@ -8,6 +8,7 @@ pub mod petsc;
 pub mod run;
 pub mod scene;
 pub mod simulation;
+pub mod solvers;
 pub mod sweep;
 pub mod terrain;
 pub mod sph;

@@ -37,6 +37,23 @@ enum Command {
         #[arg(last = true, value_name = "PETSC_OPTIONS")]
         petsc: Vec<String>,
     },
+    /// Compare pressure solvers: run the scene's first steps with each PETSc option set
+    /// and tabulate iterations, solve time, residual and converged reason.
+    Solvers {
+        /// Scene file (TOML).
+        scene: PathBuf,
+        /// Steps per option set.
+        #[arg(long, default_value_t = 20)]
+        steps: u64,
+        /// An option set, e.g. --try "-ksp_type gmres -pc_type ilu"; repeatable. Default:
+        /// CG + BoomerAMG, CG + GAMG, GMRES + ILU, GMRES + Jacobi, BiCGStab + BoomerAMG and,
+        /// below 50,000 unknowns, a direct MUMPS solve.
+        #[arg(long = "try", value_name = "OPTIONS", allow_hyphen_values = true)]
+        tries: Vec<String>,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
     /// Explain a scene: particle counts, active effects, the time step and what limits
     /// it, and a cost estimate from a few timed steps.
     Check {
@@ -79,6 +96,9 @@ enum Command {
         /// fluid.rheology.cohesion=2000); repeatable.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
+        /// Stop after this many steps.
+        #[arg(long, value_name = "N")]
+        max_steps: Option<u64>,
         /// Continue from the last frame of this output: into it, or into --out when
         /// that names another file (the frames so far are copied there first).
         #[arg(long, value_name = "OUT.nc")]
@@ -113,6 +133,16 @@ fn real_main() -> Result<ExitCode> {
             print!("{}", runout::sweep::table(&rows));
             if rows.iter().any(|r| r.error.is_some()) {
                 return Ok(ExitCode::FAILURE);
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Solvers { scene, steps, tries, json } => {
+            let s = Scene::from_file(&scene)?;
+            let rows = runout::solvers::compare(&scene, &s, steps, &tries)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&rows)?);
+            } else {
+                print!("{}", runout::solvers::table(&rows));
             }
             Ok(ExitCode::SUCCESS)
         }
@@ -157,7 +187,7 @@ fn real_main() -> Result<ExitCode> {
             runout::petsc::finalize()?;
             Ok(ExitCode::SUCCESS)
         }
-        Command::Run { scene, out, summary, quiet, force, set, restart, petsc } => {
+        Command::Run { scene, out, summary, quiet, force, set, max_steps, restart, petsc } => {
             for path in out.iter().chain(summary.iter()) {
                 let continued = restart.as_ref().is_some_and(|r| r == path);
                 // netcdf-c unlinks a file it fails to create: never hand it a device.
@@ -179,7 +209,7 @@ fn real_main() -> Result<ExitCode> {
             runout::petsc::initialize(&petsc)?;
             let command = std::env::args().collect::<Vec<_>>().join(" ");
             runout::run::catch_interrupts()?;
-            let opts = runout::run::RunOptions { out: out.clone().or_else(|| restart.clone()), quiet, command, scene_text: text, restart };
+            let opts = runout::run::RunOptions { out: out.clone().or_else(|| restart.clone()), quiet, command, scene_text: text, restart, max_steps };
             let (mut sum, outcome) = runout::run::run(scene_obj, &opts)?;
             sum.petsc_options.unused = runout::petsc::unused_options();
             if let Some(path) = &summary {

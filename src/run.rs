@@ -30,6 +30,8 @@ pub struct RunOptions {
     /// Continue from the last frame of this output (into `out` when given and
     /// different, else into this file).
     pub restart: Option<PathBuf>,
+    /// Stop after this many steps (solver comparisons, quick looks).
+    pub max_steps: Option<u64>,
 }
 
 /// How a run ended.
@@ -117,6 +119,9 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Outcome)> {
     while sim.time < end - 1e-9 * interval {
         if INTERRUPTED.load(Ordering::SeqCst) {
             outcome = Outcome::Interrupted;
+            break;
+        }
+        if opts.max_steps.is_some_and(|n| sim.step - steps_before >= n) {
             break;
         }
         let target = next_out.min(end);

@@ -348,3 +348,19 @@ fn set_overrides_scene_values_and_names_bad_keys() {
     let bad = runout().args(["run", &case("dam_break.toml"), "-q", "--set", "time.end"]).output().unwrap();
     assert!(String::from_utf8_lossy(&bad.stderr).contains("KEY=VALUE"));
 }
+
+#[test]
+fn solvers_compares_option_sets_from_the_first_steps() {
+    let out = runout().args(["solvers", &case("dam_break.toml"), "--steps", "3"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8_lossy(&out.stdout);
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 7, "a header and six option sets (the direct solve included): {text}");
+    for (line, ksp) in lines[1..].iter().zip(["cg", "cg", "gmres", "gmres", "bcgs", "richardson"]) {
+        assert!(line.contains(ksp) && line.contains("converged, 3 steps"), "{line}");
+    }
+    // A set that cannot converge says why; JSON for scripts.
+    let out = runout().args(["solvers", &case("dam_break.toml"), "--steps", "2", "--json", "--try", "-ksp_type cg -pc_type none -ksp_max_it 2"]).output().unwrap();
+    let rows: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(rows[0]["error"].as_str().unwrap().contains("DIVERGED_ITS"), "{rows}");
+}

@@ -19,8 +19,8 @@ fn potential(sim: &Simulation) -> f64 {
 /// Runs to `end` checking the criteria every `every` s; `inside_wall` says whether a
 /// point lies inside solid. Returns (largest (KE - PE released) / PE available, largest
 /// speed).
-fn run_checked(mut sim: Simulation, end: f64, every: f64, inside_wall: &dyn Fn(f64, f64) -> bool) -> (f64, f64) {
-    let pe0 = potential(&sim);
+fn run_checked(sim: &mut Simulation, end: f64, every: f64, inside_wall: &dyn Fn(f64, f64) -> bool) -> (f64, f64) {
+    let pe0 = potential(sim);
     let p = &sim.particles;
     let floor = p.z[p.n_fluid..].iter().cloned().fold(f64::INFINITY, f64::min);
     let available = pe0 - p.n_fluid as f64 * p.mass * -sim.scene.gravity[1] * floor;
@@ -39,7 +39,7 @@ fn run_checked(mut sim: Simulation, end: f64, every: f64, inside_wall: &dyn Fn(f
                 vmax = vmax.max((p.u[i] * p.u[i] + p.w[i] * p.w[i]).sqrt());
             }
         }
-        let released = pe0 - potential(&sim);
+        let released = pe0 - potential(sim);
         let ke = sim.kinetic_energy();
         worst_excess = worst_excess.max((ke - released) / available);
         assert!(ke <= released + 0.02 * available, "kinetic energy {ke} exceeds the potential energy released {released} by more than 2 % of the {available} available, at t = {t}");
@@ -53,8 +53,8 @@ fn dam_break_overturning_on_the_far_wall() {
     // particles fly off as single particles.
     let _petsc = common::init();
     let scene = common::load("dam_break.toml");
-    let sim = Simulation::new(scene).unwrap();
-    let (ratio, vmax) = run_checked(sim, 0.8, 0.02, &|x, z| z < 0.0 || ((x < 0.0 || x > 0.6) && z < 0.3));
+    let mut sim = Simulation::new(scene).unwrap();
+    let (ratio, vmax) = run_checked(&mut sim, 0.8, 0.02, &|x, z| z < 0.0 || ((x < 0.0 || x > 0.6) && z < 0.3));
     println!("overturning dam break to 0.8 s: KE - PE released <= {:.2} % of the PE available, max speed {vmax:.2} m/s", 100.0 * ratio);
 }
 
@@ -65,9 +65,9 @@ fn closed_tank_with_no_free_surface_stays_at_rest() {
     let _petsc = common::init();
     let text = "name = \"closed\"\n[fluid]\ndensity = 1000.0\nviscosity = 1.0\n[resolution]\ndx = 0.01\n[time]\nend = 0.5\ndt_max = 0.002\n\
         [[fluid_block]]\nmin = [0.0, 0.0]\nmax = [0.2, 0.2]\n[[box]]\nmin = [0.0, 0.0]\nmax = [0.2, 0.2]\nsides = [\"left\", \"right\", \"bottom\", \"top\"]\n";
-    let sim = Simulation::new(Scene::from_str(text, "closed.toml").unwrap()).unwrap();
+    let mut sim = Simulation::new(Scene::from_str(text, "closed.toml").unwrap()).unwrap();
     let outside = |x: f64, z: f64| !(0.0..=0.2).contains(&x) || !(0.0..=0.2).contains(&z);
-    let (_, vmax) = run_checked(sim, 0.5, 0.05, &outside);
+    let (_, vmax) = run_checked(&mut sim, 0.5, 0.05, &outside);
     let scale = (9.81f64 * 0.2).sqrt();
     println!("closed tank: max |u| = {:.2e} sqrt(gH) over 0.5 s", vmax / scale);
     assert!(vmax < 1e-2 * scale, "the full tank moves: {vmax} m/s");
@@ -83,9 +83,9 @@ fn release_over_a_near_vertical_cliff_and_a_sharp_corner() {
         [[release]]\npolygon = [[0.0, 1.0], [0.5, 1.0], [0.5, 1.2], [0.0, 1.2]]\n[[box]]\nmin = [0.0, 0.0]\nmax = [3.0, 2.0]\nsides = [\"left\"]\n";
     let scene = Scene::from_str(text, "cliff.toml").unwrap();
     let profile = scene.profile.clone().unwrap();
-    let sim = Simulation::new(scene).unwrap();
+    let mut sim = Simulation::new(scene).unwrap();
     let below = move |x: f64, z: f64| profile.elevation(x).is_some_and(|zt| z < zt - 0.01) || (x < 0.0 && z < 2.0);
-    let (ratio, vmax) = run_checked(sim, 1.5, 0.05, &below);
+    let (ratio, vmax) = run_checked(&mut sim, 1.5, 0.05, &below);
     println!("cliff: KE - PE released <= {:.2} % of the PE available, max speed {vmax:.2} m/s (free fall over 0.8 m: {:.2})", 100.0 * ratio, (2.0f64 * 9.81 * 0.8).sqrt());
 }
 
@@ -96,9 +96,28 @@ fn coarse_and_narrow_kernels_stay_stable() {
     let base = std::fs::read_to_string(common::case("dam_break.toml")).unwrap();
     for (dx, hf) in [(0.005, 1.2), (0.005, 1.5), (0.05, 2.0)] {
         let text = base.replace("dx = 0.005", &format!("dx = {dx}")).replace("h_factor = 2.0", &format!("h_factor = {hf}")).replace("max = [0.1, 0.1]", if dx > 0.01 { "max = [0.2, 0.2]" } else { "max = [0.1, 0.1]" });
-        let sim = Simulation::new(Scene::from_str(&text, "variant.toml").unwrap()).unwrap();
+        let mut sim = Simulation::new(Scene::from_str(&text, "variant.toml").unwrap()).unwrap();
         let n = sim.particles.n_fluid;
-        let (ratio, vmax) = run_checked(sim, 0.25, 0.05, &|x, z| z < 0.0 || ((x < 0.0 || x > 0.6) && z < 0.3));
+        let (ratio, vmax) = run_checked(&mut sim, 0.25, 0.05, &|x, z| z < 0.0 || ((x < 0.0 || x > 0.6) && z < 0.3));
         println!("dam break dx = {dx}, h/dx = {hf}: {n} fluid particles, KE - PE released <= {:.2} % of the PE available, max speed {vmax:.2}", 100.0 * ratio);
+    }
+}
+
+#[test]
+fn density_from_air_to_rock_scales_out() {
+    // The same dam break at rho = 1 and 20,000 kg/m^3 (the kinematic viscosity kept):
+    // pressures scale with rho and the motion must not change.
+    let _petsc = common::init();
+    let base = std::fs::read_to_string(common::case("dam_break.toml")).unwrap();
+    let mut fronts = Vec::new();
+    for rho in [1.0, 1000.0, 20000.0] {
+        let text = base.replace("density = 1000.0", &format!("density = {rho:.1}")).replace("viscosity = 1.0e-3", &format!("viscosity = {:e}", 1e-6 * rho));
+        let mut sim = Simulation::new(Scene::from_str(&text, "rho.toml").unwrap()).unwrap();
+        let (ratio, _) = run_checked(&mut sim, 0.15, 0.05, &|x, z| z < 0.0 || ((x < 0.0 || x > 0.6) && z < 0.3));
+        println!("rho = {rho}: front {:.5} m at 0.15 s, KE - PE released <= {:.2} %", sim.front(), 100.0 * ratio);
+        fronts.push(sim.front());
+    }
+    for f in &fronts {
+        assert!((f - fronts[1]).abs() < 1e-6 * fronts[1], "fronts {fronts:?} depend on the density");
     }
 }
