@@ -21,10 +21,13 @@ fn case(name: &str) -> String {
     format!("{}/cases/{name}", env!("CARGO_MANIFEST_DIR"))
 }
 
-/// A short version of the dam break (0.05 s).
+/// A short version of the dam break (0.05 s), in a file of its own per call: tests run
+/// in parallel, and one rewriting a shared file while another reads it races.
 fn short_dam_break() -> PathBuf {
+    static CALL: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let k = CALL.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
     let text = std::fs::read_to_string(case("dam_break.toml")).unwrap().replace("end = 0.31", "end = 0.05");
-    let p = tmp("short.toml");
+    let p = tmp(&format!("short{k}.toml"));
     std::fs::write(&p, text).unwrap();
     p
 }

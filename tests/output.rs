@@ -23,7 +23,10 @@ fn scene(end: f64) -> PathBuf {
         .unwrap()
         .replace("end = 2.0", &format!("end = {end}"))
         .replace("interval = 0.1", "interval = 0.05");
-    let p = tmp(&format!("slope-{end}.toml"));
+    // A file per call: parallel tests rewriting a shared one would race.
+    static CALL: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let k = CALL.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+    let p = tmp(&format!("slope-{end}-{k}.toml"));
     std::fs::write(&p, text).unwrap();
     p
 }
