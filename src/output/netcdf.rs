@@ -296,8 +296,9 @@ impl FrameWriter {
             put("shear_rate", &pad(shear.to_vec()))?;
             put("yielded", &pad(yielded))?;
         }
-        put("flow_depth", &products.depth_now)?;
-        put("surface_elevation", &products.surface_now)?;
+        // The latest frame's depth and surface are the deposit so far.
+        put("flow_depth", &along.deposit_thickness)?;
+        put("surface_elevation", &along.final_surface_z)?;
         let scalars = [
             ("time", sim.time),
             ("front", sim.front()),

@@ -39,9 +39,6 @@ pub struct ProfileProducts {
     /// Particle spacing dx (the toe's thickness scale).
     spacing: f64,
     out: AlongProfile,
-    /// Flow depth and surface elevation (NaN without fluid) at the last `frame` call.
-    pub depth_now: Vec<f64>,
-    pub surface_now: Vec<f64>,
 }
 
 impl ProfileProducts {
@@ -74,8 +71,6 @@ impl ProfileProducts {
             x0: lo,
             dx,
             spacing: p.spacing,
-            depth_now: vec![0.0; n],
-            surface_now: vec![f64::NAN; n],
             out: AlongProfile { x, bed_z, max_flow_depth: zeros.clone(), max_speed: zeros.clone(), max_pressure: zeros.clone(), final_surface_z: vec![f64::NAN; n], deposit_thickness: zeros, initial_toe_x: f64::NAN, deposit_toe_x: f64::NAN },
         }
     }
@@ -107,8 +102,6 @@ impl ProfileProducts {
             self.out.max_pressure[k] = self.out.max_pressure[k].max(pressure[k]);
             self.out.final_surface_z[k] = if surface[k].is_finite() { surface[k] } else { f64::NAN };
             self.out.deposit_thickness[k] = depth;
-            self.depth_now[k] = depth;
-            self.surface_now[k] = self.out.final_surface_z[k];
         }
         let toe = (0..n).rev().find(|&k| self.out.deposit_thickness[k] >= TOE_DEPTH * self.spacing - 1e-9).map(|k| self.out.x[k] + 0.5 * self.dx).unwrap_or(f64::NAN);
         if self.out.initial_toe_x.is_nan() {
