@@ -111,6 +111,8 @@ pub struct Simulation {
     pub timings: Timings,
     pub warnings: Vec<String>,
     rho0: f64,
+    /// |g|, m/s^2.
+    g: f64,
     forces: Vec<Box<dyn Force>>,
     neighbours: NeighbourList,
     pressure: PressureSolver,
@@ -200,6 +202,7 @@ impl Simulation {
             timings: Timings::default(),
             warnings: Vec::new(),
             rho0,
+            g,
             forces,
             neighbours,
             pressure,
@@ -250,8 +253,7 @@ impl Simulation {
     pub fn dt_estimate(&self) -> (f64, Limit) {
         let p = &self.particles;
         let height = deepest_column(p, p.spacing);
-        let g = (self.scene.gravity[0].powi(2) + self.scene.gravity[1].powi(2)).sqrt();
-        self.stepper.choose(2.0 * (g * height).sqrt(), g)
+        self.stepper.choose(2.0 * (self.g * height).sqrt(), self.g)
     }
 
     pub fn force_names(&self) -> Vec<&'static str> {
@@ -387,8 +389,7 @@ impl Simulation {
         let mut ax = vec![0.0; nf];
         let mut az = vec![0.0; nf];
         {
-            let g = (gravity[0] * gravity[0] + gravity[1] * gravity[1]).sqrt();
-            let ctx = ForceContext { particles: &self.particles, neighbours: &self.neighbours, kernel: &self.kernel, dt, gravity: g };
+            let ctx = ForceContext { particles: &self.particles, neighbours: &self.neighbours, kernel: &self.kernel, dt, gravity: self.g };
             for f in &self.forces {
                 let tf = Instant::now();
                 f.accumulate(&ctx, &mut ax, &mut az);
@@ -402,7 +403,8 @@ impl Simulation {
             rs.shear = viscous::shear_rates(p, &self.neighbours, &self.kernel, rho0);
             rs.eta = viscous::equivalent_viscosity(&rs.model, &rs.shear, &p.pressure[..nf]);
             if rs.implicit.is_none() {
-                viscous::explicit_acceleration(p, &self.neighbours, &self.kernel, &rs.eta, rho0, &mut ax, &mut az);
+                let eta = &rs.eta;
+                viscous::explicit_acceleration(p, &self.neighbours, &self.kernel, |i| eta[i], rho0, &mut ax, &mut az);
             }
             self.timings.viscous += tv.elapsed().as_secs_f64();
         }

@@ -54,32 +54,7 @@ impl Force for NewtonianViscosity {
         "viscosity"
     }
     fn accumulate(&self, ctx: &ForceContext, ax: &mut [f64], az: &mut [f64]) {
-        let p = ctx.particles;
-        let k = ctx.kernel;
-        let nf = p.n_fluid;
-        let eta2 = (0.1 * k.h).powi(2);
-        let two_mu_m = 2.0 * self.mu * p.mass;
-        ax.par_iter_mut().zip(az.par_iter_mut()).enumerate().for_each(|(i, (ax, az))| {
-            let (mut sx, mut sz) = (0.0, 0.0);
-            for &j in ctx.neighbours.of(i) {
-                let j = j as usize;
-                let (dx, dz) = p.sep(i, j);
-                let r2 = dx * dx + dz * dz;
-                let (gx, gz) = k.grad(dx, dz, r2.sqrt());
-                let rho_j = if j < nf { p.density[j] } else { self.rho0 };
-                let f = two_mu_m / (p.density[i] * rho_j) * (dx * gx + dz * gz) / (r2 + eta2);
-                let (du, dw) = if j < nf {
-                    (p.u[i] - p.u[j], p.w[i] - p.w[j])
-                } else {
-                    let (bx, bz) = p.no_slip_factor(i, j);
-                    (bx * (p.u[i] - p.u[j]), bz * (p.w[i] - p.w[j]))
-                };
-                sx += f * du;
-                sz += f * dw;
-            }
-            *ax += sx;
-            *az += sz;
-        });
+        super::viscous::explicit_acceleration(ctx.particles, ctx.neighbours, ctx.kernel, |_| self.mu, self.rho0, ax, az);
     }
     fn dt_limit(&self, h: f64, rho0: f64) -> Option<f64> {
         Some(0.125 * rho0 * h * h / self.mu)

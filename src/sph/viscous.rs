@@ -58,25 +58,28 @@ pub fn equivalent_viscosity(model: &Rheology, shear: &[f64], pressure: &[f64]) -
     shear.par_iter().zip(pressure.par_iter()).map(|(&g, &pr)| model.viscosity(g, pr)).collect()
 }
 
-/// K_ij / m for the pair (i, j) (non-positive); walls take eta_i and rho0.
+/// K_ij / m for the pair (i, j) (non-positive), with `eta(i)` the viscosity of fluid
+/// particle i; walls take eta_i and rho0.
 #[inline]
-fn coupling(p: &Particles, k: &CubicSpline, eta: &[f64], rho0: f64, i: usize, j: usize) -> f64 {
+fn coupling(p: &Particles, k: &CubicSpline, eta: &impl Fn(usize) -> f64, rho0: f64, i: usize, j: usize) -> f64 {
     let nf = p.n_fluid;
     let (dx, dz) = p.sep(i, j);
     let r2 = dx * dx + dz * dz;
     let (gx, gz) = k.grad(dx, dz, r2.sqrt());
-    let (eta_j, rho_j) = if j < nf { (eta[j], p.density[j]) } else { (eta[i], rho0) };
-    p.mass * (eta[i] + eta_j) / (p.density[i] * rho_j) * (dx * gx + dz * gz) / (r2 + (0.1 * k.h).powi(2))
+    let (eta_i, (eta_j, rho_j)) = (eta(i), if j < nf { (eta(j), p.density[j]) } else { (eta(i), rho0) });
+    p.mass * (eta_i + eta_j) / (p.density[i] * rho_j) * (dx * gx + dz * gz) / (r2 + (0.1 * k.h).powi(2))
 }
 
-/// Explicit viscous acceleration with per-particle eta' (added to ax, az).
-pub fn explicit_acceleration(p: &Particles, nl: &NeighbourList, k: &CubicSpline, eta: &[f64], rho0: f64, ax: &mut [f64], az: &mut [f64]) {
+/// Explicit viscous acceleration in the Morris et al. (1997) form with the no-slip wall
+/// velocity (added to ax, az); `eta(i)` is fluid particle i's viscosity: eta' for a
+/// rheology, a constant for a Newtonian fluid.
+pub fn explicit_acceleration(p: &Particles, nl: &NeighbourList, k: &CubicSpline, eta: impl Fn(usize) -> f64 + Sync, rho0: f64, ax: &mut [f64], az: &mut [f64]) {
     let nf = p.n_fluid;
     ax.par_iter_mut().zip(az.par_iter_mut()).enumerate().for_each(|(i, (ax, az))| {
         let (mut sx, mut sz) = (0.0, 0.0);
         for &j in nl.of(i) {
             let j = j as usize;
-            let c = coupling(p, k, eta, rho0, i, j);
+            let c = coupling(p, k, &eta, rho0, i, j);
             let (du, dw) = if j < nf {
                 (p.u[i] - p.u[j], p.w[i] - p.w[j])
             } else {
@@ -148,7 +151,7 @@ impl ImplicitViscosity {
                 let mut diag_pos = usize::MAX;
                 for &j in nl.of(i) {
                     let j = j as usize;
-                    let c = -coupling(pr, k, eta, rho0, i, j);
+                    let c = -coupling(pr, k, &|i: usize| eta[i], rho0, i, j);
                     // A wall's extrapolated velocity u_w = U - (beta - 1)(u_i - U): the
                     // u_i part joins the diagonal, the wall's own U the right-hand side.
                     if j < nf {
