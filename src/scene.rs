@@ -493,9 +493,7 @@ fn default_sides() -> Vec<Side> {
 
 impl Scene {
     pub fn from_file(path: &Path) -> Result<Scene, SceneError> {
-        let p = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| SceneError::Read { path: p.clone(), source })?;
-        Scene::from_str_in(&text, &p, path.parent().unwrap_or(Path::new(".")))
+        Scene::from_file_with(path, &[]).map(|(scene, _)| scene)
     }
 
     /// As `from_file`, with `key.path=value` overrides applied first (`--set` on the
