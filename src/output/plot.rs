@@ -81,7 +81,7 @@ impl Run {
     }
 
     /// Bounding box of everything drawn, padded a little.
-    fn extent(&self, frames: &[Frame]) -> (f64, f64, f64, f64) {
+    fn extent<'a>(&self, frames: impl IntoIterator<Item = &'a Frame>) -> (f64, f64, f64, f64) {
         let (mut x0, mut x1, mut z0, mut z1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
         let mut take = |x: &[f64], z: &[f64]| {
             for (&a, &b) in x.iter().zip(z) {
@@ -220,7 +220,7 @@ fn surface(frame: &Frame, dx: f64) -> Vec<(f64, f64)> {
 }
 
 fn draw_deposit(run: &Run, first: &Frame, last: &Frame, path: &Path) -> Result<(), Box<dyn std::error::Error>> {
-    let extent = run.extent(&[Frame { time: 0.0, x: first.x.clone(), z: first.z.clone(), speed: vec![] }, Frame { time: 0.0, x: last.x.clone(), z: last.z.clone(), speed: vec![] }]);
+    let extent = run.extent([first, last]);
     let (x0, x1, z0, z1) = extent;
     let ph = panel_height(extent, (WIDTH - 90) as f64).max(420);
     let root = BitMapBackend::new(path, (WIDTH, ph + 40)).into_drawing_area();
