@@ -17,6 +17,14 @@ fn tmp(name: &str) -> PathBuf {
     p
 }
 
+/// Runs `cmd`, which writes its summary to `summary`, asserts that it succeeded, and
+/// returns the summary.
+fn succeeds_with_summary(cmd: &mut Command, summary: &std::path::Path) -> serde_json::Value {
+    let out = cmd.output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_str(&std::fs::read_to_string(summary).unwrap()).unwrap()
+}
+
 fn case(name: &str) -> String {
     format!("{}/cases/{name}", env!("CARGO_MANIFEST_DIR"))
 }
@@ -36,12 +44,10 @@ fn short_dam_break() -> PathBuf {
 fn petsc_options_after_double_dash_override_the_defaults() {
     let scene = short_dam_break();
     let summary = tmp("gmres.json");
-    let out = runout()
-        .args(["run", scene.to_str().unwrap(), "--quiet", "--summary", summary.to_str().unwrap(), "--", "-ksp_type", "gmres", "-pc_type", "gamg"])
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    let s = succeeds_with_summary(
+        runout().args(["run", scene.to_str().unwrap(), "--quiet", "--summary", summary.to_str().unwrap(), "--", "-ksp_type", "gmres", "-pc_type", "gamg"]),
+        &summary,
+    );
     assert_eq!(s["petsc_options"]["ksp_type"], "gmres");
     assert_eq!(s["petsc_options"]["pc_type"], "gamg");
     assert_eq!(s["ppe"]["converged_all"], true);
@@ -60,19 +66,14 @@ fn petsc_options_after_double_dash_override_the_defaults() {
 fn petsc_options_env_and_default_solver_reported() {
     let scene = short_dam_break();
     let summary = tmp("default.json");
-    let out = runout().args(["run", scene.to_str().unwrap(), "-q", "--summary", summary.to_str().unwrap()]).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    let s = succeeds_with_summary(runout().args(["run", scene.to_str().unwrap(), "-q", "--summary", summary.to_str().unwrap()]), &summary);
     assert_eq!(s["petsc_options"]["ksp_type"], "cg");
     assert_eq!(s["petsc_options"]["pc_type"], "hypre/boomeramg");
     let summary2 = tmp("env.json");
-    let out = runout()
-        .env("PETSC_OPTIONS", "-ksp_type bcgs")
-        .args(["run", scene.to_str().unwrap(), "-q", "--summary", summary2.to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&summary2).unwrap()).unwrap();
+    let s = succeeds_with_summary(
+        runout().env("PETSC_OPTIONS", "-ksp_type bcgs").args(["run", scene.to_str().unwrap(), "-q", "--summary", summary2.to_str().unwrap()]),
+        &summary2,
+    );
     assert_eq!(s["petsc_options"]["ksp_type"], "bcgs");
 }
 
@@ -133,12 +134,10 @@ fn rheology_frames_and_viscous_summary() {
     std::fs::write(&scene, text).unwrap();
     let nc = tmp("couette.nc");
     let summary = tmp("couette.json");
-    let out = runout()
-        .args(["run", scene.to_str().unwrap(), "-q", "--out", nc.to_str().unwrap(), "--summary", summary.to_str().unwrap(), "--", "-visc_ksp_type", "minres"])
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    let s = succeeds_with_summary(
+        runout().args(["run", scene.to_str().unwrap(), "-q", "--out", nc.to_str().unwrap(), "--summary", summary.to_str().unwrap(), "--", "-visc_ksp_type", "minres"]),
+        &summary,
+    );
     assert_eq!(s["rheology"], "bingham");
     assert_eq!(s["viscous"]["ksp_type"], "minres", "the viscous solve reads -visc_ options");
     assert!(s["viscous"]["iterations_mean"].as_f64().unwrap() >= 1.0);
@@ -163,9 +162,7 @@ fn newtonian_scene_has_no_rheology_output() {
     let scene = short_dam_break();
     let nc = tmp("newtonian.nc");
     let summary = tmp("newtonian.json");
-    let out = runout().args(["run", scene.to_str().unwrap(), "-q", "--out", nc.to_str().unwrap(), "--summary", summary.to_str().unwrap()]).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    let s = succeeds_with_summary(runout().args(["run", scene.to_str().unwrap(), "-q", "--out", nc.to_str().unwrap(), "--summary", summary.to_str().unwrap()]), &summary);
     assert!(s["viscous"].is_null());
     assert_eq!(s["timings"]["viscous"].as_f64().unwrap(), 0.0);
     assert!(s["timings"]["forces"].get("viscosity_implicit").is_none());
@@ -191,9 +188,7 @@ fn check_explains_a_scene() {
 fn summary_carries_deposit_and_envelopes_along_x() {
     let scene = short_dam_break();
     let summary = tmp("along.json");
-    let out = runout().args(["run", scene.to_str().unwrap(), "-q", "--summary", summary.to_str().unwrap()]).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    let s = succeeds_with_summary(runout().args(["run", scene.to_str().unwrap(), "-q", "--summary", summary.to_str().unwrap()]), &summary);
     let a = &s["along_x"];
     let get = |k: &str| -> Vec<f64> { a[k].as_array().unwrap().iter().map(|v| v.as_f64().unwrap_or(f64::NAN)).collect() };
     let (x, depth, thick, speed) = (get("x"), get("max_flow_depth"), get("deposit_thickness"), get("max_speed"));
@@ -233,9 +228,7 @@ fn an_effect_that_is_off_costs_nothing_and_one_that_is_on_is_timed() {
     let mut timings = Vec::new();
     for scene in [&plain, &shifted] {
         let summary = tmp(&format!("effects-{}.json", scene.file_stem().unwrap().to_string_lossy()));
-        let out = runout().args(["run", scene.to_str().unwrap(), "-q", "--force", "--summary", summary.to_str().unwrap()]).output().unwrap();
-        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-        let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+        let s = succeeds_with_summary(runout().args(["run", scene.to_str().unwrap(), "-q", "--force", "--summary", summary.to_str().unwrap()]), &summary);
         timings.push(s["timings"].clone());
     }
     assert_eq!(timings[0]["shifting"].as_f64(), Some(0.0));
@@ -248,9 +241,7 @@ fn an_effect_that_is_off_costs_nothing_and_one_that_is_on_is_timed() {
     assert!(text.contains("particle shifting (skillen, a = 2)"), "{text}");
     // The wall repulsion switched off is gone from the effects and the timings.
     let summary = tmp("no-repulsion.json");
-    let out = runout().args(["run", plain.to_str().unwrap(), "-q", "--force", "--summary", summary.to_str().unwrap(), "--set", "walls.repulsion=false"]).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    let s = succeeds_with_summary(runout().args(["run", plain.to_str().unwrap(), "-q", "--force", "--summary", summary.to_str().unwrap(), "--set", "walls.repulsion=false"]), &summary);
     let forces: Vec<&str> = s["timings"]["forces"].as_object().unwrap().keys().map(|k| k.as_str()).collect();
     assert_eq!(forces, ["gravity"]);
 }
@@ -302,9 +293,7 @@ fn stop_at_rest_ends_the_run_when_the_flow_has_stopped() {
     let scene = tmp("rest.toml");
     std::fs::write(&scene, text).unwrap();
     let summary = tmp("rest.json");
-    let out = runout().args(["run", scene.to_str().unwrap(), "-q", "--force", "--summary", summary.to_str().unwrap()]).current_dir(env!("CARGO_MANIFEST_DIR")).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    let s = succeeds_with_summary(runout().args(["run", scene.to_str().unwrap(), "-q", "--force", "--summary", summary.to_str().unwrap()]).current_dir(env!("CARGO_MANIFEST_DIR")), &summary);
     let stopped = s["stopped_at_s"].as_f64().expect("the flow stops");
     let t_end = s["sim_time_s"].as_f64().unwrap();
     println!("stop_at_rest: stopped at {stopped} s, run ended at {t_end} s");
@@ -341,9 +330,7 @@ fn georeferenced_gridded_products_carry_easting_northing_and_a_grid_mapping() {
 #[test]
 fn set_overrides_scene_values_and_names_bad_keys() {
     let summary = tmp("set.json");
-    let out = runout().args(["run", &case("dam_break.toml"), "-q", "--force", "--summary", summary.to_str().unwrap(), "--set", "time.end=0.02"]).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    let s = succeeds_with_summary(runout().args(["run", &case("dam_break.toml"), "-q", "--force", "--summary", summary.to_str().unwrap(), "--set", "time.end=0.02"]), &summary);
     assert!((s["sim_time_s"].as_f64().unwrap() - 0.02).abs() < 1e-12);
     let bad = runout().args(["run", &case("dam_break.toml"), "-q", "--set", "time.ennd=0.02"]).output().unwrap();
     let err = String::from_utf8_lossy(&bad.stderr);
