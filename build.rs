@@ -28,13 +28,13 @@ fn main() {
         .header("src/petsc/wrapper.h")
         .parse_callbacks(Box::new(bindgen::CargoCallbacks::new()))
         .allowlist_function(
-            "Petsc(Initialize|Finalize|Initialized|PushErrorHandler|ReturnErrorHandler|ErrorMessage|OptionsSetValue|OptionsHasName|OptionsLeft|OptionsAllUsed|OptionsLeftGet|OptionsLeftRestore|OptionsGetAll|Free|ViewerBinaryOpen|ViewerDestroy)",
+            "Petsc(Initialize|Finalize|Initialized|PushErrorHandler|ReturnErrorHandler|ErrorMessage|OptionsSetValue|OptionsHasName|OptionsLeft|OptionsAllUsed|OptionsLeftGet|OptionsLeftRestore|OptionsGetAll|OptionsInsertString|Free|ViewerBinaryOpen|ViewerDestroy)",
         )
         .allowlist_function(
-            "Mat(CreateSeqAIJ|SeqAIJSetPreallocationCSR|Destroy|SetNullSpace|NullSpaceCreate|NullSpaceDestroy|NullSpaceRemove|Mult|View|GetSize|IsSymmetric|SetOption)",
+            "Mat(Create|SetType|Load|CreateSeqAIJ|SeqAIJSetPreallocationCSR|Destroy|SetNullSpace|NullSpaceCreate|NullSpaceDestroy|NullSpaceRemove|Mult|View|GetSize|IsSymmetric|SetOption)",
         )
         .allowlist_function(
-            "Vec(CreateSeq|Destroy|GetArray|RestoreArray|GetArrayRead|RestoreArrayRead|Norm|GetSize|Duplicate|AXPY|View|Set)",
+            "Vec(Create|Load|CreateSeq|Destroy|GetArray|RestoreArray|GetArrayRead|RestoreArrayRead|Norm|GetSize|Duplicate|AXPY|View|Set)",
         )
         .allowlist_function(
             "KSP(Create|Destroy|SetOperators|SetType|GetType|GetPC|SetTolerances|GetTolerances|SetInitialGuessNonzero|SetFromOptions|SetOptionsPrefix|Solve|GetIterationNumber|GetConvergedReason|GetConvergedReasonString|GetResidualNorm|SetReusePreconditioner|SetUp)",

@@ -40,8 +40,13 @@ enum Command {
     /// Compare pressure solvers: run the scene's first steps with each PETSc option set
     /// and tabulate iterations, solve time, residual and converged reason.
     Solvers {
-        /// Scene file (TOML).
-        scene: PathBuf,
+        /// Scene file (TOML); or give --load.
+        #[arg(required_unless_present = "load")]
+        scene: Option<PathBuf>,
+        /// Solve PPE systems saved by `runout run --dump-ppe DIR` (DIR/ppe_step*.petsc)
+        /// instead of running a scene; repeatable.
+        #[arg(long, value_name = "FILE", conflicts_with = "scene")]
+        load: Vec<PathBuf>,
         /// Steps per option set.
         #[arg(long, default_value_t = 20)]
         steps: u64,
@@ -103,6 +108,13 @@ enum Command {
         /// that names another file (the frames so far are copied there first).
         #[arg(long, value_name = "OUT.nc")]
         restart: Option<PathBuf>,
+        /// Save the PPE system (matrix, rhs, guess: PETSc binary, with a JSON sidecar) of
+        /// the steps in --dump-steps into this folder, for `runout solvers --load`.
+        #[arg(long, value_name = "DIR")]
+        dump_ppe: Option<PathBuf>,
+        /// Steps whose PPE system --dump-ppe saves, e.g. 1,50,100.
+        #[arg(long, value_name = "LIST", value_delimiter = ',', default_value = "1", requires = "dump_ppe")]
+        dump_steps: Vec<u64>,
         /// No progress bar and no result lines.
         #[arg(long, short)]
         quiet: bool,
@@ -136,9 +148,19 @@ fn real_main() -> Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
-        Command::Solvers { scene, steps, tries, json } => {
-            let s = Scene::from_file(&scene)?;
-            let rows = runout::solvers::compare(&scene, &s, steps, &tries)?;
+        Command::Solvers { scene, load, steps, tries, json } => {
+            let rows = match scene {
+                Some(scene) => {
+                    let s = Scene::from_file(&scene)?;
+                    runout::solvers::compare(&scene, &s, steps, &tries)?
+                }
+                None => {
+                    runout::petsc::initialize(&[])?;
+                    let rows = runout::solvers::compare_saved(&load, &tries);
+                    runout::petsc::finalize()?;
+                    rows?
+                }
+            };
             if json {
                 println!("{}", serde_json::to_string_pretty(&rows)?);
             } else {
@@ -178,7 +200,7 @@ fn real_main() -> Result<ExitCode> {
                 1e3 * per_step,
                 1e3 * t.neighbours / done.max(1) as f64,
                 1e3 * t.density / done.max(1) as f64,
-                1e3 * (t.ppe_assemble + t.ppe_solve) / done.max(1) as f64,
+                1e3 * (t.ppe_assemble + t.ppe_setup + t.ppe_solve) / done.max(1) as f64,
                 1e3 * t.viscous / done.max(1) as f64,
                 1e3 * t.other / done.max(1) as f64,
                 per_step * n_steps
@@ -187,7 +209,7 @@ fn real_main() -> Result<ExitCode> {
             runout::petsc::finalize()?;
             Ok(ExitCode::SUCCESS)
         }
-        Command::Run { scene, out, summary, quiet, force, set, max_steps, restart, petsc } => {
+        Command::Run { scene, out, summary, quiet, force, set, max_steps, restart, dump_ppe, dump_steps, petsc } => {
             for path in out.iter().chain(summary.iter()) {
                 let continued = restart.as_ref().is_some_and(|r| r == path);
                 // netcdf-c unlinks a file it fails to create: never hand it a device.
@@ -209,7 +231,8 @@ fn real_main() -> Result<ExitCode> {
             runout::petsc::initialize(&petsc)?;
             let command = std::env::args().collect::<Vec<_>>().join(" ");
             runout::run::catch_interrupts()?;
-            let opts = runout::run::RunOptions { out: out.clone().or_else(|| restart.clone()), quiet, command, scene_text: text, restart, max_steps };
+            let dump_ppe = dump_ppe.map(|d| (d, dump_steps.into_iter().collect()));
+            let opts = runout::run::RunOptions { out: out.clone().or_else(|| restart.clone()), quiet, command, scene_text: text, restart, max_steps, dump_ppe };
             let (mut sum, outcome) = runout::run::run(scene_obj, &opts)?;
             sum.petsc_options.unused = runout::petsc::unused_options();
             if let Some(path) = &summary {
@@ -232,7 +255,7 @@ fn real_main() -> Result<ExitCode> {
                     println!("lost       {} fluid particles left the domain", sum.particles.lost);
                 }
                 let t = &sum.timings;
-                let mut stages = vec![format!("neighbours {:.2}", t.neighbours), format!("density {:.2}", t.density), format!("PPE assemble {:.2}", t.ppe_assemble), format!("PPE solve {:.2}", t.ppe_solve)];
+                let mut stages = vec![format!("neighbours {:.2}", t.neighbours), format!("density {:.2}", t.density), format!("PPE assemble {:.2}", t.ppe_assemble), format!("PPE setup {:.2}", t.ppe_setup), format!("PPE solve {:.2}", t.ppe_solve)];
                 if t.viscous > 0.0 {
                     stages.push(format!("viscous {:.2}", t.viscous));
                 }

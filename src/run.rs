@@ -6,6 +6,7 @@ use crate::output::products::ProfileProducts;
 use crate::output::summary::{stop_time, ParticleCounts, PetscOptions, PpeSummary, Summary, ViscousSummary};
 use crate::scene::Scene;
 use crate::simulation::{SimError, Simulation};
+use crate::sph::ppe_file::PpeDump;
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
@@ -32,6 +33,8 @@ pub struct RunOptions {
     pub restart: Option<PathBuf>,
     /// Stop after this many steps (solver comparisons, quick looks).
     pub max_steps: Option<u64>,
+    /// Save the PPE system of these steps (PETSc binary) into the folder.
+    pub dump_ppe: Option<(PathBuf, std::collections::BTreeSet<u64>)>,
 }
 
 /// How a run ended.
@@ -48,6 +51,9 @@ pub enum Outcome {
 pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Outcome)> {
     let started = Instant::now();
     let mut sim = Simulation::new(scene)?;
+    if let Some((dir, steps)) = &opts.dump_ppe {
+        sim.dump = Some(PpeDump::new(dir.clone(), steps.clone()).with_context(|| format!("cannot create {}", dir.display()))?);
+    }
     let mut products = ProfileProducts::new(&sim);
     let end = sim.scene.time.end;
     let interval = sim.scene.output.interval;
@@ -105,6 +111,7 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Outcome)> {
         b
     };
     let (mut it_sum, mut it_max, mut unk_sum, mut res_max) = (0u64, 0u32, 0u64, 0.0f64);
+    let mut reused_sum = 0u64;
     let (mut visc_sum, mut visc_max) = (0u64, 0u32);
     let (mut dt_min, mut dt_max) = (f64::INFINITY, 0.0f64);
     // Since the previous frame: steps, PPE and viscous iterations, worst residual, wall time.
@@ -142,6 +149,7 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Outcome)> {
         it_sum += rep.ppe_iterations as u64;
         it_max = it_max.max(rep.ppe_iterations);
         unk_sum += rep.ppe_unknowns as u64;
+        reused_sum += rep.reused_preconditioner as u64;
         res_max = res_max.max(rep.ppe_residual);
         visc_sum += rep.viscous_iterations as u64;
         visc_max = visc_max.max(rep.viscous_iterations);
@@ -214,7 +222,10 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Outcome)> {
             converged_all: !matches!(outcome, Outcome::Failed(_)),
             unknowns_mean: unk_sum as f64 / steps as f64,
             residual_max: res_max,
+            reused_preconditioner_steps: reused_sum,
         },
+        peak_memory_mb: peak_memory_mb(),
+        ppe_saved: sim.dump.as_ref().map(|d| d.written.iter().map(|p| p.display().to_string()).collect()).unwrap_or_default(),
         viscous: sim.viscous_solver().map(|(ksp_type, pc_type)| ViscousSummary {
             iterations_mean: visc_sum as f64 / steps as f64,
             iterations_max: visc_max,
@@ -229,4 +240,12 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Outcome)> {
         error,
     };
     Ok((summary, outcome))
+}
+
+/// The process's peak resident memory (VmHWM), MB; None off Linux.
+fn peak_memory_mb() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb / 1024.0)
 }

@@ -188,6 +188,15 @@ pub struct Solver {
     /// Iteration limit (overridden by -ksp_max_it).
     #[serde(default = "default_max_it")]
     pub max_it: u32,
+    /// Build the preconditioner (BoomerAMG's hierarchy) anew every this many steps, and
+    /// keep it in between while the number of unknowns holds (1: every step). A solve that
+    /// fails with a kept preconditioner is repeated with a fresh one.
+    #[serde(default = "default_rebuild")]
+    pub rebuild_preconditioner_every: u32,
+}
+
+fn default_rebuild() -> u32 {
+    1
 }
 
 fn default_ksp() -> String {
@@ -218,6 +227,7 @@ impl Default for Solver {
             rtol: default_rtol(),
             atol: default_atol(),
             max_it: default_max_it(),
+            rebuild_preconditioner_every: default_rebuild(),
         }
     }
 }
@@ -638,6 +648,9 @@ impl Scene {
         positive("solver.rtol", self.solver.rtol)?;
         if !(self.solver.atol.is_finite() && self.solver.atol >= 0.0) {
             return bad("solver.atol", format!("must be >= 0, got {}", self.solver.atol));
+        }
+        if self.solver.rebuild_preconditioner_every == 0 {
+            return bad("solver.rebuild_preconditioner_every", "must be at least 1 (1 rebuilds every step)".into());
         }
         if self.solver.max_it == 0 {
             return bad("solver.max_it", "must be at least 1".into());

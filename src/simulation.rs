@@ -18,6 +18,7 @@ use crate::sph::forces::{Force, ForceContext, Gravity, NewtonianViscosity, WallR
 use crate::sph::kernel::CubicSpline;
 use crate::sph::neighbours::NeighbourList;
 use crate::sph::particles::Particles;
+use crate::sph::ppe_file::PpeDump;
 use crate::sph::ppe_source::SourceTerm;
 use crate::sph::outflow::Outflow;
 use crate::sph::shifting::Shifting;
@@ -48,6 +49,9 @@ pub struct Timings {
     pub neighbours: f64,
     pub density: f64,
     pub ppe_assemble: f64,
+    /// Copying the PPE matrix into PETSc and building the preconditioner (AMG setup).
+    pub ppe_setup: f64,
+    /// The Krylov iterations of the PPE.
     pub ppe_solve: f64,
     /// Shear rates, equivalent viscosity and the viscous step (0 without rheology).
     pub viscous: f64,
@@ -90,6 +94,8 @@ pub struct StepReport {
     /// The larger final residual norm (preconditioned, as PETSc reports it) of the two
     /// viscous solves, 0 when explicit.
     pub viscous_residual: f64,
+    /// The pressure solve kept an earlier step's preconditioner.
+    pub reused_preconditioner: bool,
 }
 
 /// Per-particle rheology, kept when eta' varies or the viscous step is implicit.
@@ -110,6 +116,8 @@ pub struct Simulation {
     pub step: u64,
     pub timings: Timings,
     pub warnings: Vec<String>,
+    /// Steps whose PPE system is saved for offline study (`run --dump-ppe`).
+    pub dump: Option<PpeDump>,
     rho0: f64,
     /// |g|, m/s^2.
     g: f64,
@@ -188,7 +196,7 @@ impl Simulation {
             dtol: None,
             max_it: s.max_it as i32,
         };
-        let pressure = PressureSolver::new(&defaults)?;
+        let pressure = PressureSolver::new(&defaults, s.rebuild_preconditioner_every)?;
         let source = SourceTerm { kind: scene.pressure.source, relaxation: scene.pressure.relaxation };
         let neighbours = NeighbourList::build_periodic(&particles.x, &particles.z, kernel.support(), particles.period);
         let outflow = Outflow::new(&particles, 2.0 * kernel.h);
@@ -201,6 +209,7 @@ impl Simulation {
             step: 0,
             timings: Timings::default(),
             warnings: Vec::new(),
+            dump: None,
             rho0,
             g,
             forces,
@@ -469,29 +478,38 @@ impl Simulation {
         let sys = PpeSystem::assemble(p, &self.neighbours, &self.kernel, &density, &surface, &source, rho0, gravity);
         let guess: Vec<f64> = sys.particle_of.iter().map(|&i| p.pressure[i as usize]).collect();
         let t4 = Instant::now();
+        let setup_before = self.timings.ppe_setup;
         self.timings.ppe_assemble += (t4 - t3).as_secs_f64();
-        let (mut ppe_iterations, mut ppe_residual) = (0, 0.0);
+        let (mut ppe_iterations, mut ppe_residual, mut reused) = (0, 0.0, false);
         p.pressure[..nf].iter_mut().for_each(|v| *v = 0.0);
+        if let Some(dump) = self.dump.as_mut() {
+            if dump.steps.contains(&(self.step + 1)) {
+                dump.write(&sys, &guess, self.step + 1, self.time + dt, &self.scene.name).map_err(SimError::Setup)?;
+            }
+        }
         if sys.n() > 0 {
-            let (sol, stats, rel) = self.pressure.solve(&sys, &guess)?;
+            let sol = self.pressure.solve(&sys, &guess)?;
+            let stats = &sol.stats;
             if !stats.converged() {
                 return Err(SimError::PressureDiverged {
                     step: self.step + 1,
                     time: self.time + dt,
-                    reason: stats.reason_text,
+                    reason: stats.reason_text.clone(),
                     code: stats.reason,
                     iterations: stats.iterations,
                     residual: stats.residual_norm,
                 });
             }
             for (k, &i) in sys.particle_of.iter().enumerate() {
-                p.pressure[i as usize] = sol[k];
+                p.pressure[i as usize] = sol.pressure[k];
             }
             ppe_iterations = stats.iterations;
-            ppe_residual = rel;
+            ppe_residual = sol.residual;
+            reused = sol.reused_preconditioner;
+            self.timings.ppe_setup += sol.setup_s;
         }
         let t5 = Instant::now();
-        self.timings.ppe_solve += (t5 - t4).as_secs_f64();
+        self.timings.ppe_solve += (t5 - t4).as_secs_f64() - (self.timings.ppe_setup - setup_before);
 
         // 5. wall pressures, 6. corrector
         walls::extrapolate_pressure(p, &self.neighbours, &self.kernel, gravity);
@@ -545,6 +563,7 @@ impl Simulation {
             surface_particles: density.surface.iter().filter(|&&s| s).count(),
             viscous_iterations,
             viscous_residual,
+            reused_preconditioner: reused,
         })
     }
 }

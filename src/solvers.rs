@@ -1,7 +1,11 @@
 //! `runout solvers SCENE`: the scene's first steps once per PETSc option set, each in its
 //! own process (PETSc holds one options database per process), and a table of what the
-//! pressure solve did: KSP and PC types, iterations, solve time per step, the largest
-//! true relative residual, and PETSc's converged reason when a solve failed.
+//! pressure solve did: KSP and PC types, iterations, setup and solve time per step, the
+//! largest true relative residual, and PETSc's converged reason when a solve failed.
+//!
+//! `runout solvers --load FILE...`: the same table from PPE systems saved by
+//! `runout run --dump-ppe`, all in this process: option set k is given to PETSc under
+//! the prefix `try{k}_`, so each set configures its own KSP.
 
 use crate::scene::Scene;
 use anyhow::{Context, Result};
@@ -30,7 +34,9 @@ pub struct SolverRow {
     pub steps: u64,
     pub iterations_mean: f64,
     pub iterations_max: u64,
-    /// PPE solve seconds per step (setup and solve: BoomerAMG sets up in every solve).
+    /// Seconds per step copying the matrix into PETSc and building the preconditioner.
+    pub setup_s_per_step: f64,
+    /// Seconds per step in the Krylov iterations.
     pub solve_s_per_step: f64,
     pub assemble_s_per_step: f64,
     pub residual_max: f64,
@@ -65,7 +71,7 @@ pub fn compare(scene_path: &Path, scene: &Scene, steps: u64, tries: &[String]) -
         let s: Option<serde_json::Value> = std::fs::read_to_string(&summary).ok().and_then(|t| serde_json::from_str(&t).ok());
         let Some(s) = s else {
             let err = String::from_utf8_lossy(&out.stderr).lines().last().unwrap_or("failed").to_string();
-            rows.push(SolverRow { options: set.clone(), ksp_type: String::new(), pc_type: String::new(), steps: 0, iterations_mean: f64::NAN, iterations_max: 0, solve_s_per_step: f64::NAN, assemble_s_per_step: f64::NAN, residual_max: f64::NAN, error: Some(err) });
+            rows.push(SolverRow::failed(set, err));
             continue;
         };
         let n = s["steps"].as_u64().unwrap_or(0);
@@ -77,6 +83,7 @@ pub fn compare(scene_path: &Path, scene: &Scene, steps: u64, tries: &[String]) -
             steps: n,
             iterations_mean: s["ppe"]["iterations_mean"].as_f64().unwrap_or(f64::NAN),
             iterations_max: s["ppe"]["iterations_max"].as_u64().unwrap_or(0),
+            setup_s_per_step: per("ppe_setup"),
             solve_s_per_step: per("ppe_solve"),
             assemble_s_per_step: per("ppe_assemble"),
             residual_max: s["ppe"]["residual_max"].as_f64().unwrap_or(f64::NAN),
@@ -87,20 +94,132 @@ pub fn compare(scene_path: &Path, scene: &Scene, steps: u64, tries: &[String]) -
     Ok(rows)
 }
 
+impl SolverRow {
+    fn failed(options: &str, error: String) -> SolverRow {
+        SolverRow {
+            options: options.to_string(),
+            ksp_type: String::new(),
+            pc_type: String::new(),
+            steps: 0,
+            iterations_mean: f64::NAN,
+            iterations_max: 0,
+            setup_s_per_step: f64::NAN,
+            solve_s_per_step: f64::NAN,
+            assemble_s_per_step: f64::NAN,
+            residual_max: f64::NAN,
+            error: Some(error),
+        }
+    }
+}
+
+/// `-ksp_type cg -ksp_rtol -1` with prefix "try0_": `-try0_ksp_type cg -try0_ksp_rtol -1`.
+fn prefixed(set: &str, prefix: &str) -> String {
+    set.split_whitespace()
+        .map(|w| match w.strip_prefix('-') {
+            Some(name) if w.parse::<f64>().is_err() => format!("-{prefix}{name}"),
+            _ => w.to_string(),
+        })
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// Solves each saved system with each option set in this process (PETSc initialised).
+pub fn compare_saved(files: &[std::path::PathBuf], tries: &[String]) -> Result<Vec<SolverRow>> {
+    use crate::sph::ppe_file::SavedPpe;
+    use crate::sph::pressure::PressureSolver;
+    let mut systems = files.iter().map(|f| SavedPpe::load(f).map_err(anyhow::Error::msg)).collect::<Result<Vec<_>>>()?;
+    let largest = systems.iter().map(|s| s.info.unknowns).max().unwrap_or(0);
+    let mut sets: Vec<String> = if tries.is_empty() { DEFAULTS.iter().map(|s| s.to_string()).collect() } else { tries.to_vec() };
+    if tries.is_empty() && largest < DIRECT_MAX {
+        sets.push(DIRECT.to_string());
+    }
+    let s = crate::scene::Solver::default();
+    let defaults = crate::petsc::KspDefaults {
+        ksp_type: s.ksp_type.clone(),
+        pc_type: s.pc_type.clone(),
+        hypre_type: Some(s.hypre_type.clone()),
+        rtol: s.rtol,
+        atol: s.atol,
+        dtol: None,
+        max_it: s.max_it as i32,
+    };
+    let mut rows = Vec::new();
+    for (k, set) in sets.iter().enumerate() {
+        let prefix = format!("try{k}_");
+        crate::petsc::insert_options(&prefixed(set, &prefix))?;
+        let mut solver = match PressureSolver::with_prefix(&prefix, &defaults, 1) {
+            Ok(s) => s,
+            Err(e) => {
+                rows.push(SolverRow::failed(set, e.to_string()));
+                continue;
+            }
+        };
+        let mut row = SolverRow { options: set.clone(), ksp_type: solver.ksp_type(), pc_type: solver.pc_type(), ..SolverRow::failed(set, String::new()) };
+        let (mut its, mut setup, mut solve, mut res_max, mut its_max, mut error) = (0u64, 0.0, 0.0, 0.0f64, 0u64, None);
+        for (sys, file) in systems.iter_mut().zip(files) {
+            match solver.solve_mat(&mut sys.matrix, sys.rhs.clone(), &sys.guess, sys.info.singular) {
+                Ok(sol) => {
+                    its += sol.stats.iterations as u64;
+                    its_max = its_max.max(sol.stats.iterations as u64);
+                    setup += sol.setup_s;
+                    solve += sol.solve_s;
+                    res_max = res_max.max(sol.residual);
+                    if !sol.stats.converged() && error.is_none() {
+                        error = Some(format!("{} did not converge: {} after {} iterations", file.display(), sol.stats.reason_text, sol.stats.iterations));
+                    }
+                }
+                Err(e) => {
+                    error = Some(e.to_string());
+                    break;
+                }
+            }
+        }
+        let unused: Vec<String> = crate::petsc::unused_options().into_iter().filter(|o| o.starts_with(&format!("-{prefix}"))).collect();
+        if error.is_none() && !unused.is_empty() {
+            error = Some(format!("PETSc did not use {}", unused.iter().map(|o| o.replacen(&prefix, "", 1)).collect::<Vec<_>>().join(" ")));
+        }
+        let n = systems.len().max(1) as f64;
+        row.ksp_type = solver.ksp_type();
+        row.pc_type = solver.pc_type();
+        row.steps = systems.len() as u64;
+        row.iterations_mean = its as f64 / n;
+        row.iterations_max = its_max;
+        row.setup_s_per_step = setup / n;
+        row.solve_s_per_step = solve / n;
+        row.assemble_s_per_step = f64::NAN;
+        row.residual_max = res_max;
+        row.error = error;
+        rows.push(row);
+    }
+    Ok(rows)
+}
+
 pub fn table(rows: &[SolverRow]) -> String {
-    let mut out = format!("{:<58} {:>6} {:<16} {:>6} {:>5} {:>11} {:>10}  {}\n", "options", "ksp", "pc", "its", "max", "solve ms", "residual", "result");
+    let mut out = format!("{:<58} {:>6} {:<16} {:>6} {:>5} {:>9} {:>9} {:>10}  {}\n", "options", "ksp", "pc", "its", "max", "setup ms", "solve ms", "residual", "result");
     for r in rows {
         out.push_str(&format!(
-            "{:<58} {:>6} {:<16} {:>6.1} {:>5} {:>11.3} {:>10.1e}  {}\n",
+            "{:<58} {:>6} {:<16} {:>6.1} {:>5} {:>9.3} {:>9.3} {:>10.1e}  {}\n",
             r.options,
             r.ksp_type,
             r.pc_type,
             r.iterations_mean,
             r.iterations_max,
+            1e3 * r.setup_s_per_step,
             1e3 * r.solve_s_per_step,
             r.residual_max,
             r.error.as_deref().unwrap_or(&format!("converged, {} steps", r.steps))
         ));
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::prefixed;
+
+    #[test]
+    fn options_get_the_prefix_and_values_stay() {
+        assert_eq!(prefixed("-ksp_type cg -ksp_rtol 1e-6 -pc_hypre_boomeramg_strong_threshold 0.5", "try1_"), "-try1_ksp_type cg -try1_ksp_rtol 1e-6 -try1_pc_hypre_boomeramg_strong_threshold 0.5");
+        assert_eq!(prefixed("-ksp_divtol -1 -ksp_monitor", "t_"), "-t_ksp_divtol -1 -t_ksp_monitor");
+    }
 }

@@ -44,6 +44,9 @@ pub struct PpeSummary {
     pub converged_all: bool,
     pub unknowns_mean: f64,
     pub residual_max: f64,
+    /// Steps whose solve kept an earlier step's preconditioner
+    /// (`solver.rebuild_preconditioner_every` > 1).
+    pub reused_preconditioner_steps: u64,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -97,6 +100,10 @@ pub struct Summary {
     /// The material's rheology model.
     pub rheology: &'static str,
     pub timings: Timings,
+    /// Peak resident memory of the process (VmHWM), MB.
+    pub peak_memory_mb: Option<f64>,
+    /// PPE systems saved by `--dump-ppe`.
+    pub ppe_saved: Vec<String>,
     pub forces: Vec<&'static str>,
     pub petsc_options: PetscOptions,
     pub warnings: Vec<String>,

@@ -217,26 +217,6 @@ impl Mat {
         // SAFETY: valid objects of matching size (checked by PETSc).
         check(unsafe { ffi::MatMult(self.raw, x.raw, y.raw) }, "MatMult")
     }
-
-    /// Writes the matrix in PETSc binary format (for offline solver studies).
-    pub fn write_binary(&self, path: &str) -> Result<()> {
-        let cpath = CString::new(path).map_err(|_| PetscError {
-            code: -1,
-            call: "PetscViewerBinaryOpen",
-            message: "path contains a NUL byte".into(),
-        })?;
-        let mut viewer: ffi::PetscViewer = ptr::null_mut();
-        // SAFETY: valid path and matrix; the viewer is destroyed on every path.
-        unsafe {
-            check(
-                ffi::PetscViewerBinaryOpen(comm_self(), cpath.as_ptr(), ffi::PetscFileMode::FILE_MODE_WRITE, &mut viewer),
-                "PetscViewerBinaryOpen",
-            )?;
-            let r = check(ffi::MatView(self.raw, viewer), "MatView");
-            ffi::PetscViewerDestroy(&mut viewer);
-            r
-        }
-    }
 }
 
 impl Drop for Mat {
@@ -244,6 +224,89 @@ impl Drop for Mat {
         // SAFETY: raw was created by MatCreateSeqAIJ and is destroyed once.
         unsafe { ffi::MatDestroy(&mut self.raw) };
     }
+}
+
+/// A PETSc binary file (`-viewer_binary`'s format, which PETSc's `MatLoad`, petsc4py and
+/// scipy-free readers understand) holding matrices and vectors in the order written.
+pub struct BinaryFile {
+    raw: ffi::PetscViewer,
+}
+
+impl BinaryFile {
+    fn open(path: &std::path::Path, mode: ffi::PetscFileMode) -> Result<BinaryFile> {
+        let cpath = cstring(&path.to_string_lossy(), "PetscViewerBinaryOpen")?;
+        let mut raw: ffi::PetscViewer = ptr::null_mut();
+        // SAFETY: valid path string; the viewer is owned by the returned value.
+        check(unsafe { ffi::PetscViewerBinaryOpen(comm_self(), cpath.as_ptr(), mode, &mut raw) }, "PetscViewerBinaryOpen")?;
+        Ok(BinaryFile { raw })
+    }
+
+    pub fn create(path: &std::path::Path) -> Result<BinaryFile> {
+        BinaryFile::open(path, ffi::PetscFileMode::FILE_MODE_WRITE)
+    }
+
+    pub fn read(path: &std::path::Path) -> Result<BinaryFile> {
+        BinaryFile::open(path, ffi::PetscFileMode::FILE_MODE_READ)
+    }
+
+    pub fn write_mat(&mut self, m: &Mat) -> Result<()> {
+        // SAFETY: valid matrix and viewer.
+        check(unsafe { ffi::MatView(m.raw, self.raw) }, "MatView")
+    }
+
+    pub fn write_vec(&mut self, v: &Vector) -> Result<()> {
+        // SAFETY: valid vector and viewer.
+        check(unsafe { ffi::VecView(v.raw, self.raw) }, "VecView")
+    }
+
+    /// The next matrix in the file, as a sequential AIJ matrix.
+    pub fn read_mat(&mut self) -> Result<Mat> {
+        let mut raw: ffi::Mat = ptr::null_mut();
+        // SAFETY: the new matrix is owned by `m` from creation on, so it is destroyed on
+        // every path; MatLoad sizes it from the file.
+        unsafe {
+            check(ffi::MatCreate(comm_self(), &mut raw), "MatCreate")?;
+            let mut m = Mat { raw, n: 0 };
+            check(ffi::MatSetType(m.raw, c"seqaij".as_ptr()), "MatSetType")?;
+            check(ffi::MatLoad(m.raw, self.raw), "MatLoad")?;
+            let (mut rows, mut cols): (ffi::PetscInt, ffi::PetscInt) = (0, 0);
+            check(ffi::MatGetSize(m.raw, &mut rows, &mut cols), "MatGetSize")?;
+            if rows != cols {
+                return Err(PetscError { code: -1, call: "MatLoad", message: format!("the matrix is {rows} x {cols}, not square") });
+            }
+            m.n = rows as usize;
+            Ok(m)
+        }
+    }
+
+    /// The next vector in the file.
+    pub fn read_vec(&mut self) -> Result<Vector> {
+        let mut raw: ffi::Vec = ptr::null_mut();
+        // SAFETY: as in read_mat: owned from creation on, sized by VecLoad.
+        unsafe {
+            check(ffi::VecCreate(comm_self(), &mut raw), "VecCreate")?;
+            let mut v = Vector { raw, n: 0 };
+            check(ffi::VecLoad(v.raw, self.raw), "VecLoad")?;
+            let mut n: ffi::PetscInt = 0;
+            check(ffi::VecGetSize(v.raw, &mut n), "VecGetSize")?;
+            v.n = n as usize;
+            Ok(v)
+        }
+    }
+}
+
+impl Drop for BinaryFile {
+    fn drop(&mut self) {
+        // SAFETY: raw was created by PetscViewerBinaryOpen and is destroyed once.
+        unsafe { ffi::PetscViewerDestroy(&mut self.raw) };
+    }
+}
+
+/// Adds options to PETSc's database, as if given on the command line ("-a_ksp_type cg ...").
+pub fn insert_options(text: &str) -> Result<()> {
+    let t = cstring(text, "PetscOptionsInsertString")?;
+    // SAFETY: NUL-terminated string; PETSc copies what it parses.
+    check(unsafe { ffi::PetscOptionsInsertString(ptr::null_mut(), t.as_ptr()) }, "PetscOptionsInsertString")
 }
 
 /// A sequential PETSc vector.
@@ -381,7 +444,12 @@ impl Ksp {
             check(ffi::KSPGetPC(ksp.raw, &mut pc), "KSPGetPC")?;
             let pt = cstring(&defaults.pc_type, "PCSetType")?;
             check(ffi::PCSetType(pc, pt.as_ptr()), "PCSetType")?;
-            if let Some(h) = &defaults.hypre_type {
+            // PCHYPRESetType installs the sub-type's own option reader, after which
+            // -pc_hypre_type is never read: leave the choice to the options when given.
+            let mut given = ffi::PetscBool::PETSC_FALSE;
+            let p = cstring(prefix, "PetscOptionsHasName")?;
+            check(ffi::PetscOptionsHasName(ptr::null_mut(), p.as_ptr(), c"-pc_hypre_type".as_ptr(), &mut given), "PetscOptionsHasName")?;
+            if let Some(h) = defaults.hypre_type.as_ref().filter(|_| given == ffi::PetscBool::PETSC_FALSE) {
                 let ht = cstring(h, "PCHYPRESetType")?;
                 check(ffi::PCHYPRESetType(pc, ht.as_ptr()), "PCHYPRESetType")?;
             }
@@ -414,6 +482,13 @@ impl Ksp {
         let flag = if reuse { ffi::PetscBool::PETSC_TRUE } else { ffi::PetscBool::PETSC_FALSE };
         // SAFETY: valid KSP.
         check(unsafe { ffi::KSPSetReusePreconditioner(self.raw, flag) }, "KSPSetReusePreconditioner")
+    }
+
+    /// Builds the preconditioner now (AMG setup, factorisation), so that it can be timed
+    /// apart from the iterations; KSPSolve then skips it.
+    pub fn set_up(&mut self) -> Result<()> {
+        // SAFETY: valid KSP with operators set.
+        check(unsafe { ffi::KSPSetUp(self.raw) }, "KSPSetUp")
     }
 
     /// Solves A x = b, starting from the x given (warm start). A solve that PETSc reports

@@ -8,6 +8,7 @@ pub mod kernel;
 pub mod neighbours;
 pub mod outflow;
 pub mod particles;
+pub mod ppe_file;
 pub mod ppe_source;
 pub mod pressure;
 pub mod shifting;

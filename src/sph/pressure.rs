@@ -22,6 +22,7 @@ use super::neighbours::NeighbourList;
 use super::particles::Particles;
 use crate::petsc::{Ksp, KspDefaults, Mat, SolveStats, Vector};
 use rayon::prelude::*;
+use std::time::Instant;
 
 /// One step's assembled PPE in CSR form, ready for PETSc.
 #[derive(Debug, Clone, Default)]
@@ -142,14 +143,40 @@ impl PpeSystem {
     }
 }
 
+/// One pressure solve's result and cost.
+#[derive(Debug, Clone)]
+pub struct PpeSolution {
+    /// Pressure of every unknown.
+    pub pressure: Vec<f64>,
+    pub stats: SolveStats,
+    /// True relative residual |b - A x| / |b|, independent of the KSP's norm type.
+    pub residual: f64,
+    /// Seconds copying the matrix into PETSc and building the preconditioner (AMG setup).
+    pub setup_s: f64,
+    /// Seconds in the Krylov iterations.
+    pub solve_s: f64,
+    /// The preconditioner of an earlier step served this solve.
+    pub reused_preconditioner: bool,
+}
+
 /// The PETSc side of the pressure solve: one KSP for the whole run.
 pub struct PressureSolver {
     ksp: Ksp,
+    /// Build the preconditioner anew every this many solves (1: every solve).
+    rebuild_every: u32,
+    /// Solves since the preconditioner was built, and the size it was built for.
+    age: u32,
+    built_for: usize,
 }
 
 impl PressureSolver {
-    pub fn new(defaults: &KspDefaults) -> crate::petsc::Result<PressureSolver> {
-        Ok(PressureSolver { ksp: Ksp::new("", defaults)? })
+    pub fn new(defaults: &KspDefaults, rebuild_every: u32) -> crate::petsc::Result<PressureSolver> {
+        PressureSolver::with_prefix("", defaults, rebuild_every)
+    }
+
+    /// A solver reading PETSc options with `prefix` (e.g. "try0_" for `-try0_ksp_type`).
+    pub fn with_prefix(prefix: &str, defaults: &KspDefaults, rebuild_every: u32) -> crate::petsc::Result<PressureSolver> {
+        Ok(PressureSolver { ksp: Ksp::new(prefix, defaults)?, rebuild_every: rebuild_every.max(1), age: 0, built_for: 0 })
     }
 
     pub fn ksp_type(&self) -> String {
@@ -173,39 +200,60 @@ impl PressureSolver {
         }
     }
 
-    /// Solves the system, warm-started from `guess` (one value per unknown), and returns
-    /// the pressure of every unknown with PETSc's statistics. A singular system gets
-    /// the constant null space, its right-hand side projected onto the range, and its
-    /// pressure level fixed so that the lowest fluid pressure is zero.
-    pub fn solve(&mut self, sys: &PpeSystem, guess: &[f64]) -> crate::petsc::Result<(Vec<f64>, SolveStats, f64)> {
-        let n = sys.n();
-        let mut mat = Mat::from_csr(n, &sys.row_ptr, &sys.cols, &sys.vals)?;
-        let mut rhs = sys.rhs.clone();
-        if sys.singular {
+    /// Solves the system, warm-started from `guess` (one value per unknown).
+    pub fn solve(&mut self, sys: &PpeSystem, guess: &[f64]) -> crate::petsc::Result<PpeSolution> {
+        let started = Instant::now();
+        let mut mat = Mat::from_csr(sys.n(), &sys.row_ptr, &sys.cols, &sys.vals)?;
+        let copy_s = started.elapsed().as_secs_f64();
+        let mut sol = self.solve_mat(&mut mat, sys.rhs.clone(), guess, sys.singular)?;
+        sol.setup_s += copy_s;
+        Ok(sol)
+    }
+
+    /// Solves with a PETSc matrix (assembled or loaded from a saved system). A singular
+    /// system gets the constant null space, its right-hand side projected onto the
+    /// range, and its pressure level fixed so that the lowest fluid pressure is zero.
+    /// A solve that fails with a kept preconditioner is repeated with a fresh one.
+    pub fn solve_mat(&mut self, mat: &mut Mat, mut rhs: Vec<f64>, guess: &[f64], singular: bool) -> crate::petsc::Result<PpeSolution> {
+        let n = mat.size();
+        if singular {
             mat.set_constant_null_space()?;
             let mean = rhs.iter().sum::<f64>() / n as f64;
             rhs.iter_mut().for_each(|b| *b -= mean);
         }
-        self.ksp.set_operator(&mat)?;
         let b = Vector::from_slice(&rhs)?;
-        let mut x = Vector::from_slice(guess)?;
-        let stats = self.ksp.solve(&b, &mut x)?;
-        let mut out = x.to_vec()?;
-        // True relative residual |b - A x| / |b|, independent of the KSP's norm type.
-        let mut ax = Vector::new(n)?;
-        mat.mult(&x, &mut ax)?;
-        let ax = ax.to_vec()?;
-        let (mut rr, mut bb) = (0.0, 0.0);
-        for k in 0..n {
-            rr += (rhs[k] - ax[k]).powi(2);
-            bb += rhs[k] * rhs[k];
+        let mut reuse = self.age > 0 && self.age < self.rebuild_every && self.built_for == n;
+        loop {
+            let t0 = Instant::now();
+            self.ksp.set_operator(mat)?;
+            self.ksp.set_reuse_preconditioner(reuse)?;
+            self.ksp.set_up()?;
+            let t1 = Instant::now();
+            let mut x = Vector::from_slice(guess)?;
+            let stats = self.ksp.solve(&b, &mut x)?;
+            let t2 = Instant::now();
+            if reuse && !stats.converged() {
+                reuse = false;
+                continue;
+            }
+            self.age = if reuse { self.age + 1 } else { 1 };
+            self.built_for = n;
+            let mut pressure = x.to_vec()?;
+            let mut ax = Vector::new(n)?;
+            mat.mult(&x, &mut ax)?;
+            let ax = ax.to_vec()?;
+            let (mut rr, mut bb) = (0.0, 0.0);
+            for k in 0..n {
+                rr += (rhs[k] - ax[k]).powi(2);
+                bb += rhs[k] * rhs[k];
+            }
+            let residual = if bb > 0.0 { (rr / bb).sqrt() } else { rr.sqrt() };
+            if singular {
+                let min = pressure.iter().cloned().fold(f64::INFINITY, f64::min);
+                pressure.iter_mut().for_each(|v| *v -= min);
+            }
+            return Ok(PpeSolution { pressure, stats, residual, setup_s: (t1 - t0).as_secs_f64(), solve_s: (t2 - t1).as_secs_f64(), reused_preconditioner: reuse });
         }
-        let rel = if bb > 0.0 { (rr / bb).sqrt() } else { rr.sqrt() };
-        if sys.singular {
-            let min = out.iter().cloned().fold(f64::INFINITY, f64::min);
-            out.iter_mut().for_each(|v| *v -= min);
-        }
-        Ok((out, stats, rel))
     }
 }
 

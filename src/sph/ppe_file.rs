@@ -1,0 +1,85 @@
+//! Saved PPE systems for offline solver studies: one PETSc binary file per step with the
+//! matrix, the right-hand side and the warm-start guess (in that order, so PETSc's
+//! `MatLoad`/`VecLoad` or petsc4py read them back), and a JSON sidecar saying what the
+//! system is (scene, step, time, size, and whether constants are in its null space).
+
+use super::pressure::PpeSystem;
+use crate::petsc::{BinaryFile, Mat, Vector};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+
+/// What the sidecar `*.json` of a saved system records.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct PpeFileInfo {
+    pub scene: String,
+    pub step: u64,
+    pub time_s: f64,
+    pub unknowns: usize,
+    pub nonzeros: usize,
+    /// Constants span the null space (closed domain): the solve projects the rhs.
+    pub singular: bool,
+}
+
+/// A saved system read back.
+pub struct SavedPpe {
+    pub info: PpeFileInfo,
+    pub matrix: Mat,
+    pub rhs: Vec<f64>,
+    pub guess: Vec<f64>,
+}
+
+/// Which steps of a run write their PPE system, and where.
+#[derive(Debug, Clone)]
+pub struct PpeDump {
+    pub dir: PathBuf,
+    pub steps: BTreeSet<u64>,
+    /// The files written so far.
+    pub written: Vec<PathBuf>,
+}
+
+impl PpeDump {
+    pub fn new(dir: PathBuf, steps: BTreeSet<u64>) -> std::io::Result<PpeDump> {
+        std::fs::create_dir_all(&dir)?;
+        Ok(PpeDump { dir, steps, written: Vec::new() })
+    }
+
+    /// Writes `DIR/ppe_step{step:06}.petsc` and its `.json` sidecar.
+    pub fn write(&mut self, sys: &PpeSystem, guess: &[f64], step: u64, time: f64, scene: &str) -> Result<(), String> {
+        let path = self.dir.join(format!("ppe_step{step:06}.petsc"));
+        let fail = |e: &dyn std::fmt::Display| format!("cannot save the PPE system of step {step} to {}: {e}", path.display());
+        let mat = Mat::from_csr(sys.n(), &sys.row_ptr, &sys.cols, &sys.vals).map_err(|e| fail(&e))?;
+        {
+            let mut file = BinaryFile::create(&path).map_err(|e| fail(&e))?;
+            file.write_mat(&mat).map_err(|e| fail(&e))?;
+            file.write_vec(&Vector::from_slice(&sys.rhs).map_err(|e| fail(&e))?).map_err(|e| fail(&e))?;
+            file.write_vec(&Vector::from_slice(guess).map_err(|e| fail(&e))?).map_err(|e| fail(&e))?;
+        }
+        let info = PpeFileInfo { scene: scene.to_string(), step, time_s: time, unknowns: sys.n(), nonzeros: sys.vals.len(), singular: sys.singular };
+        let json = serde_json::to_string_pretty(&info).map_err(|e| fail(&e))?;
+        std::fs::write(path.with_extension("json"), json + "\n").map_err(|e| fail(&e))?;
+        self.written.push(path);
+        Ok(())
+    }
+}
+
+impl SavedPpe {
+    /// Reads a system written by [`PpeDump::write`] (its `.json` sidecar beside it).
+    pub fn load(path: &Path) -> Result<SavedPpe, String> {
+        let fail = |e: &dyn std::fmt::Display| format!("cannot read the PPE system {}: {e}", path.display());
+        let side = path.with_extension("json");
+        let text = std::fs::read_to_string(&side).map_err(|e| format!("cannot read {} (the sidecar of a saved PPE system): {e}", side.display()))?;
+        let info: PpeFileInfo = serde_json::from_str(&text).map_err(|e| format!("{}: {e}", side.display()))?;
+        if !path.is_file() {
+            return Err(fail(&"not a file"));
+        }
+        let mut file = BinaryFile::read(path).map_err(|e| fail(&e))?;
+        let matrix = file.read_mat().map_err(|e| fail(&e))?;
+        let rhs = file.read_vec().and_then(|v| v.to_vec()).map_err(|e| fail(&e))?;
+        let guess = file.read_vec().and_then(|v| v.to_vec()).map_err(|e| fail(&e))?;
+        if matrix.size() != info.unknowns || rhs.len() != info.unknowns || guess.len() != info.unknowns {
+            return Err(fail(&format!("sizes {} / {} / {} do not match the sidecar's {} unknowns", matrix.size(), rhs.len(), guess.len(), info.unknowns)));
+        }
+        Ok(SavedPpe { info, matrix, rhs, guess })
+    }
+}
