@@ -59,6 +59,52 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Benchmark the step from 10^4 to 10^6 fluid particles: a Newtonian and a Bingham
+    /// column at each size, with particles, PPE iterations, seconds per step by stage,
+    /// particle-steps per second and peak memory, and the scale targets.
+    Bench {
+        /// Fluid particle counts.
+        #[arg(long, value_delimiter = ',', default_value = "10000,100000,1000000")]
+        sizes: Vec<usize>,
+        /// Steps per run.
+        #[arg(long, default_value_t = 5)]
+        steps: u64,
+        /// Scenes: newtonian, bingham.
+        #[arg(long, value_delimiter = ',', default_value = "newtonian,bingham")]
+        scenes: Vec<String>,
+        /// Also run with the preconditioner kept for this many steps
+        /// (solver.rebuild_preconditioner_every), to see whether the reuse pays.
+        #[arg(long, value_name = "N")]
+        reuse: Option<u32>,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// PETSc options for every run, after `--`.
+        #[arg(last = true, value_name = "PETSC_OPTIONS")]
+        petsc: Vec<String>,
+    },
+    /// Accuracy against cost: run the scene at every combination of the settings, measure
+    /// the error against the reference its [reference] names, and write study.csv and
+    /// study.png (error against wall time, the Pareto front marked).
+    Study {
+        /// Scene file (TOML) with a [reference].
+        scene: PathBuf,
+        /// Particle spacings (m).
+        #[arg(long, value_delimiter = ',')]
+        dx: Vec<f64>,
+        /// PPE relative tolerances (solver.rtol).
+        #[arg(long, value_delimiter = ',')]
+        rtol: Vec<f64>,
+        /// Smoothing lengths h/dx.
+        #[arg(long = "h-factor", value_delimiter = ',')]
+        h_factor: Vec<f64>,
+        /// Folder for study.csv and study.png (default: study_<scene name>).
+        #[arg(long, value_name = "DIR")]
+        dir: Option<PathBuf>,
+        /// PETSc options for every run, after `--`.
+        #[arg(last = true, value_name = "PETSC_OPTIONS")]
+        petsc: Vec<String>,
+    },
     /// Explain a scene: particle counts, active effects, the time step and what limits
     /// it, and a cost estimate from a few timed steps.
     Check {
@@ -165,6 +211,42 @@ fn real_main() -> Result<ExitCode> {
                 println!("{}", serde_json::to_string_pretty(&rows)?);
             } else {
                 print!("{}", runout::solvers::table(&rows));
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Bench { sizes, steps, scenes, reuse, json, petsc } => {
+            use runout::bench::BenchScene;
+            let scenes = scenes
+                .iter()
+                .map(|s| match s.as_str() {
+                    "newtonian" => Ok(BenchScene::Newtonian),
+                    "bingham" => Ok(BenchScene::Bingham),
+                    other => anyhow::bail!("unknown bench scene {other:?}: newtonian or bingham"),
+                })
+                .collect::<Result<Vec<_>>>()?;
+            let mut every = vec![1];
+            every.extend(reuse.filter(|&n| n > 1));
+            let rows = runout::bench::run(&sizes, &scenes, steps, &every, &petsc, !json)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&rows)?);
+            } else {
+                println!("seconds per step by stage; pc: preconditioner rebuilt every N steps; B/part: peak memory over fluid + wall particles");
+                print!("{}", runout::bench::table(&rows));
+                for line in runout::bench::targets(&rows) {
+                    println!("{line}");
+                }
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Study { scene, dx, rtol, h_factor, dir, petsc } => {
+            runout::petsc::initialize(&petsc)?;
+            let study = runout::study::run(&scene, &dx, &rtol, &h_factor, true);
+            runout::petsc::finalize()?;
+            let study = study?;
+            print!("{}", runout::study::table(&study));
+            let dir = dir.unwrap_or_else(|| PathBuf::from(format!("study_{}", study.scene)));
+            for path in runout::study::write(&study, &dir)? {
+                println!("wrote {}", path.display());
             }
             Ok(ExitCode::SUCCESS)
         }

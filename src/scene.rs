@@ -7,7 +7,7 @@ use crate::rheology::Rheology;
 use crate::terrain::{release_between, release_sites, Profile};
 use crate::sph::free_surface::SurfaceCondition;
 use crate::sph::ppe_source::SourceKind;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// The built-in default scene: a small dam break that runs in seconds.
 pub const DEFAULT_SCENE: &str = include_str!("../cases/default.toml");
@@ -55,6 +55,9 @@ pub struct Scene {
     /// Particle shifting (an effect: absent means none).
     #[serde(default)]
     pub shifting: Option<ShiftingSpec>,
+    /// The reference solution `runout study` measures the error against.
+    #[serde(default)]
+    pub reference: Option<ReferenceSpec>,
     /// Periodic boundaries (an effect: absent means none).
     #[serde(default)]
     pub periodic: Option<Periodic>,
@@ -457,6 +460,27 @@ impl ShiftingSpec {
     }
 }
 
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReferenceSpec {
+    /// martin_moyce_front, poiseuille_startup or bingham_poiseuille (see `reference`).
+    pub kind: ReferenceKind,
+    /// Reference data (CSV, relative to the scene file) where the kind needs it.
+    #[serde(default)]
+    pub data: Option<String>,
+    /// `data` resolved against the scene file's folder.
+    #[serde(skip)]
+    pub data_path: Option<PathBuf>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ReferenceKind {
+    MartinMoyceFront,
+    PoiseuilleStartup,
+    BinghamPoiseuille,
+}
+
 #[derive(Debug, Clone, Copy, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Periodic {
@@ -568,6 +592,12 @@ impl Scene {
             };
             if r.pre_failure_profile.is_some() && scene.profile.is_none() {
                 return Err(invalid("a pre-failure release needs a [terrain] (the post-failure surface) to fill down to".into()));
+            }
+        }
+        if let Some(r) = scene.reference.as_mut() {
+            r.data_path = r.data.as_ref().map(|d| base.join(d));
+            if r.kind == ReferenceKind::MartinMoyceFront && r.data.is_none() {
+                return Err(SceneError::Invalid { path: origin.to_string(), key: "reference.data".into(), message: "martin_moyce_front needs the experiment's CSV (T, Z)".into() });
             }
         }
         scene.validate(origin)?;

@@ -29,6 +29,13 @@ use crate::sph::walls;
 use rayon::prelude::*;
 use std::time::Instant;
 
+/// BoomerAMG's strong-connection threshold for the PPE unless -pc_hypre_boomeramg_strong_threshold
+/// is given. The SPH Laplacian couples ~50 neighbours with weights that fall smoothly
+/// to zero at the kernel's edge; hypre's 0.25 counts the weak outer ring as strong,
+/// and 0.5 halves the setup time and lowers the iterations (measured on saved
+/// 10^5-particle dam-break systems: 6.3 -> 5.0 iterations, setup 320 -> 157 ms).
+pub const PPE_AMG_STRONG_THRESHOLD: &str = "0.5";
+
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
     #[error("{0}")]
@@ -118,6 +125,8 @@ pub struct Simulation {
     pub warnings: Vec<String>,
     /// Steps whose PPE system is saved for offline study (`run --dump-ppe`).
     pub dump: Option<PpeDump>,
+    /// PPE iterations summed over the run.
+    pub ppe_iterations_total: u64,
     rho0: f64,
     /// |g|, m/s^2.
     g: f64,
@@ -195,6 +204,7 @@ impl Simulation {
             atol: s.atol,
             dtol: None,
             max_it: s.max_it as i32,
+            options: vec![("pc_hypre_boomeramg_strong_threshold".into(), PPE_AMG_STRONG_THRESHOLD.into())],
         };
         let pressure = PressureSolver::new(&defaults, s.rebuild_preconditioner_every)?;
         let source = SourceTerm { kind: scene.pressure.source, relaxation: scene.pressure.relaxation };
@@ -210,6 +220,7 @@ impl Simulation {
             timings: Timings::default(),
             warnings: Vec::new(),
             dump: None,
+            ppe_iterations_total: 0,
             rho0,
             g,
             forces,
@@ -475,7 +486,7 @@ impl Simulation {
         let fs = &self.scene.free_surface;
         let surface = free_surface::classify(p, &self.neighbours, &self.kernel, &density.raw, rho0, fs.threshold, fs.condition, &self.deficiency);
         let source = self.source.compute(p, &self.neighbours, &self.kernel, &density, rho0, gravity, dt);
-        let sys = PpeSystem::assemble(p, &self.neighbours, &self.kernel, &density, &surface, &source, rho0, gravity);
+        let mut sys = PpeSystem::assemble(p, &self.neighbours, &self.kernel, &density, &surface, &source, rho0, gravity);
         let guess: Vec<f64> = sys.particle_of.iter().map(|&i| p.pressure[i as usize]).collect();
         let t4 = Instant::now();
         let setup_before = self.timings.ppe_setup;
@@ -488,7 +499,7 @@ impl Simulation {
             }
         }
         if sys.n() > 0 {
-            let sol = self.pressure.solve(&sys, &guess)?;
+            let sol = self.pressure.solve(&mut sys, &guess)?;
             let stats = &sol.stats;
             if !stats.converged() {
                 return Err(SimError::PressureDiverged {
@@ -504,6 +515,7 @@ impl Simulation {
                 p.pressure[i as usize] = sol.pressure[k];
             }
             ppe_iterations = stats.iterations;
+            self.ppe_iterations_total += stats.iterations as u64;
             ppe_residual = sol.residual;
             reused = sol.reused_preconditioner;
             self.timings.ppe_setup += sol.setup_s;

@@ -142,6 +142,7 @@ pub fn compare_saved(files: &[std::path::PathBuf], tries: &[String]) -> Result<V
         atol: s.atol,
         dtol: None,
         max_it: s.max_it as i32,
+        options: vec![("pc_hypre_boomeramg_strong_threshold".into(), crate::simulation::PPE_AMG_STRONG_THRESHOLD.into())],
     };
     let mut rows = Vec::new();
     for (k, set) in sets.iter().enumerate() {

@@ -105,7 +105,7 @@ impl Run {
     }
 }
 
-fn register_font() -> Result<()> {
+pub(crate) fn register_font() -> Result<()> {
     let candidates: Vec<PathBuf> = match std::env::var_os("RUNOUT_FONT") {
         Some(p) => vec![PathBuf::from(p)],
         None => FONT_PATHS.iter().map(PathBuf::from).collect(),

@@ -396,6 +396,10 @@ pub struct KspDefaults {
     /// Divergence tolerance (||r|| > dtol ||b|| stops the solve); None: PETSc's 1e5.
     pub dtol: Option<f64>,
     pub max_it: i32,
+    /// PETSc options (name without the prefix and dash, value) this solver sets unless
+    /// given, e.g. a BoomerAMG tuning; cleared again when its preconditioner does not
+    /// read them, so that a user's -pc_type gamg draws no "unused option" warning.
+    pub options: Vec<(String, String)>,
 }
 
 /// The outcome of one linear solve.
@@ -458,7 +462,27 @@ impl Ksp {
                 "KSPSetTolerances",
             )?;
             check(ffi::KSPSetInitialGuessNonzero(ksp.raw, ffi::PetscBool::PETSC_TRUE), "KSPSetInitialGuessNonzero")?;
+            let mut set_here = Vec::new();
+            for (name, value) in &defaults.options {
+                let full = cstring(&format!("-{prefix}{name}"), "PetscOptionsSetValue")?;
+                let mut given = ffi::PetscBool::PETSC_FALSE;
+                check(ffi::PetscOptionsHasName(ptr::null_mut(), ptr::null(), full.as_ptr(), &mut given), "PetscOptionsHasName")?;
+                if given == ffi::PetscBool::PETSC_FALSE {
+                    let v = cstring(value, "PetscOptionsSetValue")?;
+                    check(ffi::PetscOptionsSetValue(ptr::null_mut(), full.as_ptr(), v.as_ptr()), "PetscOptionsSetValue")?;
+                    set_here.push(full);
+                }
+            }
             check(ffi::KSPSetFromOptions(ksp.raw), "KSPSetFromOptions")?;
+            for full in &set_here {
+                let mut used = ffi::PetscBool::PETSC_FALSE;
+                // PetscOptionsUsed takes the name without its dash.
+                let bare = cstring(&full.to_string_lossy()[1..], "PetscOptionsUsed")?;
+                check(ffi::PetscOptionsUsed(ptr::null_mut(), bare.as_ptr(), &mut used), "PetscOptionsUsed")?;
+                if used == ffi::PetscBool::PETSC_FALSE {
+                    check(ffi::PetscOptionsClearValue(ptr::null_mut(), full.as_ptr()), "PetscOptionsClearValue")?;
+                }
+            }
             Ok(ksp)
         }
     }
@@ -475,6 +499,13 @@ impl Ksp {
         self.size = Some(a.n);
         // SAFETY: the KSP takes its own reference to the matrix.
         check(unsafe { ffi::KSPSetOperators(self.raw, a.raw, a.raw) }, "KSPSetOperators")
+    }
+
+    /// Drops the operator and the preconditioner's data (the AMG hierarchy), keeping the
+    /// type and options: memory between solves that share nothing.
+    pub fn reset(&mut self) -> Result<()> {
+        // SAFETY: valid KSP.
+        check(unsafe { ffi::KSPReset(self.raw) }, "KSPReset")
     }
 
     /// Keep the preconditioner of the previous operator (skips the AMG setup).

@@ -200,10 +200,14 @@ impl PressureSolver {
         }
     }
 
-    /// Solves the system, warm-started from `guess` (one value per unknown).
-    pub fn solve(&mut self, sys: &PpeSystem, guess: &[f64]) -> crate::petsc::Result<PpeSolution> {
+    /// Solves the system, warm-started from `guess` (one value per unknown). The CSR
+    /// arrays are freed once PETSc holds its copy: the AMG setup is the step's memory
+    /// peak, and a third copy of the matrix there costs ~600 bytes per particle.
+    pub fn solve(&mut self, sys: &mut PpeSystem, guess: &[f64]) -> crate::petsc::Result<PpeSolution> {
         let started = Instant::now();
         let mut mat = Mat::from_csr(sys.n(), &sys.row_ptr, &sys.cols, &sys.vals)?;
+        sys.cols = Vec::new();
+        sys.vals = Vec::new();
         let copy_s = started.elapsed().as_secs_f64();
         let mut sol = self.solve_mat(&mut mat, sys.rhs.clone(), guess, sys.singular)?;
         sol.setup_s += copy_s;
@@ -238,6 +242,11 @@ impl PressureSolver {
             }
             self.age = if reuse { self.age + 1 } else { 1 };
             self.built_for = n;
+            if self.rebuild_every == 1 {
+                // Nothing carries to the next solve: free the matrix reference and the
+                // AMG hierarchy now rather than at the next step's memory peak.
+                self.ksp.reset()?;
+            }
             let mut pressure = x.to_vec()?;
             let mut ax = Vector::new(n)?;
             mat.mult(&x, &mut ax)?;

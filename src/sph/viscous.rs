@@ -119,6 +119,7 @@ impl ImplicitViscosity {
             // without diverging: only NaN or the iteration limit should stop the solve.
             dtol: Some(1e300),
             max_it: 1000,
+            options: Vec::new(),
         };
         Ok(ImplicitViscosity { ksp: Ksp::new("visc_", &defaults)? })
     }

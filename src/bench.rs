@@ -1,0 +1,215 @@
+//! `runout bench`: the cost of a step from 10^4 to 10^6 fluid particles. A Newtonian
+//! (water) and a Bingham (Laigle's mud, implicit viscous step) square column, a = 1 m, in
+//! a tank 4 m long, at each size; each run in its own process (`runout run --max-steps`,
+//! so the peak memory is the run's own) and read back from its summary: particles, PPE
+//! iterations, seconds per step by stage, particle-steps per second, peak memory.
+//! Then the issue's targets: AMG iterations at the largest size within 1.5 x of the
+//! smallest, seconds per particle-step at the largest within 1.5 x of the middle one,
+//! and under 2 KB of memory per particle.
+
+use anyhow::{bail, Context, Result};
+use serde::Serialize;
+use std::path::Path;
+use std::process::Command;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BenchScene {
+    Newtonian,
+    Bingham,
+}
+
+impl BenchScene {
+    pub fn name(self) -> &'static str {
+        match self {
+            BenchScene::Newtonian => "newtonian",
+            BenchScene::Bingham => "bingham",
+        }
+    }
+
+    /// The scene at about `fluid` fluid particles.
+    pub fn text(self, fluid: usize) -> String {
+        let a = 1.0;
+        let dx = a / (fluid as f64).sqrt().round();
+        let material = match self {
+            BenchScene::Newtonian => "[fluid]\ndensity = 1000.0\nviscosity = 1.0e-3\n".to_string(),
+            BenchScene::Bingham => "[fluid]\ndensity = 1410.0\n\n[fluid.rheology]\nmodel = \"bingham\"\nviscosity = 21.0\ncohesion = 200.0\nfriction_deg = 18.0\neta_max = 1.0e8\n".to_string(),
+        };
+        format!(
+            "name = \"bench_{name}\"\ndescription = \"runout bench: {name} square column, a = {a} m, dx = {dx:e} m\"\n\n{material}\n\
+             [resolution]\ndx = {dx:e}\nh_factor = 2.0\n\n[time]\nend = 10.0\ncfl = 0.1\n\n[output]\ninterval = 1.0\n\n\
+             [[fluid_block]]\nmin = [0.0, 0.0]\nmax = [{a}, {a}]\n\n[[box]]\nmin = [0.0, 0.0]\nmax = [4.0, 1.5]\nsides = [\"left\", \"right\", \"bottom\"]\n",
+            name = self.name()
+        )
+    }
+}
+
+/// Seconds per step in each stage.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct StageSeconds {
+    pub neighbours: f64,
+    pub density: f64,
+    pub ppe_assemble: f64,
+    pub ppe_setup: f64,
+    pub ppe_solve: f64,
+    pub viscous: f64,
+    pub other: f64,
+    pub total: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchRow {
+    pub scene: BenchScene,
+    pub fluid: u64,
+    pub wall: u64,
+    pub steps: u64,
+    /// solver.rebuild_preconditioner_every of the run.
+    pub rebuild_every: u32,
+    pub ppe_iterations_mean: f64,
+    pub ppe_iterations_max: u64,
+    pub viscous_iterations_mean: Option<f64>,
+    pub per_step: StageSeconds,
+    pub particle_steps_per_s: f64,
+    /// Seconds per fluid particle per step.
+    pub s_per_particle_step: f64,
+    pub peak_memory_mb: f64,
+    /// Peak memory over all particles (fluid and wall), bytes.
+    pub bytes_per_particle: f64,
+    pub wall_time_s: f64,
+}
+
+/// Runs every scene at every size (sequentially: they are timed).
+pub fn run(sizes: &[usize], scenes: &[BenchScene], steps: u64, rebuild_every: &[u32], petsc: &[String], progress: bool) -> Result<Vec<BenchRow>> {
+    let exe = std::env::current_exe()?;
+    let dir = std::env::temp_dir().join(format!("runout-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    let mut rows = Vec::new();
+    let result = (|| {
+        for &scene in scenes {
+            for &n in sizes {
+                for &every in rebuild_every {
+                    if progress {
+                        eprintln!("bench: {} at {n} fluid particles, {steps} steps, preconditioner rebuilt every {every} step(s)", scene.name());
+                    }
+                    rows.push(run_one(&exe, &dir, scene, n, steps, every, petsc)?);
+                }
+            }
+        }
+        Ok(())
+    })();
+    let _ = std::fs::remove_dir_all(&dir);
+    result.map(|_| rows)
+}
+
+fn run_one(exe: &Path, dir: &Path, scene: BenchScene, n: usize, steps: u64, every: u32, petsc: &[String]) -> Result<BenchRow> {
+    let path = dir.join(format!("{}_{n}.toml", scene.name()));
+    std::fs::write(&path, scene.text(n))?;
+    let summary = dir.join(format!("{}_{n}_{every}.json", scene.name()));
+    let out = Command::new(exe)
+        .arg("run")
+        .arg(&path)
+        .args(["--quiet", "--force", "--max-steps", &steps.to_string(), "--summary"])
+        .arg(&summary)
+        .args(["--set", &format!("solver.rebuild_preconditioner_every={every}")])
+        .arg("--")
+        .args(petsc)
+        .output()
+        .context("cannot start a bench run")?;
+    let text = std::fs::read_to_string(&summary).ok();
+    let Some(s) = text.and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok()) else {
+        bail!("the {} bench at {n} particles failed: {}", scene.name(), String::from_utf8_lossy(&out.stderr).trim());
+    };
+    if let Some(e) = s["error"].as_str() {
+        bail!("the {} bench at {n} particles failed: {e}", scene.name());
+    }
+    let done = s["steps"].as_u64().unwrap_or(0).max(1);
+    let t = &s["timings"];
+    let per = |k: &str| t[k].as_f64().unwrap_or(0.0) / done as f64;
+    let mut st = StageSeconds {
+        neighbours: per("neighbours"),
+        density: per("density"),
+        ppe_assemble: per("ppe_assemble"),
+        ppe_setup: per("ppe_setup"),
+        ppe_solve: per("ppe_solve"),
+        viscous: per("viscous"),
+        other: per("other"),
+        total: 0.0,
+    };
+    st.total = st.neighbours + st.density + st.ppe_assemble + st.ppe_setup + st.ppe_solve + st.viscous + st.other + per("shifting");
+    let fluid = s["particles"]["fluid"].as_u64().unwrap_or(0);
+    let wall = s["particles"]["wall"].as_u64().unwrap_or(0);
+    let mem = s["peak_memory_mb"].as_f64().unwrap_or(f64::NAN);
+    Ok(BenchRow {
+        scene,
+        fluid,
+        wall,
+        steps: done,
+        rebuild_every: every,
+        ppe_iterations_mean: s["ppe"]["iterations_mean"].as_f64().unwrap_or(f64::NAN),
+        ppe_iterations_max: s["ppe"]["iterations_max"].as_u64().unwrap_or(0),
+        viscous_iterations_mean: s["viscous"]["iterations_mean"].as_f64(),
+        particle_steps_per_s: fluid as f64 / st.total,
+        s_per_particle_step: st.total / fluid as f64,
+        per_step: st,
+        peak_memory_mb: mem,
+        bytes_per_particle: mem * 1024.0 * 1024.0 / (fluid + wall) as f64,
+        wall_time_s: s["wall_time_s"].as_f64().unwrap_or(f64::NAN),
+    })
+}
+
+pub fn table(rows: &[BenchRow]) -> String {
+    let mut out = format!(
+        "{:<10} {:>9} {:>7} {:>5} {:>4} {:>6} {:>4} {:>6} | {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} | {:>11} {:>8} {:>7}\n",
+        "scene", "fluid", "wall", "steps", "pc", "ppe it", "max", "visc it", "neigh", "density", "assemble", "setup", "solve", "viscous", "other", "s/step", "part-step/s", "peak MB", "B/part"
+    );
+    for r in rows {
+        let ps = &r.per_step;
+        out.push_str(&format!(
+            "{:<10} {:>9} {:>7} {:>5} {:>4} {:>6.1} {:>4} {:>6} | {:>8.4} {:>8.4} {:>8.4} {:>8.4} {:>8.4} {:>8.4} {:>8.4} {:>9.4} | {:>11.3e} {:>8.0} {:>7.0}\n",
+            r.scene.name(),
+            r.fluid,
+            r.wall,
+            r.steps,
+            r.rebuild_every,
+            r.ppe_iterations_mean,
+            r.ppe_iterations_max,
+            r.viscous_iterations_mean.map(|v| format!("{v:.1}")).unwrap_or_else(|| "-".into()),
+            ps.neighbours,
+            ps.density,
+            ps.ppe_assemble,
+            ps.ppe_setup,
+            ps.ppe_solve,
+            ps.viscous,
+            ps.other,
+            ps.total,
+            r.particle_steps_per_s,
+            r.peak_memory_mb,
+            r.bytes_per_particle
+        ));
+    }
+    out
+}
+
+/// The issue's scale targets, one line each, from the rows rebuilt every step.
+pub fn targets(rows: &[BenchRow]) -> Vec<String> {
+    let mut lines = Vec::new();
+    for scene in [BenchScene::Newtonian, BenchScene::Bingham] {
+        let mut rs: Vec<&BenchRow> = rows.iter().filter(|r| r.scene == scene && r.rebuild_every == 1).collect();
+        rs.sort_by_key(|r| r.fluid);
+        if rs.len() < 2 {
+            continue;
+        }
+        let (small, large) = (rs[0], rs[rs.len() - 1]);
+        let verdict = |ok: bool| if ok { "meets" } else { "MISSES" };
+        let it = large.ppe_iterations_mean / small.ppe_iterations_mean;
+        lines.push(format!("{}: PPE iterations at {} / at {} = {it:.2} ({} the 1.5 x target)", scene.name(), large.fluid, small.fluid, verdict(it <= 1.5)));
+        if rs.len() >= 3 {
+            let mid = rs[rs.len() - 2];
+            let c = large.s_per_particle_step / mid.s_per_particle_step;
+            lines.push(format!("{}: seconds per particle-step at {} / at {} = {c:.2} ({} the 1.5 x target)", scene.name(), large.fluid, mid.fluid, verdict(c <= 1.5)));
+        }
+        let worst = rs.iter().map(|r| r.bytes_per_particle).fold(0.0, f64::max);
+        lines.push(format!("{}: peak memory at most {worst:.0} bytes per particle ({} the 2 KB target)", scene.name(), verdict(worst < 2048.0)));
+    }
+    lines
+}

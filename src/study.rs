@@ -1,0 +1,157 @@
+//! `runout study SCENE --dx A,B,C [--rtol ...] [--h-factor ...]`: what accuracy costs in
+//! time. Runs the scene at every combination of the settings (in this process, one after
+//! another, so the wall times compare), measures the error against the reference the
+//! scene names in `[reference]` (see `reference`), and writes a table (`study.csv`) and a
+//! log-log plot of error against wall time (`study.png`). The settings on the Pareto
+//! front (no faster run is more accurate) are marked: they give the best accuracy per
+//! second.
+
+use crate::reference::{self, Measured};
+use crate::scene::Scene;
+use crate::simulation::Simulation;
+use anyhow::{bail, Context, Result};
+use plotters::prelude::*;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+#[derive(Debug, Clone, Serialize)]
+pub struct StudyRow {
+    pub dx: f64,
+    pub h_factor: f64,
+    pub rtol: f64,
+    pub fluid: usize,
+    pub steps: u64,
+    pub ppe_iterations_mean: f64,
+    /// Layout, solver setup and every step, s.
+    pub wall_s: f64,
+    pub error: f64,
+    /// On the Pareto front of error against wall time.
+    pub best: bool,
+}
+
+pub struct Study {
+    pub scene: String,
+    pub measure: String,
+    pub rows: Vec<StudyRow>,
+}
+
+/// Runs every combination; `dxs`, `rtols`, `h_factors` empty means the scene's value.
+pub fn run(path: &Path, dxs: &[f64], rtols: &[f64], h_factors: &[f64], progress: bool) -> Result<Study> {
+    let base = Scene::from_file(path)?;
+    let Some(spec) = base.reference.clone() else {
+        bail!("{} names no [reference] (kind = \"martin_moyce_front\", \"poiseuille_startup\" or \"bingham_poiseuille\"), so there is nothing to measure the error against", path.display());
+    };
+    let data = match &spec.data_path {
+        Some(p) => Some(reference::read_xy_csv(p).map_err(anyhow::Error::msg).context("reference.data")?),
+        None => None,
+    };
+    let or_scene = |v: &[f64], s: f64| if v.is_empty() { vec![s] } else { v.to_vec() };
+    let (dxs, rtols, hfs) = (or_scene(dxs, base.resolution.dx), or_scene(rtols, base.solver.rtol), or_scene(h_factors, base.resolution.h_factor));
+    let mut rows = Vec::new();
+    let mut what = String::new();
+    for &h in &hfs {
+        for &rtol in &rtols {
+            for &dx in &dxs {
+                let sets = [format!("resolution.dx={dx:e}"), format!("resolution.h_factor={h:e}"), format!("solver.rtol={rtol:e}")];
+                let (scene, _) = Scene::from_file_with(path, &sets)?;
+                if progress {
+                    eprintln!("study: dx = {dx}, h/dx = {h}, rtol = {rtol:e}");
+                }
+                let started = Instant::now();
+                let mut sim = Simulation::new(scene)?;
+                let Measured { error, what: w } = reference::measure(&mut sim, spec.kind, data.as_deref()).with_context(|| format!("the run at dx = {dx}, h/dx = {h}, rtol = {rtol:e}"))?;
+                let wall_s = started.elapsed().as_secs_f64();
+                what = w;
+                let its = sim.ppe_iterations_total as f64 / sim.step.max(1) as f64;
+                rows.push(StudyRow { dx, h_factor: h, rtol, fluid: sim.particles.n_fluid, steps: sim.step, ppe_iterations_mean: its, wall_s, error, best: false });
+            }
+        }
+    }
+    mark_pareto(&mut rows);
+    Ok(Study { scene: base.name, measure: what, rows })
+}
+
+/// Marks the rows no faster row beats on error.
+fn mark_pareto(rows: &mut [StudyRow]) {
+    let mut order: Vec<usize> = (0..rows.len()).collect();
+    order.sort_by(|&a, &b| rows[a].wall_s.total_cmp(&rows[b].wall_s));
+    let mut best = f64::INFINITY;
+    for k in order {
+        if rows[k].error < best {
+            best = rows[k].error;
+            rows[k].best = true;
+        }
+    }
+}
+
+pub fn table(study: &Study) -> String {
+    let mut out = format!("{}: error = {}; * = Pareto front (no faster run is more accurate)\n", study.scene, study.measure);
+    out.push_str(&format!("{:>10} {:>5} {:>8} {:>7} {:>6} {:>7} {:>9} {:>9}\n", "dx (m)", "h/dx", "rtol", "fluid", "steps", "PPE it", "wall (s)", "error"));
+    for r in &study.rows {
+        out.push_str(&format!(
+            "{:>10} {:>5} {:>8.0e} {:>7} {:>6} {:>7.1} {:>9.2} {:>8.2}%{}\n",
+            r.dx,
+            r.h_factor,
+            r.rtol,
+            r.fluid,
+            r.steps,
+            r.ppe_iterations_mean,
+            r.wall_s,
+            100.0 * r.error,
+            if r.best { " *" } else { "" }
+        ));
+    }
+    out
+}
+
+/// Writes study.csv and study.png into `dir`; returns their paths.
+pub fn write(study: &Study, dir: &Path) -> Result<Vec<PathBuf>> {
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let csv = dir.join("study.csv");
+    let mut text = format!("# runout study of {}: error = {}\ndx_m,h_factor,rtol,fluid,steps,ppe_iterations_mean,wall_s,error,pareto\n", study.scene, study.measure);
+    for r in &study.rows {
+        text.push_str(&format!("{},{},{:e},{},{},{:.2},{:.3},{:.5},{}\n", r.dx, r.h_factor, r.rtol, r.fluid, r.steps, r.ppe_iterations_mean, r.wall_s, r.error, r.best));
+    }
+    std::fs::write(&csv, text).with_context(|| format!("cannot write {}", csv.display()))?;
+    let png = dir.join("study.png");
+    crate::output::plot::register_font()?;
+    draw(study, &png).map_err(|e| anyhow::anyhow!("drawing {}: {e}", png.display()))?;
+    Ok(vec![csv, png])
+}
+
+fn draw(study: &Study, path: &Path) -> Result<(), Box<dyn std::error::Error>> {
+    let rows = &study.rows;
+    let (t0, t1) = rows.iter().fold((f64::INFINITY, 0.0f64), |(a, b), r| (a.min(r.wall_s), b.max(r.wall_s)));
+    let (e0, e1) = rows.iter().filter(|r| r.error > 0.0).fold((f64::INFINITY, 0.0f64), |(a, b), r| (a.min(r.error), b.max(r.error)));
+    let root = BitMapBackend::new(path, (900, 620)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(format!("{}: error against wall time", study.scene), ("sans-serif", 22))
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(70)
+        .build_cartesian_2d((t0 / 1.5..t1 * 1.5).log_scale(), (e0 / 1.5..e1 * 1.5).log_scale())?;
+    chart.configure_mesh().x_desc("wall time (s)").y_desc(study.measure.as_str()).label_style(("sans-serif", 13)).draw()?;
+    // One line per (h/dx, rtol), through its dx values.
+    let mut series: Vec<(f64, f64)> = rows.iter().map(|r| (r.h_factor, r.rtol)).collect();
+    series.dedup_by(|a, b| a == b);
+    series.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    series.dedup();
+    for (k, &(h, rtol)) in series.iter().enumerate() {
+        let colour = Palette99::pick(k).to_rgba();
+        let mut pts: Vec<&StudyRow> = rows.iter().filter(|r| r.h_factor == h && r.rtol == rtol && r.error > 0.0).collect();
+        pts.sort_by(|a, b| b.dx.total_cmp(&a.dx));
+        chart
+            .draw_series(LineSeries::new(pts.iter().map(|r| (r.wall_s, r.error)), colour.stroke_width(2)))?
+            .label(format!("h/dx = {h}, rtol = {rtol:.0e}"))
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2)));
+        chart.draw_series(pts.iter().map(|r| {
+            let style = if r.best { colour.filled() } else { colour.stroke_width(2) };
+            EmptyElement::at((r.wall_s, r.error)) + Circle::new((0, 0), 6, style) + Text::new(format!("dx {}", r.dx), (8, -12), ("sans-serif", 12))
+        }))?;
+    }
+    chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).position(SeriesLabelPosition::UpperRight).label_font(("sans-serif", 13)).draw()?;
+    root.present()?;
+    Ok(())
+}
