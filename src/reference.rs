@@ -53,6 +53,8 @@ pub fn read_xy_csv(path: &Path) -> Result<Vec<(f64, f64)>, String> {
 pub struct Measured {
     pub error: f64,
     pub what: String,
+    /// (reference time, value, reference value) where the reference is a time series.
+    pub samples: Vec<(f64, f64, f64)>,
 }
 
 /// Runs `sim` (fresh) as far as its reference needs and returns the error. `data` is
@@ -69,16 +71,22 @@ pub fn measure(sim: &mut Simulation, kind: ReferenceKind, data: Option<&[(f64, f
             let reference = data.ok_or_else(|| SimError::Setup("martin_moyce_front needs reference.data".into()))?;
             let end = scene.time.end;
             let mut worst: f64 = 0.0;
-            for &(t_ref, z_ref) in reference.iter().filter(|(t, _)| (1.0..=3.0).contains(t)) {
+            let mut samples = Vec::new();
+            // Every reference time is visited, those outside 1 <= T <= 3 too: the steps
+            // land on them, so skipping some would change the run.
+            for &(t_ref, z_ref) in reference {
                 let t = t_ref * t_scale;
                 if t > end + 1e-9 {
                     break;
                 }
                 run_to(sim, t)?;
                 let z = (sim.front() - block.min[0]) / a;
-                worst = worst.max(((z - z_ref) / z_ref).abs());
+                samples.push((t_ref, z, z_ref));
+                if (1.0..=3.0).contains(&t_ref) {
+                    worst = worst.max(((z - z_ref) / z_ref).abs());
+                }
             }
-            Ok(Measured { error: worst, what: "worst front error |Z - Z_ref| / Z_ref, 1 <= T <= 3".into() })
+            Ok(Measured { error: worst, what: "worst front error |Z - Z_ref| / Z_ref, 1 <= T <= 3".into(), samples })
         }
         ReferenceKind::PoiseuilleStartup => {
             let (f, nu, l, end) = (scene.gravity[0], scene.fluid.viscosity / scene.fluid.density, channel_width(scene), scene.time.end);
@@ -86,7 +94,7 @@ pub fn measure(sim: &mut Simulation, kind: ReferenceKind, data: Option<&[(f64, f
             run_to(sim, end)?;
             let p = &sim.particles;
             let error = (0..p.n_fluid).map(|i| (p.u[i] - poiseuille_startup(p.z[i], sim.time, f, nu, l)).abs()).fold(0.0, f64::max) / u_max;
-            Ok(Measured { error, what: format!("max |u - u_exact| / u_max at t = {end} s") })
+            Ok(Measured { error, what: format!("max |u - u_exact| / u_max at t = {end} s"), samples: Vec::new() })
         }
         ReferenceKind::BinghamPoiseuille => {
             let Some(Rheology::Bingham { viscosity: eta, yield_stress, .. }) = scene.fluid.rheology else {
@@ -98,7 +106,7 @@ pub fn measure(sim: &mut Simulation, kind: ReferenceKind, data: Option<&[(f64, f
             run_to(sim, end)?;
             let p = &sim.particles;
             let error = (0..p.n_fluid).map(|i| (p.u[i] - bingham_poiseuille(p.z[i], g, tau_y, eta, l)).abs()).fold(0.0, f64::max) / u_plug;
-            Ok(Measured { error, what: format!("max |u - u_exact| / u_plug at t = {end} s") })
+            Ok(Measured { error, what: format!("max |u - u_exact| / u_plug at t = {end} s"), samples: Vec::new() })
         }
     }
 }

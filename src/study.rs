@@ -60,7 +60,7 @@ pub fn run(path: &Path, dxs: &[f64], rtols: &[f64], h_factors: &[f64], progress:
                 }
                 let started = Instant::now();
                 let mut sim = Simulation::new(scene)?;
-                let Measured { error, what: w } = reference::measure(&mut sim, spec.kind, data.as_deref()).with_context(|| format!("the run at dx = {dx}, h/dx = {h}, rtol = {rtol:e}"))?;
+                let Measured { error, what: w, .. } = reference::measure(&mut sim, spec.kind, data.as_deref()).with_context(|| format!("the run at dx = {dx}, h/dx = {h}, rtol = {rtol:e}"))?;
                 let wall_s = started.elapsed().as_secs_f64();
                 what = w;
                 let its = sim.ppe_iterations_total as f64 / sim.step.max(1) as f64;

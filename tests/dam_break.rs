@@ -1,34 +1,20 @@
 //! Martin & Moyce (1952) square-column dam break against the shared reference data.
 mod common;
 
+use runout::scene::ReferenceKind;
 use runout::simulation::Simulation;
 
 #[test]
 fn front_follows_martin_moyce() {
     let _petsc = common::init();
     let scene = common::load("dam_break.toml");
-    let a = scene.fluid_blocks[0].max[0] - scene.fluid_blocks[0].min[0];
-    let g = -scene.gravity[1];
     let tank = scene.boxes[0].max[0];
     let wall_top = scene.boxes[0].max[1];
-    let reference = common::read_csv(&common::reference("martin_moyce_1952_n1_front.csv"));
+    let reference = runout::reference::read_xy_csv(&common::reference("martin_moyce_1952_n1_front.csv")).unwrap();
     let mut sim = Simulation::new(scene).unwrap();
-    let t_scale = (a / g).sqrt();
-    let mut worst: f64 = 0.0;
-    let mut rows = Vec::new();
-    for &(t_ref, z_ref) in &reference {
-        let t = t_ref * t_scale;
-        common::run_to(&mut sim, t);
-        let z = sim.front() / a;
-        let err = (z - z_ref) / z_ref;
-        rows.push(format!("T={t_ref:.2} Z_ref={z_ref:.2} Z={z:.3} ({:+.1} %)", 100.0 * err));
-        if (1.0..=3.0).contains(&t_ref) {
-            worst = worst.max(err.abs());
-        }
-        if sim.front() > tank - a {
-            break;
-        }
-    }
+    let measured = runout::reference::measure(&mut sim, ReferenceKind::MartinMoyceFront, Some(&reference)).unwrap();
+    let worst = measured.error;
+    let rows: Vec<String> = measured.samples.iter().map(|(t, z, z_ref)| format!("T={t:.2} Z_ref={z_ref:.2} Z={z:.3} ({:+.1} %)", 100.0 * (z - z_ref) / z_ref)).collect();
     println!("dam break ({} fluid particles, {} steps):\n  {}", sim.particles.n_fluid, sim.step, rows.join("\n  "));
     // The front is the single leading particle of a toe one or two particles thick, so
     // at a/20 it moves with every detail of the toe (measured: 3.6 % worst with an

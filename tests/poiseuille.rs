@@ -4,17 +4,7 @@ mod common;
 
 use runout::scene::{Scene, ViscousScheme};
 use runout::simulation::Simulation;
-use std::f64::consts::PI;
-
-/// u(z, t) between plates at z = 0 and L, body force F, kinematic viscosity nu.
-fn exact(z: f64, t: f64, f: f64, nu: f64, l: f64) -> f64 {
-    let mut u = f / (2.0 * nu) * z * (l - z);
-    for n in 0..200 {
-        let k = (2 * n + 1) as f64;
-        u -= 4.0 * f * l * l / (nu * PI.powi(3) * k.powi(3)) * (PI * z * k / l).sin() * (-(k * k) * PI * PI * nu * t / (l * l)).exp();
-    }
-    u
-}
+use runout::reference::poiseuille_startup;
 
 /// Max and L2 errors (relative to the steady u_max) at each time.
 fn errors(scene: Scene, times: &[f64]) -> Vec<(f64, f64)> {
@@ -30,7 +20,7 @@ fn errors(scene: Scene, times: &[f64]) -> Vec<(f64, f64)> {
             let p = &sim.particles;
             let (mut emax, mut e2) = (0.0f64, 0.0);
             for i in 0..p.n_fluid {
-                let e = (p.u[i] - exact(p.z[i], sim.time, f, nu, l)).abs() / u_max;
+                let e = (p.u[i] - poiseuille_startup(p.z[i], sim.time, f, nu, l)).abs() / u_max;
                 emax = emax.max(e);
                 e2 += e * e;
                 assert!(p.w[i].abs() < 0.02 * u_max, "cross-flow w = {} at particle {i}", p.w[i]);

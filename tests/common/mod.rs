@@ -41,16 +41,3 @@ pub fn run_to(sim: &mut Simulation, t: f64) {
         sim.advance(t).expect("step succeeds");
     }
 }
-
-/// (T, value) pairs from a reference CSV with '#' comments and a header line.
-pub fn read_csv(path: &PathBuf) -> Vec<(f64, f64)> {
-    let text = std::fs::read_to_string(path).unwrap();
-    text.lines()
-        .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
-        .skip(1)
-        .map(|l| {
-            let mut it = l.split(',').map(|v| v.trim().parse::<f64>().unwrap());
-            (it.next().unwrap(), it.next().unwrap())
-        })
-        .collect()
-}
