@@ -354,3 +354,102 @@ fn solvers_compares_option_sets_from_the_first_steps() {
     let rows: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert!(rows[0]["error"].as_str().unwrap().contains("DIVERGED_ITS"), "{rows}");
 }
+
+#[test]
+fn a_dumped_ppe_system_solves_offline_as_it_did_in_the_run() {
+    let scene = short_dam_break();
+    let dir = tmp("ppe_dump");
+    let _ = std::fs::remove_dir_all(&dir);
+    let summary = tmp("dump.json");
+    let s = succeeds_with_summary(
+        runout().args(["run", scene.to_str().unwrap(), "-q", "--max-steps", "2", "--dump-ppe", dir.to_str().unwrap(), "--dump-steps", "2,9", "--summary", summary.to_str().unwrap()]),
+        &summary,
+    );
+    let saved: Vec<String> = s["ppe_saved"].as_array().unwrap().iter().map(|v| v.as_str().unwrap().to_string()).collect();
+    assert_eq!(saved.len(), 1, "step 9 is never reached: {saved:?}");
+    let info: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("ppe_step000002.json")).unwrap()).unwrap();
+    assert_eq!(info["step"], 2);
+    assert_eq!(info["singular"], false);
+    assert!(info["unknowns"].as_u64().unwrap() > 300 && info["nonzeros"].as_u64().unwrap() > 10 * info["unknowns"].as_u64().unwrap());
+    // The run's default solver on the saved step 2 takes no more than the run's largest
+    // iteration count, and a direct solve gets it to round-off.
+    let out = runout()
+        .args(["solvers", "--json", "--load", &saved[0], "--try", "-ksp_type cg -pc_type hypre -pc_hypre_type boomeramg", "--try", "-ksp_type richardson -pc_type lu", "--try", "-ksp_type gmres -pc_type hypre -pc_hypre_type euclid", "--try", "-ksp_type cg -ksp_tpye gmres"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let rows: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let most = s["ppe"]["iterations_max"].as_f64().unwrap();
+    assert!(rows[0]["error"].is_null(), "{}", rows[0]);
+    assert!(rows[0]["iterations_mean"].as_f64().unwrap() >= 1.0 && rows[0]["iterations_mean"].as_f64().unwrap() <= most, "{} vs the run's max {most}", rows[0]);
+    assert!(rows[0]["residual_max"].as_f64().unwrap() <= s["ppe"]["residual_max"].as_f64().unwrap() * 1.000001, "{} vs the run's {}", rows[0], s["ppe"]["residual_max"]);
+    assert!(rows[0]["setup_s_per_step"].as_f64().unwrap() > 0.0 && rows[0]["solve_s_per_step"].as_f64().unwrap() > 0.0);
+    assert!(rows[1]["residual_max"].as_f64().unwrap() < 1e-10, "LU: {}", rows[1]);
+    // -pc_hypre_type reaches hypre (PCHYPRESetType used to shut it out).
+    assert_eq!(rows[2]["pc_type"], "hypre/euclid");
+    assert!(rows[3]["error"].as_str().unwrap().contains("-ksp_tpye"), "a misspelt option is reported: {}", rows[3]);
+    // Not a saved system: one clear error.
+    let out = runout().args(["solvers", "--load", scene.to_str().unwrap()]).output().unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.starts_with("error: ") && err.contains("sidecar"), "{err}");
+}
+
+#[test]
+fn a_kept_preconditioner_gives_the_same_flow() {
+    let scene = short_dam_break();
+    let (a, b) = (tmp("rebuild1.json"), tmp("rebuild5.json"));
+    let s1 = succeeds_with_summary(runout().args(["run", scene.to_str().unwrap(), "-q", "--max-steps", "20", "--summary", a.to_str().unwrap()]), &a);
+    let s5 = succeeds_with_summary(
+        runout().args(["run", scene.to_str().unwrap(), "-q", "--max-steps", "20", "--set", "solver.rebuild_preconditioner_every=5", "--summary", b.to_str().unwrap()]),
+        &b,
+    );
+    assert_eq!(s1["ppe"]["reused_preconditioner_steps"], 0);
+    let reused = s5["ppe"]["reused_preconditioner_steps"].as_u64().unwrap();
+    assert!((8..=16).contains(&reused), "4 of every 5 steps keep it while the size holds: {reused}");
+    let (f1, f5) = (s1["runout_m"].as_f64().unwrap(), s5["runout_m"].as_f64().unwrap());
+    assert!((f1 - f5).abs() < 1e-6, "the solves agree to the tolerance: {f1} vs {f5}");
+    assert!(s5["timings"]["ppe_setup"].as_f64().unwrap() > 0.0);
+}
+
+#[test]
+fn study_measures_error_against_the_reference_and_plots_it() {
+    let dir = tmp("study");
+    let _ = std::fs::remove_dir_all(&dir);
+    let out = runout().args(["study", &case("dam_break.toml"), "--dx", "0.02,0.01", "--dir", dir.to_str().unwrap()]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let csv = std::fs::read_to_string(dir.join("study.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = csv.lines().filter(|l| !l.starts_with('#')).skip(1).map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 2);
+    for r in &rows {
+        let error: f64 = r[7].parse().unwrap();
+        assert!(error > 0.0 && error < 0.3, "front error {error} at dx = {}", r[0]);
+    }
+    assert!(rows.iter().any(|r| r[8] == "true"), "a Pareto front");
+    assert!(std::fs::metadata(dir.join("study.png")).unwrap().len() > 10_000);
+    // A scene without a reference says so.
+    let out = runout().args(["study", &case("hydrostatic.toml"), "--dx", "0.05"]).output().unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("[reference]"));
+}
+
+#[test]
+fn bench_reports_stages_memory_and_iterations() {
+    let out = runout().args(["bench", "--sizes", "1500,3000", "--steps", "2", "--json"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let rows: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let rows = rows.as_array().unwrap();
+    assert_eq!(rows.len(), 4, "two scenes at two sizes");
+    for r in rows {
+        let fluid = r["fluid"].as_f64().unwrap();
+        assert!(fluid > 1400.0 && fluid < 3100.0, "{r}");
+        assert_eq!(r["steps"], 2);
+        assert!(r["ppe_iterations_mean"].as_f64().unwrap() >= 1.0);
+        assert!(r["peak_memory_mb"].as_f64().unwrap() > 1.0);
+        let st = &r["per_step"];
+        let parts: f64 = ["neighbours", "density", "ppe_assemble", "ppe_setup", "ppe_solve", "viscous", "other"].iter().map(|k| st[*k].as_f64().unwrap()).sum();
+        assert!((parts - st["total"].as_f64().unwrap()).abs() < 1e-9 && parts > 0.0);
+    }
+    assert!(rows[2]["viscous_iterations_mean"].as_f64().unwrap() >= 1.0, "the Bingham column solves its viscous step implicitly");
+    assert!(rows[0]["viscous_iterations_mean"].is_null());
+}
