@@ -501,11 +501,13 @@ impl Ksp {
         check(unsafe { ffi::KSPSetOperators(self.raw, a.raw, a.raw) }, "KSPSetOperators")
     }
 
-    /// Drops the operator and the preconditioner's data (the AMG hierarchy), keeping the
-    /// type and options: memory between solves that share nothing.
-    pub fn reset(&mut self) -> Result<()> {
-        // SAFETY: valid KSP.
-        check(unsafe { ffi::KSPReset(self.raw) }, "KSPReset")
+    /// Replaces this KSP by a fresh one from the same defaults and options, dropping the
+    /// operator and the preconditioner's data (the AMG hierarchy): memory freed between
+    /// solves that share nothing. KSPReset would be lighter, but GAMG keeps state
+    /// through it and diverges on the next operator.
+    pub fn renew(&mut self) -> Result<()> {
+        *self = Ksp::new(&self.prefix, &self.defaults)?;
+        Ok(())
     }
 
     /// Keep the preconditioner of the previous operator (skips the AMG setup).

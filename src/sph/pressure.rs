@@ -245,7 +245,7 @@ impl PressureSolver {
             if self.rebuild_every == 1 {
                 // Nothing carries to the next solve: free the matrix reference and the
                 // AMG hierarchy now rather than at the next step's memory peak.
-                self.ksp.reset()?;
+                self.ksp.renew()?;
             }
             let mut pressure = x.to_vec()?;
             let mut ax = Vector::new(n)?;

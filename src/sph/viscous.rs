@@ -203,6 +203,8 @@ impl ImplicitViscosity {
             x.copy_to(&mut v[..nf])?;
             out.push(stats);
         }
+        // Free the matrix and the AMG hierarchy before the pressure solve's memory peak.
+        self.ksp.renew()?;
         let w = out.pop().unwrap();
         let u = out.pop().unwrap();
         Ok(ViscousStats { iterations: u.iterations + w.iterations, u, w })

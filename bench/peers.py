@@ -1,0 +1,203 @@
+"""runout beside SPlisHSPlasH (DFSPH) and PySPH (IISPH) on a 2D dam break.
+
+Each code runs its own 2D dam-break scene at matched fluid particle counts and the same
+simulated time on this machine's cores, and we report the wall time per simulated second
+and the maximum density error of the last frame: max over fluid particles of
+(rho - rho0) / rho0, each code's own summation density (runout's recomputed from the
+final positions with its kernel, walls included, since its output holds the normalised
+density). Scenes:
+
+- SPlisHSPlasH: its DamBreakModel_2D.json (a 1.5 m square column in a 4 m tank), DFSPH,
+  0.1 % density tolerance, with the particle radius set for the count (scene edits, not
+  --param, which the 2D scene ignores for the radius);
+- PySPH: `pysph run dam_break_2d --openmp --scheme iisph` (a 1 m x 2 m column), --dx
+  set for the count;
+- runout: the SPlisHSPlasH geometry with runout's defaults (CG + BoomerAMG, CFL 0.1),
+  and again at CFL 0.25.
+
+Run it through bench/peers.sh, which installs the peers into .venv-peers.
+"""
+import argparse
+import json
+import math
+import os
+import platform
+import re
+import shutil
+import struct
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+ROOT = Path(__file__).resolve().parent.parent
+VENV = ROOT / ".venv-peers"
+RUNOUT = ROOT / "target" / "release" / "runout"
+GL = "/lib/x86_64-linux-gnu/libGLdispatch.so.0"
+
+
+def errors(rho, rho0):
+    """Largest and mean compression (rho - rho0) / rho0 over the fluid particles (0 where
+    a particle is under-dense: surface particles lack neighbours)."""
+    e = np.maximum(0.0, np.asarray(rho, float) / rho0 - 1.0)
+    return {"density_error_max": float(e.max()), "density_error_mean": float(e.mean())}
+
+
+def timed(cmd, cwd, env=None, log=None):
+    t0 = time.perf_counter()
+    with open(log, "w") if log else open(os.devnull, "w") as out:
+        r = subprocess.run(cmd, cwd=cwd, env=env, stdout=out, stderr=subprocess.STDOUT)
+    dt = time.perf_counter() - t0
+    if r.returncode != 0:
+        raise RuntimeError(f"{' '.join(map(str, cmd))} failed (exit {r.returncode}); see {log}")
+    return dt
+
+
+# ---------------------------------------------------------------- SPlisHSPlasH
+def read_vtk(path):
+    """Points and the 'density' field of a SPlisHSPlasH legacy binary VTK file."""
+    data = path.read_bytes()
+    m = re.search(rb"POINTS (\d+) float\n", data)
+    n = int(m.group(1))
+    pts = np.frombuffer(data, ">f4", 3 * n, m.end()).reshape(n, 3)
+    m = re.search(rb"density 1 (\d+) float\n", data)
+    rho = np.frombuffer(data, ">f4", n, m.end()).astype(float)
+    return pts, rho
+
+
+def splash(n_target, t_end, work):
+    data = VENV / "bin" / "data"
+    scene = json.loads((data / "Scenes" / "DamBreakModel_2D.json").read_text())
+    side = round(math.sqrt(n_target))
+    r = 1.5 / side / 2.0
+    c = scene["Configuration"]
+    c.update({"pause": False, "particleRadius": r, "stopAt": t_end, "enableVTKExport": True,
+              "enablePartioExport": False, "dataExportFPS": 1.0 / t_end, "particleAttributes": "velocity;density"})
+    scene["RigidBodies"][0]["geometryFile"] = str(data / "models" / "UnitBox.obj")
+    scene["FluidBlocks"][0]["translation"] = [r, r, 0.0]
+    work.mkdir(parents=True, exist_ok=True)
+    path = work / "scene.json"
+    path.write_text(json.dumps(scene, indent=1))
+    env = dict(os.environ, LD_PRELOAD=GL)
+    wall = timed([VENV / "bin" / "splash", "--no-gui", "--no-cache", "--output-dir", work / "out", path], work, env, work / "log.txt")
+    frames = sorted((work / "out" / "vtk").glob("ParticleData_Fluid_*.vtk"), key=lambda p: int(p.stem.split("_")[-1]))
+    _, rho = read_vtk(frames[-1])
+    rho0 = scene["Materials"][0]["density0"]
+    log = (work / "log.txt").read_text()
+    step_s = float(re.search(r"Time sum: SimStep: ([0-9.eE+-]+) ms", log).group(1)) / 1e3
+    return {"code": "SPlisHSPlasH 2.19 DFSPH", "fluid": len(rho), "sim_time_s": t_end, "wall_s": wall, "step_s": step_s,
+            **errors(rho, rho0), "settings": "maxError 0.1 % (mean), CFL 1, dt <= 5 ms"}
+
+
+# ---------------------------------------------------------------- PySPH
+def pysph(n_target, t_end, work):
+    dx = math.sqrt(2.0 / n_target)
+    work.mkdir(parents=True, exist_ok=True)
+    py = VENV / "bin" / "pysph"
+    base = [py, "run", "dam_break_2d", "--openmp", "--scheme", "iisph", "--dx", f"{dx:.6f}"]
+    # Compile the generated kernels first (PySPH caches them in ~/.pysph), untimed.
+    timed(base + ["--tf", "0.0005", "-d", work / "warm", "--disable-output"], work, log=work / "warm.txt")
+    wall = timed(base + ["--tf", str(t_end), "-d", work / "out", "--pfreq", "100000"], work, log=work / "log.txt")
+    sys.path.insert(0, str(VENV / "lib"))
+    from pysph.solver.utils import get_files, load
+    last = get_files(str(work / "out"), "dam_break_2d")[-1]
+    fluid = load(last)["arrays"]["fluid"]
+    log = (work / "log.txt").read_text()
+    took = re.search(r"Run took: ([0-9.]+) secs", log)
+    return {"code": "PySPH IISPH", "fluid": int(fluid.get_number_of_particles()), "sim_time_s": t_end, "wall_s": wall,
+            "step_s": float(took.group(1)) if took else float("nan"), **errors(fluid.rho, 1000.0),
+            "settings": "pysph defaults for dam_break_2d --scheme iisph"}
+
+
+# ---------------------------------------------------------------- runout
+def cubic(r, h):
+    q = r / h
+    w = np.where(q < 1.0, 2.0 / 3.0 - q * q + 0.5 * q ** 3, np.where(q < 2.0, (2.0 - q) ** 3 / 6.0, 0.0))
+    return 15.0 / (7.0 * math.pi * h * h) * w
+
+
+def runout(n_target, t_end, work, cfl=0.1):
+    import netCDF4
+    side = round(math.sqrt(n_target))
+    dx = 1.5 / side
+    work.mkdir(parents=True, exist_ok=True)
+    scene = work / "dam_break_peers.toml"
+    scene.write_text(f"""name = "dam_break_peers"
+description = "SPlisHSPlasH's DamBreakModel_2D geometry: 1.5 m square column, 4 m tank."
+[fluid]
+density = 1000.0
+viscosity = 1.0e-3
+[resolution]
+dx = {dx!r}
+h_factor = 2.0
+[time]
+end = {t_end}
+cfl = {cfl}
+[output]
+interval = {t_end}
+[[fluid_block]]
+min = [0.0, 0.0]
+max = [1.5, 1.5]
+[[box]]
+min = [0.0, 0.0]
+max = [4.0, 4.0]
+sides = ["left", "right", "bottom"]
+""")
+    out = work / "out.nc"
+    wall = timed([RUNOUT, "run", scene, "--force", "--quiet", "--out", out, "--summary", work / "summary.json"], work, log=work / "log.txt")
+    summary = json.loads((work / "summary.json").read_text())
+    with netCDF4.Dataset(out) as f:
+        x, z, kind = f["x"][-1, :].data, f["z"][-1, :].data, f["kind"][:].data
+        h = 2.0 * dx
+    rho0 = 1000.0
+    k = np.arange(-5, 6)
+    lattice = cubic(np.hypot(*np.meshgrid(k * dx, k * dx)), h).sum()
+    mass = rho0 / lattice
+    pts = np.column_stack([x, z])
+    fluid = np.flatnonzero(kind == 0)
+    tree = cKDTree(pts)
+    pairs = tree.query_ball_point(pts[fluid], 2.0 * h)
+    rho = np.array([mass * cubic(np.hypot(*(pts[p] - pts[i]).T), h).sum() for i, p in zip(fluid, pairs)])
+    t = summary["timings"]
+    step_s = sum(v for k, v in t.items() if k not in ("output", "forces"))
+    return {"code": f"runout {summary['petsc_options']['ksp_type']} + {summary['petsc_options']['pc_type']}",
+            "fluid": int(len(fluid)), "sim_time_s": t_end, "wall_s": wall, "step_s": step_s, **errors(rho, rho0),
+            "settings": f"CFL {cfl}, PPE rtol 1e-8, {summary['steps']} steps, {summary['ppe']['iterations_mean']:.1f} PPE iterations per step"}
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", default="5000,22000")
+    ap.add_argument("--time", type=float, default=0.5, help="simulated seconds")
+    ap.add_argument("--codes", default="splishsplash,pysph,runout,runout_cfl0.25")
+    ap.add_argument("--work", default=str(ROOT / "target" / "peers"))
+    ap.add_argument("--json", help="also write the rows here")
+    a = ap.parse_args()
+    # runout at its default CFL 0.1 and at 0.25, a step nearer DFSPH's.
+    runners = {"splishsplash": splash, "pysph": pysph, "runout": runout, "runout_cfl0.25": lambda n, t, w: runout(n, t, w, cfl=0.25)}
+    rows = []
+    for n in map(int, a.sizes.split(",")):
+        for code in a.codes.split(","):
+            work = Path(a.work) / f"{code}_{n}"
+            shutil.rmtree(work, ignore_errors=True)
+            print(f"peers: {code} at about {n} fluid particles, {a.time} s simulated", file=sys.stderr, flush=True)
+            row = runners[code](n, a.time, work)
+            row["wall_per_sim_s"] = row["wall_s"] / row["sim_time_s"]
+            row["step_per_sim_s"] = row["step_s"] / row["sim_time_s"]
+            rows.append(row)
+    cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")), platform.processor())
+    print(f"machine: {os.cpu_count()} cores ({cpu}), {platform.platform()}")
+    print("wall: the whole command; steps: the time-stepping loop alone (the code's own count); density error: last frame")
+    print(f"{'code':<30} {'fluid':>6} {'sim s':>5} {'wall s':>7} {'wall/sim':>8} {'steps/sim':>9} {'err max':>8} {'err mean':>8}  settings")
+    for r in rows:
+        print(f"{r['code']:<30} {r['fluid']:>6} {r['sim_time_s']:>5} {r['wall_s']:>7.1f} {r['wall_per_sim_s']:>8.1f} {r['step_per_sim_s']:>9.1f} "
+              f"{100 * r['density_error_max']:>7.2f}% {100 * r['density_error_mean']:>7.3f}%  {r['settings']}")
+    if a.json:
+        Path(a.json).write_text(json.dumps(rows, indent=1))
+
+
+if __name__ == "__main__":
+    main()
