@@ -170,7 +170,7 @@ sides = ["left", "right", "bottom"]
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sizes", default="5000,22000")
+    ap.add_argument("--sizes", default="5000,20000")
     ap.add_argument("--time", type=float, default=0.5, help="simulated seconds")
     ap.add_argument("--codes", default="splishsplash,pysph,runout,runout_cfl0.25")
     ap.add_argument("--work", default=str(ROOT / "target" / "peers"))
@@ -184,7 +184,13 @@ def main():
             work = Path(a.work) / f"{code}_{n}"
             shutil.rmtree(work, ignore_errors=True)
             print(f"peers: {code} at about {n} fluid particles, {a.time} s simulated", file=sys.stderr, flush=True)
-            row = runners[code](n, a.time, work)
+            try:
+                row = runners[code](n, a.time, work)
+            except Exception as e:  # a peer that diverges is a result, not the end of the run
+                last = [l for l in (work / "log.txt").read_text().splitlines() if "Error" in l or "WARNING" in l][-1:] if (work / "log.txt").exists() else []
+                rows.append({"code": code, "target": n, "failed": f"{e}: {' '.join(last)}"})
+                print(f"peers: {code} at {n} failed: {rows[-1]['failed']}", file=sys.stderr)
+                continue
             row["wall_per_sim_s"] = row["wall_s"] / row["sim_time_s"]
             row["step_per_sim_s"] = row["step_s"] / row["sim_time_s"]
             rows.append(row)
@@ -193,6 +199,9 @@ def main():
     print("wall: the whole command; steps: the time-stepping loop alone (the code's own count); density error: last frame")
     print(f"{'code':<30} {'fluid':>6} {'sim s':>5} {'wall s':>7} {'wall/sim':>8} {'steps/sim':>9} {'err max':>8} {'err mean':>8}  settings")
     for r in rows:
+        if "failed" in r:
+            print(f"{r['code']:<30} {'~' + str(r['target']):>6}  failed: {r['failed'].split(';')[0]} ({r['failed'].split(': ')[-1][:80]})")
+            continue
         print(f"{r['code']:<30} {r['fluid']:>6} {r['sim_time_s']:>5} {r['wall_s']:>7.1f} {r['wall_per_sim_s']:>8.1f} {r['step_per_sim_s']:>9.1f} "
               f"{100 * r['density_error_max']:>7.2f}% {100 * r['density_error_mean']:>7.3f}%  {r['settings']}")
     if a.json:

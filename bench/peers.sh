@@ -7,7 +7,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 if [ ! -x .venv-peers/bin/splash ] || [ ! -x .venv-peers/bin/pysph ]; then
     python3 -m venv .venv-peers
-    .venv-peers/bin/pip install -q pysplishsplash pysph scipy netCDF4
+    .venv-peers/bin/pip install -q pysplishsplash pysph scipy netCDF4 matplotlib
 fi
 cargo build --release --quiet
 exec .venv-peers/bin/python bench/peers.py "$@"
