@@ -20,15 +20,20 @@ fn potential(sim: &Simulation) -> f64 {
 /// point lies inside solid. Returns (largest (KE - PE released) / PE available, largest
 /// speed).
 fn run_checked(sim: &mut Simulation, end: f64, every: f64, inside_wall: &dyn Fn(f64, f64) -> bool) -> (f64, f64) {
+    run_checked_steps(sim, end, u64::MAX, every, inside_wall)
+}
+
+/// `run_checked`, stopping also after `max_steps` steps.
+fn run_checked_steps(sim: &mut Simulation, end: f64, max_steps: u64, every: f64, inside_wall: &dyn Fn(f64, f64) -> bool) -> (f64, f64) {
     let pe0 = potential(sim);
     let p = &sim.particles;
     let floor = p.z[p.n_fluid..].iter().cloned().fold(f64::INFINITY, f64::min);
     let available = pe0 - p.n_fluid as f64 * p.mass * -sim.scene.gravity[1] * floor;
     let (mut worst_excess, mut vmax): (f64, f64) = (f64::NEG_INFINITY, 0.0);
     let mut t = 0.0;
-    while t < end - 1e-12 {
+    while t < end - 1e-12 && sim.step < max_steps {
         t = (t + every).min(end);
-        while sim.time < t - 1e-12 {
+        while sim.time < t - 1e-12 && sim.step < max_steps {
             sim.advance(t).unwrap_or_else(|e| panic!("step failed at t = {}: {e}", sim.time));
         }
         let p = &sim.particles;
@@ -120,4 +125,54 @@ fn density_from_air_to_rock_scales_out() {
     for f in &fronts {
         assert!((f - fronts[1]).abs() < 1e-6 * fronts[1], "fronts {fronts:?} depend on the density");
     }
+}
+
+/// The Wenjia gully run for 20,000 steps (t ~ 250 s: the flow stops at ~95 s, then the
+/// deposit must stay put), with `[shifting]` as given. Long: about 40 minutes each on one
+/// core; `bash ci/long_cases.sh` runs both in parallel.
+fn wenjia_for_20000_steps(shifting: bool) {
+    let _petsc = common::init();
+    let path = common::case("wenjia_gully.toml");
+    let mut sets = vec!["time.stop_at_rest=false".to_string()];
+    if shifting {
+        sets.push("shifting.model=\"skillen\"".to_string());
+    }
+    let (scene, _) = Scene::from_file_with(&path, &sets).unwrap();
+    assert_eq!(scene.shifting.is_some(), shifting);
+    let profile = scene.profile.clone().unwrap();
+    let dx = scene.resolution.dx;
+    let mut sim = Simulation::new(scene).unwrap();
+    let pe0 = potential(&sim);
+    let below = move |x: f64, z: f64| profile.elevation(x).is_some_and(|zt| z < zt - 0.5 * dx);
+    let started = std::time::Instant::now();
+    let (ratio, vmax) = run_checked_steps(&mut sim, 600.0, 20_000, 5.0, &below);
+    println!(
+        "wenjia, shifting {}: {} steps to t = {:.1} s in {:.0} s, KE - PE released <= {:.2} % of the PE available, max speed {vmax:.1} m/s, {} particles lost, {} fluid",
+        if shifting { "on" } else { "off" },
+        sim.step,
+        sim.time,
+        started.elapsed().as_secs_f64(),
+        100.0 * ratio,
+        sim.lost_particles(),
+        sim.particles.n_fluid
+    );
+    assert_eq!(sim.step, 20_000);
+    // The deposit is at rest by the end, and stays there: the bulk kinetic energy (all
+    // but the fastest 1 % of the particles) is below 1e-3 of the potential energy the
+    // flow released.
+    let (bulk, released) = (sim.kinetic_energy_bulk(), pe0 - potential(&sim));
+    println!("wenjia, shifting {}: bulk kinetic energy {bulk:.3e} J/m, potential energy released {released:.3e} J/m", if shifting { "on" } else { "off" });
+    assert!(bulk < 1e-3 * released, "the deposit still moves at step 20,000: bulk kinetic energy {bulk:.3e} J/m of {released:.3e} released");
+}
+
+#[test]
+#[ignore = "long: about 40 minutes; run with ci/long_cases.sh"]
+fn wenjia_20000_steps_with_shifting() {
+    wenjia_for_20000_steps(true);
+}
+
+#[test]
+#[ignore = "long: about 40 minutes; run with ci/long_cases.sh"]
+fn wenjia_20000_steps_without_shifting() {
+    wenjia_for_20000_steps(false);
 }

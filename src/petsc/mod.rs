@@ -212,6 +212,14 @@ impl Mat {
         }
     }
 
+    /// A_ii += d_i: a new diagonal on the same nonzero pattern (the matrix's state
+    /// changes, so a KSP using it rebuilds its preconditioner at the next solve).
+    pub fn add_to_diagonal(&mut self, d: &[f64]) -> Result<()> {
+        let v = Vector::from_slice(d)?;
+        // SAFETY: valid matrix and vector of matching size (checked by PETSc).
+        check(unsafe { ffi::MatDiagonalSet(self.raw, v.raw, ffi::InsertMode::ADD_VALUES) }, "MatDiagonalSet")
+    }
+
     /// y = A x.
     pub fn mult(&self, x: &Vector, y: &mut Vector) -> Result<()> {
         // SAFETY: valid objects of matching size (checked by PETSc).

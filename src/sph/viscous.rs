@@ -142,7 +142,6 @@ impl ImplicitViscosity {
         let mut wall_rhs = vec![(0.0f64, 0.0f64); nf];
         // and beta |K_iw| / m itself, the walls' share of each component's diagonal
         let mut wall_diag = vec![(0.0f64, 0.0f64); nf];
-        let mut diag_at = vec![0usize; nf];
         {
             let pr: &Particles = p;
             csr.rows_mut().into_par_iter().zip(wall_rhs.par_iter_mut()).zip(wall_diag.par_iter_mut()).enumerate().for_each(|(i, (((rc, rv), wr), wd))| {
@@ -181,19 +180,22 @@ impl ImplicitViscosity {
                 rv[diag_pos] = diag;
             });
         }
-        let Csr { row_ptr, cols, vals } = csr;
+        // The components differ only in the walls' diagonal share: one PETSc matrix
+        // for u, then its diagonal moved to w's (our CSR freed once PETSc has its copy).
+        let Csr { row_ptr, cols, mut vals } = csr;
         for i in 0..nf {
             let (a, b) = (row_ptr[i] as usize, row_ptr[i + 1] as usize);
-            diag_at[i] = a + cols[a..b].iter().position(|&c| c == i as i32).unwrap();
+            let at = a + cols[a..b].iter().position(|&c| c == i as i32).unwrap();
+            vals[at] += wall_diag[i].0;
         }
+        let mut mat = Mat::from_csr(nf, &row_ptr, &cols, &vals)?;
+        drop((row_ptr, cols, vals));
         let mut out = Vec::with_capacity(2);
         for comp in 0..2 {
-            // The components differ only in the walls' diagonal share.
-            let mut vals_c = vals.clone();
-            for i in 0..nf {
-                vals_c[diag_at[i]] += if comp == 0 { wall_diag[i].0 } else { wall_diag[i].1 };
+            if comp == 1 {
+                let shift: Vec<f64> = wall_diag.iter().map(|d| d.1 - d.0).collect();
+                mat.add_to_diagonal(&shift)?;
             }
-            let mat = Mat::from_csr(nf, &row_ptr, &cols, &vals_c)?;
             self.ksp.set_operator(&mat)?;
             let v = if comp == 0 { &mut p.u } else { &mut p.w };
             let rhs: Vec<f64> = v[..nf].iter().zip(&wall_rhs).map(|(x, wr)| x / dt + if comp == 0 { wr.0 } else { wr.1 }).collect();
