@@ -11,7 +11,7 @@ density). Scenes:
   0.1 % density tolerance, with the particle radius set for the count (scene edits, not
   --param, which the 2D scene ignores for the radius);
 - PySPH: `pysph run dam_break_2d --openmp --scheme iisph` (a 1 m x 2 m column), --dx
-  set for the count;
+  set for the count (its IISPH diverged here at every spacing tried, see BENCHMARKS.md);
 - runout: the SPlisHSPlasH geometry with runout's defaults (CG + BoomerAMG, CFL 0.1),
   and again at CFL 0.25.
 
@@ -97,6 +97,9 @@ def pysph(n_target, t_end, work):
     dx = math.sqrt(2.0 / n_target)
     work.mkdir(parents=True, exist_ok=True)
     py = VENV / "bin" / "pysph"
+    # PySPH 1.0b2's IISPH diverged here ("Domain size has increased by a large amount")
+    # at every spacing tried, dx = 0.01 to 0.021, with and without --openmp: runs to
+    # 0.02-0.1 s finish, runs to 0.5 s do not. The row then reports the failure.
     base = [py, "run", "dam_break_2d", "--openmp", "--scheme", "iisph", "--dx", f"{dx:.6f}"]
     # Compile the generated kernels first (PySPH caches them in ~/.pysph), untimed.
     timed(base + ["--tf", "0.0005", "-d", work / "warm", "--disable-output"], work, log=work / "warm.txt")
@@ -107,7 +110,7 @@ def pysph(n_target, t_end, work):
     fluid = load(last)["arrays"]["fluid"]
     log = (work / "log.txt").read_text()
     took = re.search(r"Run took: ([0-9.]+) secs", log)
-    return {"code": "PySPH IISPH", "fluid": int(fluid.get_number_of_particles()), "sim_time_s": t_end, "wall_s": wall,
+    return {"code": "PySPH 1.0b2 IISPH", "fluid": int(fluid.get_number_of_particles()), "sim_time_s": t_end, "wall_s": wall,
             "step_s": float(took.group(1)) if took else float("nan"), **errors(fluid.rho, 1000.0),
             "settings": "pysph defaults for dam_break_2d --scheme iisph"}
 

@@ -79,6 +79,22 @@ fn closed_tank_with_no_free_surface_stays_at_rest() {
 }
 
 #[test]
+fn nearly_full_closed_tank_tipped_against_its_lid() {
+    // A closed box with one row of air left under the lid and gravity tilted 17 degrees:
+    // the fluid tips, its surface (22 to 45 particles of 380) slides along the lid into
+    // the upper corner, where surface, lid and side wall meet. (A tank that fills to no
+    // surface at all needs an inflow, which runout does not have.)
+    let _petsc = common::init();
+    let text = "name = \"filling\"\ngravity = [3.0, -9.81]\n[fluid]\ndensity = 1000.0\nviscosity = 1.0\n[resolution]\ndx = 0.01\n[time]\nend = 0.5\ndt_max = 0.002\n\
+        [[fluid_block]]\nmin = [0.0, 0.0]\nmax = [0.2, 0.19]\n[[box]]\nmin = [0.0, 0.0]\nmax = [0.2, 0.2]\nsides = [\"left\", \"right\", \"bottom\", \"top\"]\n";
+    let mut sim = Simulation::new(Scene::from_str(text, "filling.toml").unwrap()).unwrap();
+    let outside = |x: f64, z: f64| !(0.0..=0.2).contains(&x) || !(0.0..=0.2).contains(&z);
+    let (ratio, vmax) = run_checked(&mut sim, 0.5, 0.01, &outside);
+    println!("filling tank: KE - PE released <= {:.2} % of the PE available, max speed {vmax:.3} m/s", 100.0 * ratio);
+    assert!(vmax < 0.5, "the tipped fluid only settles: {vmax} m/s");
+}
+
+#[test]
 fn release_over_a_near_vertical_cliff_and_a_sharp_corner() {
     // A plateau ending in an 88 degree cliff, a sharp foot, then a flat floor; the
     // release sits at the cliff edge and falls 0.8 m as a thin, fragmenting sheet.
