@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The long hard cases (issue 7): the Wenjia gully for 20,000 steps with particle
 # shifting on and off, each in its own process (PETSc is per process), in parallel, one
-# core each. About 40-60 minutes on 2 cores; not part of ci/test.sh.
+# core each. Over an hour on 2 cores; not part of ci/test.sh.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash ci/setup.sh

@@ -144,7 +144,7 @@ fn density_from_air_to_rock_scales_out() {
 }
 
 /// The Wenjia gully run for 20,000 steps (t ~ 250 s: the flow stops at ~95 s, then the
-/// deposit must stay put), with `[shifting]` as given. Long: about 40 minutes each on one
+/// deposit must stay put), with `[shifting]` as given. Long: over an hour each on one
 /// core; `bash ci/long_cases.sh` runs both in parallel.
 fn wenjia_for_20000_steps(shifting: bool) {
     let _petsc = common::init();
@@ -182,13 +182,13 @@ fn wenjia_for_20000_steps(shifting: bool) {
 }
 
 #[test]
-#[ignore = "long: about 40 minutes; run with ci/long_cases.sh"]
+#[ignore = "long: over an hour; run with ci/long_cases.sh"]
 fn wenjia_20000_steps_with_shifting() {
     wenjia_for_20000_steps(true);
 }
 
 #[test]
-#[ignore = "long: about 40 minutes; run with ci/long_cases.sh"]
+#[ignore = "long: over an hour; run with ci/long_cases.sh"]
 fn wenjia_20000_steps_without_shifting() {
     wenjia_for_20000_steps(false);
 }
