@@ -10,7 +10,7 @@
 use anyhow::{bail, Context, Result};
 use serde::Serialize;
 use std::path::Path;
-use std::process::Command;
+use crate::run::{child_run, read_summary};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -80,7 +80,6 @@ pub struct BenchRow {
 
 /// Runs every scene at every size (sequentially: they are timed).
 pub fn run(sizes: &[usize], scenes: &[BenchScene], steps: u64, rebuild_every: &[u32], petsc: &[String], progress: bool) -> Result<Vec<BenchRow>> {
-    let exe = std::env::current_exe()?;
     let dir = std::env::temp_dir().join(format!("runout-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
     let mut rows = Vec::new();
@@ -91,7 +90,7 @@ pub fn run(sizes: &[usize], scenes: &[BenchScene], steps: u64, rebuild_every: &[
                     if progress {
                         eprintln!("bench: {} at {n} fluid particles, {steps} steps, preconditioner rebuilt every {every} step(s)", scene.name());
                     }
-                    rows.push(run_one(&exe, &dir, scene, n, steps, every, petsc)?);
+                    rows.push(run_one(&dir, scene, n, steps, every, petsc)?);
                 }
             }
         }
@@ -101,22 +100,13 @@ pub fn run(sizes: &[usize], scenes: &[BenchScene], steps: u64, rebuild_every: &[
     result.map(|_| rows)
 }
 
-fn run_one(exe: &Path, dir: &Path, scene: BenchScene, n: usize, steps: u64, every: u32, petsc: &[String]) -> Result<BenchRow> {
+fn run_one(dir: &Path, scene: BenchScene, n: usize, steps: u64, every: u32, petsc: &[String]) -> Result<BenchRow> {
     let path = dir.join(format!("{}_{n}.toml", scene.name()));
     std::fs::write(&path, scene.text(n))?;
     let summary = dir.join(format!("{}_{n}_{every}.json", scene.name()));
-    let out = Command::new(exe)
-        .arg("run")
-        .arg(&path)
-        .args(["--quiet", "--force", "--max-steps", &steps.to_string(), "--summary"])
-        .arg(&summary)
-        .args(["--set", &format!("solver.rebuild_preconditioner_every={every}")])
-        .arg("--")
-        .args(petsc)
-        .output()
-        .context("cannot start a bench run")?;
-    let text = std::fs::read_to_string(&summary).ok();
-    let Some(s) = text.and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok()) else {
+    let args = ["--max-steps".to_string(), steps.to_string(), "--set".into(), format!("solver.rebuild_preconditioner_every={every}")];
+    let out = child_run(&path, &summary, &args, petsc)?.output().context("cannot start a bench run")?;
+    let Some(s) = read_summary(&summary) else {
         bail!("the {} bench at {n} particles failed: {}", scene.name(), String::from_utf8_lossy(&out.stderr).trim());
     };
     if let Some(e) = s["error"].as_str() {

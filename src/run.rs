@@ -249,3 +249,17 @@ fn peak_memory_mb() -> Option<f64> {
     let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
     Some(kb / 1024.0)
 }
+
+/// `runout run SCENE --quiet --force --summary SUMMARY ARGS... -- PETSC...` as a child of
+/// this binary. The sweep, the solver comparison and the benchmark run scenes this way:
+/// PETSc holds one options database per process, and a run's peak memory is its own.
+pub fn child_run(scene: &std::path::Path, summary: &std::path::Path, args: &[String], petsc: &[String]) -> Result<std::process::Command> {
+    let mut c = std::process::Command::new(std::env::current_exe()?);
+    c.arg("run").arg(scene).args(["--quiet", "--force", "--summary"]).arg(summary).args(args).arg("--").args(petsc);
+    Ok(c)
+}
+
+/// The summary a child run wrote (None when it wrote none, or one that does not parse).
+pub fn read_summary(path: &std::path::Path) -> Option<serde_json::Value> {
+    std::fs::read_to_string(path).ok().and_then(|t| serde_json::from_str(&t).ok())
+}

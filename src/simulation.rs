@@ -9,7 +9,7 @@
 //! 6. corrector: u^{n+1} = u* - dt grad P / rho (corrected or symmetric gradient),
 //!    x^{n+1} = x^n + dt (u^n + u^{n+1}) / 2
 
-use crate::petsc::{KspDefaults, PetscError};
+use crate::petsc::PetscError;
 use crate::rheology::Rheology;
 use crate::scene::{GradientKind, Scene, ViscousScheme};
 use crate::sph::density::DensityField;
@@ -22,19 +22,12 @@ use crate::sph::ppe_file::PpeDump;
 use crate::sph::ppe_source::SourceTerm;
 use crate::sph::outflow::Outflow;
 use crate::sph::shifting::Shifting;
-use crate::sph::pressure::{pressure_acceleration, pressure_acceleration_corrected, PpeSystem, PressureSolver};
+use crate::sph::pressure::{ppe_ksp_defaults, pressure_acceleration, pressure_acceleration_corrected, PpeSystem, PressureSolver};
 use crate::sph::timestep::{Limit, TimeStepper};
 use crate::sph::viscous::{self, ImplicitViscosity};
 use crate::sph::walls;
 use rayon::prelude::*;
 use std::time::Instant;
-
-/// BoomerAMG's strong-connection threshold for the PPE unless -pc_hypre_boomeramg_strong_threshold
-/// is given. The SPH Laplacian couples ~50 neighbours with weights that fall smoothly
-/// to zero at the kernel's edge; hypre's 0.25 counts the weak outer ring as strong,
-/// and 0.5 halves the setup time and lowers the iterations (measured on saved
-/// 10^5-particle dam-break systems: 6.3 -> 5.0 iterations, setup 320 -> 157 ms).
-pub const PPE_AMG_STRONG_THRESHOLD: &str = "0.5";
 
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
@@ -195,18 +188,7 @@ impl Simulation {
             h,
         };
         stepper.check_fixed(g).map_err(SimError::Setup)?;
-        let s = &scene.solver;
-        let defaults = KspDefaults {
-            ksp_type: s.ksp_type.clone(),
-            pc_type: s.pc_type.clone(),
-            hypre_type: (s.pc_type == "hypre").then(|| s.hypre_type.clone()),
-            rtol: s.rtol,
-            atol: s.atol,
-            dtol: None,
-            max_it: s.max_it as i32,
-            options: vec![("pc_hypre_boomeramg_strong_threshold".into(), PPE_AMG_STRONG_THRESHOLD.into())],
-        };
-        let pressure = PressureSolver::new(&defaults, s.rebuild_preconditioner_every)?;
+        let pressure = PressureSolver::new(&ppe_ksp_defaults(&scene.solver), scene.solver.rebuild_preconditioner_every)?;
         let source = SourceTerm { kind: scene.pressure.source, relaxation: scene.pressure.relaxation };
         let neighbours = NeighbourList::build_periodic(&particles.x, &particles.z, kernel.support(), particles.period);
         let outflow = Outflow::new(&particles, 2.0 * kernel.h);

@@ -10,8 +10,8 @@
 use crate::scene::Scene;
 use anyhow::{Context, Result};
 use serde::Serialize;
+use crate::run::{child_run, read_summary};
 use std::path::Path;
-use std::process::Command;
 
 /// The default comparison; the direct solve only below `DIRECT_MAX` unknowns.
 const DEFAULTS: [&str; 5] = [
@@ -44,32 +44,30 @@ pub struct SolverRow {
     pub error: Option<String>,
 }
 
-pub fn compare(scene_path: &Path, scene: &Scene, steps: u64, tries: &[String]) -> Result<Vec<SolverRow>> {
-    let mut sets: Vec<String> = if tries.is_empty() { DEFAULTS.iter().map(|s| s.to_string()).collect() } else { tries.to_vec() };
-    if tries.is_empty() {
-        // The unknowns are about the fluid particles.
-        let fluid: f64 = scene.fluid_blocks.iter().map(|r| (r.max[0] - r.min[0]) * (r.max[1] - r.min[1])).sum::<f64>() / scene.resolution.dx.powi(2);
-        if fluid < DIRECT_MAX as f64 {
-            sets.push(DIRECT.to_string());
-        }
+/// The sets given, or the defaults with the direct solve where `unknowns` allows it.
+fn option_sets(tries: &[String], unknowns: f64) -> Vec<String> {
+    if !tries.is_empty() {
+        return tries.to_vec();
     }
-    let exe = std::env::current_exe()?;
+    let mut sets: Vec<String> = DEFAULTS.iter().map(|s| s.to_string()).collect();
+    if unknowns < DIRECT_MAX as f64 {
+        sets.push(DIRECT.to_string());
+    }
+    sets
+}
+
+pub fn compare(scene_path: &Path, scene: &Scene, steps: u64, tries: &[String]) -> Result<Vec<SolverRow>> {
+    // The unknowns are about the fluid particles.
+    let fluid: f64 = scene.fluid_blocks.iter().map(|r| (r.max[0] - r.min[0]) * (r.max[1] - r.min[1])).sum::<f64>() / scene.resolution.dx.powi(2);
+    let sets = option_sets(tries, fluid);
     let dir = std::env::temp_dir().join(format!("runout-solvers-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
     let mut rows = Vec::new();
     for (k, set) in sets.iter().enumerate() {
         let summary = dir.join(format!("set{k}.json"));
-        let out = Command::new(&exe)
-            .arg("run")
-            .arg(scene_path)
-            .args(["--quiet", "--force", "--max-steps", &steps.to_string(), "--summary"])
-            .arg(&summary)
-            .arg("--")
-            .args(set.split_whitespace())
-            .output()
-            .context("cannot start a solver run")?;
-        let s: Option<serde_json::Value> = std::fs::read_to_string(&summary).ok().and_then(|t| serde_json::from_str(&t).ok());
-        let Some(s) = s else {
+        let petsc: Vec<String> = set.split_whitespace().map(String::from).collect();
+        let out = child_run(scene_path, &summary, &["--max-steps".into(), steps.to_string()], &petsc)?.output().context("cannot start a solver run")?;
+        let Some(s) = read_summary(&summary) else {
             let err = String::from_utf8_lossy(&out.stderr).lines().last().unwrap_or("failed").to_string();
             rows.push(SolverRow::failed(set, err));
             continue;
@@ -129,21 +127,8 @@ pub fn compare_saved(files: &[std::path::PathBuf], tries: &[String]) -> Result<V
     use crate::sph::pressure::PressureSolver;
     let mut systems = files.iter().map(|f| SavedPpe::load(f).map_err(anyhow::Error::msg)).collect::<Result<Vec<_>>>()?;
     let largest = systems.iter().map(|s| s.info.unknowns).max().unwrap_or(0);
-    let mut sets: Vec<String> = if tries.is_empty() { DEFAULTS.iter().map(|s| s.to_string()).collect() } else { tries.to_vec() };
-    if tries.is_empty() && largest < DIRECT_MAX {
-        sets.push(DIRECT.to_string());
-    }
-    let s = crate::scene::Solver::default();
-    let defaults = crate::petsc::KspDefaults {
-        ksp_type: s.ksp_type.clone(),
-        pc_type: s.pc_type.clone(),
-        hypre_type: Some(s.hypre_type.clone()),
-        rtol: s.rtol,
-        atol: s.atol,
-        dtol: None,
-        max_it: s.max_it as i32,
-        options: vec![("pc_hypre_boomeramg_strong_threshold".into(), crate::simulation::PPE_AMG_STRONG_THRESHOLD.into())],
-    };
+    let sets = option_sets(tries, largest as f64);
+    let defaults = crate::sph::pressure::ppe_ksp_defaults(&crate::scene::Solver::default());
     let mut rows = Vec::new();
     for (k, set) in sets.iter().enumerate() {
         let prefix = format!("try{k}_");

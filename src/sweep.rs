@@ -5,7 +5,7 @@
 
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
-use std::process::Command;
+use crate::run::{child_run, read_summary};
 
 /// One `--vary` argument: parameters scaled together by each factor in turn.
 #[derive(Debug, Clone, PartialEq)]
@@ -123,7 +123,6 @@ pub fn run(scene: &Path, variations: &[Variation], jobs: usize, dx: Option<f64>,
     }
     let dir = std::env::temp_dir().join(format!("runout-sweep-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
-    let exe = std::env::current_exe()?;
     let mut rows: Vec<Option<SweepRow>> = vec![None; variants.len()];
     let mut pending: Vec<usize> = (0..variants.len()).rev().collect();
     let mut running: Vec<(usize, std::process::Child, std::time::Instant)> = Vec::new();
@@ -132,13 +131,7 @@ pub fn run(scene: &Path, variations: &[Variation], jobs: usize, dx: Option<f64>,
             let Some(k) = pending.pop() else { break };
             let scene_path = dir.join(format!("variant{k}.toml"));
             std::fs::write(&scene_path, toml::to_string(&variants[k].1)?)?;
-            let child = Command::new(&exe)
-                .arg("run")
-                .arg(&scene_path)
-                .args(["--quiet", "--force", "--summary"])
-                .arg(dir.join(format!("variant{k}.json")))
-                .arg("--")
-                .args(petsc)
+            let child = child_run(&scene_path, &dir.join(format!("variant{k}.json")), &[], petsc)?
                 .stdout(std::process::Stdio::null())
                 .stderr(std::process::Stdio::piped())
                 .spawn()
@@ -152,8 +145,7 @@ pub fn run(scene: &Path, variations: &[Variation], jobs: usize, dx: Option<f64>,
                 None => still.push((k, child, started)),
                 Some(status) => {
                     let wall_s = started.elapsed().as_secs_f64();
-                    let summary: Option<serde_json::Value> =
-                        std::fs::read_to_string(dir.join(format!("variant{k}.json"))).ok().and_then(|t| serde_json::from_str(&t).ok());
+                    let summary = read_summary(&dir.join(format!("variant{k}.json")));
                     let mut error = summary.as_ref().and_then(|s| s["error"].as_str().map(String::from));
                     if !status.success() && error.is_none() {
                         let mut msg = String::new();

@@ -501,8 +501,7 @@ impl Ksp {
     /// defaults and options.
     pub fn set_operator(&mut self, a: &Mat) -> Result<()> {
         if self.size.is_some_and(|n| n != a.n) {
-            let fresh = Ksp::new(&self.prefix, &self.defaults)?;
-            *self = fresh;
+            self.renew()?;
         }
         self.size = Some(a.n);
         // SAFETY: the KSP takes its own reference to the matrix.

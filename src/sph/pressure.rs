@@ -21,6 +21,7 @@ use super::kernel::CubicSpline;
 use super::neighbours::NeighbourList;
 use super::particles::Particles;
 use crate::petsc::{Ksp, KspDefaults, Mat, SolveStats, Vector};
+use crate::scene::Solver;
 use rayon::prelude::*;
 use std::time::Instant;
 
@@ -157,6 +158,27 @@ pub struct PpeSolution {
     pub solve_s: f64,
     /// The preconditioner of an earlier step served this solve.
     pub reused_preconditioner: bool,
+}
+
+/// BoomerAMG's strong-connection threshold for the PPE unless -pc_hypre_boomeramg_strong_threshold
+/// is given. The SPH Laplacian couples ~50 neighbours with weights that fall smoothly
+/// to zero at the kernel's edge; hypre's 0.25 counts the weak outer ring as strong,
+/// and 0.5 halves the setup time and lowers the iterations (measured on saved
+/// 10^5-particle dam-break systems: 6.3 -> 5.0 iterations, setup 320 -> 157 ms).
+pub const PPE_AMG_STRONG_THRESHOLD: &str = "0.5";
+
+/// The PPE solver's defaults from a scene's `[solver]` (PETSc options override them).
+pub fn ppe_ksp_defaults(s: &Solver) -> KspDefaults {
+    KspDefaults {
+        ksp_type: s.ksp_type.clone(),
+        pc_type: s.pc_type.clone(),
+        hypre_type: (s.pc_type == "hypre").then(|| s.hypre_type.clone()),
+        rtol: s.rtol,
+        atol: s.atol,
+        dtol: None,
+        max_it: s.max_it as i32,
+        options: vec![("pc_hypre_boomeramg_strong_threshold".into(), PPE_AMG_STRONG_THRESHOLD.into())],
+    }
 }
 
 /// The PETSc side of the pressure solve: one KSP for the whole run.
