@@ -249,6 +249,8 @@ impl PressureSolver {
         }
         let b = Vector::from_slice(&rhs)?;
         let mut reuse = self.age > 0 && self.age < self.rebuild_every && self.built_for == n;
+        // Summed over both tries when a kept preconditioner fails and is rebuilt.
+        let (mut setup_s, mut solve_s) = (0.0, 0.0);
         loop {
             let t0 = Instant::now();
             self.ksp.set_operator(mat)?;
@@ -258,6 +260,8 @@ impl PressureSolver {
             let mut x = Vector::from_slice(guess)?;
             let stats = self.ksp.solve(&b, &mut x)?;
             let t2 = Instant::now();
+            setup_s += (t1 - t0).as_secs_f64();
+            solve_s += (t2 - t1).as_secs_f64();
             if reuse && !stats.converged() {
                 reuse = false;
                 continue;
@@ -283,7 +287,7 @@ impl PressureSolver {
                 let min = pressure.iter().cloned().fold(f64::INFINITY, f64::min);
                 pressure.iter_mut().for_each(|v| *v -= min);
             }
-            return Ok(PpeSolution { pressure, stats, residual, setup_s: (t1 - t0).as_secs_f64(), solve_s: (t2 - t1).as_secs_f64(), reused_preconditioner: reuse });
+            return Ok(PpeSolution { pressure, stats, residual, setup_s, solve_s, reused_preconditioner: reuse });
         }
     }
 }
