@@ -140,7 +140,6 @@ pub fn compare_saved(files: &[std::path::PathBuf], tries: &[String]) -> Result<V
                 continue;
             }
         };
-        let mut row = SolverRow { options: set.clone(), ksp_type: solver.ksp_type(), pc_type: solver.pc_type(), ..SolverRow::failed(set, String::new()) };
         let (mut its, mut setup, mut solve, mut res_max, mut its_max, mut error) = (0u64, 0.0, 0.0, 0.0f64, 0u64, None);
         for (sys, file) in systems.iter_mut().zip(files) {
             match solver.solve_mat(&mut sys.matrix, sys.rhs.clone(), &sys.guess, sys.info.singular) {
@@ -165,16 +164,19 @@ pub fn compare_saved(files: &[std::path::PathBuf], tries: &[String]) -> Result<V
             error = Some(format!("PETSc did not use {}", unused.iter().map(|o| o.replacen(&prefix, "", 1)).collect::<Vec<_>>().join(" ")));
         }
         let n = systems.len().max(1) as f64;
-        row.ksp_type = solver.ksp_type();
-        row.pc_type = solver.pc_type();
-        row.steps = systems.len() as u64;
-        row.iterations_mean = its as f64 / n;
-        row.iterations_max = its_max;
-        row.setup_s_per_step = setup / n;
-        row.solve_s_per_step = solve / n;
-        row.assemble_s_per_step = f64::NAN;
-        row.residual_max = res_max;
-        row.error = error;
+        let row = SolverRow {
+            options: set.clone(),
+            ksp_type: solver.ksp_type(),
+            pc_type: solver.pc_type(),
+            steps: systems.len() as u64,
+            iterations_mean: its as f64 / n,
+            iterations_max: its_max,
+            setup_s_per_step: setup / n,
+            solve_s_per_step: solve / n,
+            assemble_s_per_step: f64::NAN,
+            residual_max: res_max,
+            error,
+        };
         rows.push(row);
     }
     Ok(rows)
