@@ -110,7 +110,7 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Outcome)> {
         );
         b
     };
-    let (mut it_sum, mut it_max, mut unk_sum, mut res_max) = (0u64, 0u32, 0u64, 0.0f64);
+    let (mut it_max, mut unk_sum, mut res_max) = (0u32, 0u64, 0.0f64);
     let mut reused_sum = 0u64;
     let (mut visc_sum, mut visc_max) = (0u64, 0u32);
     let (mut dt_min, mut dt_max) = (f64::INFINITY, 0.0f64);
@@ -146,7 +146,6 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Outcome)> {
         f_visc += rep.viscous_iterations as u64;
         f_res = f_res.max(rep.ppe_residual);
         f_vres = f_vres.max(rep.viscous_residual);
-        it_sum += rep.ppe_iterations as u64;
         it_max = it_max.max(rep.ppe_iterations);
         unk_sum += rep.ppe_unknowns as u64;
         reused_sum += rep.reused_preconditioner as u64;
@@ -217,7 +216,7 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Outcome)> {
         kinetic_energy: energy,
         along_x: along,
         ppe: PpeSummary {
-            iterations_mean: it_sum as f64 / steps as f64,
+            iterations_mean: sim.ppe_iterations_total as f64 / steps as f64,
             iterations_max: it_max,
             converged_all: !matches!(outcome, Outcome::Failed(_)),
             unknowns_mean: unk_sum as f64 / steps as f64,
