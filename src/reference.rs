@@ -60,12 +60,12 @@ pub struct Measured {
 /// Runs `sim` (fresh) as far as its reference needs and returns the error. `data` is
 /// the reference CSV for `martin_moyce_front`, resolved by the caller.
 pub fn measure(sim: &mut Simulation, kind: ReferenceKind, data: Option<&[(f64, f64)]>) -> Result<Measured, SimError> {
-    let scene: Scene = sim.scene.clone();
-    let scene = &scene;
+    // Each arm reads what it needs from the scene before the run borrows `sim`.
+    let scene = &sim.scene;
     match kind {
         ReferenceKind::MartinMoyceFront => {
             let block = &scene.fluid_blocks[0];
-            let a = block.max[0] - block.min[0];
+            let (x0, a) = (block.min[0], block.max[0] - block.min[0]);
             let g = scene.gravity[1].abs();
             let t_scale = (a / g).sqrt();
             let reference = data.ok_or_else(|| SimError::Setup("martin_moyce_front needs reference.data".into()))?;
@@ -80,7 +80,7 @@ pub fn measure(sim: &mut Simulation, kind: ReferenceKind, data: Option<&[(f64, f
                     break;
                 }
                 run_to(sim, t)?;
-                let z = (sim.front() - block.min[0]) / a;
+                let z = (sim.front() - x0) / a;
                 samples.push((t_ref, z, z_ref));
                 if (1.0..=3.0).contains(&t_ref) {
                     worst = worst.max(((z - z_ref) / z_ref).abs());
