@@ -1,4 +1,4 @@
-//! Martin & Moyce (1952) square-column dam break against the shared reference data.
+//! Martin & Moyce (1952) square-column dam break against the reference data in data/reference/.
 mod common;
 
 use runout::scene::ReferenceKind;

@@ -20,15 +20,11 @@ pub fn case(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("cases").join(name)
 }
 
+/// Reference data shipped with the repository (data/reference/).
 pub fn reference(name: &str) -> PathBuf {
-    let here = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    for base in [here.join("../shared/reference"), here.join("shared/reference")] {
-        let p = base.join(name);
-        if p.exists() {
-            return p;
-        }
-    }
-    panic!("reference data {name} not found beside the checkout (../shared/reference)");
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/reference").join(name);
+    assert!(p.exists(), "reference data {} missing from the repository", p.display());
+    p
 }
 
 pub fn load(name: &str) -> Scene {
