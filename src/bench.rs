@@ -88,7 +88,7 @@ pub fn run(sizes: &[usize], scenes: &[BenchScene], steps: u64, rebuild_every: &[
             for &n in sizes {
                 for &every in rebuild_every {
                     if progress {
-                        eprintln!("bench: {} at {n} fluid particles, {steps} steps, preconditioner rebuilt every {every} step(s)", scene.name());
+                        crate::errln!("bench: {} at {n} fluid particles, {steps} steps, preconditioner rebuilt every {every} step(s)", scene.name());
                     }
                     rows.push(run_one(&dir, scene, n, steps, every, petsc)?);
                 }

@@ -1,4 +1,4 @@
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::{Parser, Subcommand};
 use runout::scene::{Scene, DEFAULT_SCENE};
 use std::path::PathBuf;
@@ -98,9 +98,13 @@ enum Command {
         /// Smoothing lengths h/dx.
         #[arg(long = "h-factor", value_delimiter = ',')]
         h_factor: Vec<f64>,
-        /// Folder for study.csv and study.png (default: study_<scene name>).
+        /// Folder for study.csv and study.png (default: study_<scene name>, made a safe
+        /// file name).
         #[arg(long, value_name = "DIR")]
         dir: Option<PathBuf>,
+        /// Overwrite study.csv and study.png when the folder holds them.
+        #[arg(long)]
+        force: bool,
         /// PETSc options for every run, after `--`.
         #[arg(last = true, value_name = "PETSC_OPTIONS")]
         petsc: Vec<String>,
@@ -113,6 +117,9 @@ enum Command {
         /// Steps to time for the cost estimate.
         #[arg(long, default_value_t = 5)]
         steps: u32,
+        /// Override a scene value, KEY=VALUE in TOML, as for `runout run`; repeatable.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
         /// PETSc options, after `--`.
         #[arg(last = true, value_name = "PETSC_OPTIONS")]
         petsc: Vec<String>,
@@ -129,6 +136,9 @@ enum Command {
         /// Snapshot panels, evenly spaced frames from the first to the last.
         #[arg(long, default_value_t = 6)]
         panels: usize,
+        /// Overwrite snapshots.png and deposit.png when the folder holds them.
+        #[arg(long)]
+        force: bool,
     },
     /// Run a scene (the built-in small dam break when SCENE is omitted).
     Run {
@@ -174,7 +184,7 @@ fn main() -> ExitCode {
     match real_main() {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            runout::errln!("error: {e:#}");
             ExitCode::FAILURE
         }
     }
@@ -188,7 +198,7 @@ fn real_main() -> Result<ExitCode> {
             let variations = vary.iter().map(|v| runout::sweep::Variation::parse(v)).collect::<Result<Vec<_>>>()?;
             let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
             let rows = runout::sweep::run(&scene, &variations, jobs, dx, &petsc)?;
-            print!("{}", runout::sweep::table(&rows));
+            runout::out!("{}", runout::sweep::table(&rows));
             if rows.iter().any(|r| r.error.is_some()) {
                 return Ok(ExitCode::FAILURE);
             }
@@ -208,9 +218,9 @@ fn real_main() -> Result<ExitCode> {
                 }
             };
             if json {
-                println!("{}", serde_json::to_string_pretty(&rows)?);
+                runout::outln!("{}", serde_json::to_string_pretty(&rows)?);
             } else {
-                print!("{}", runout::solvers::table(&rows));
+                runout::out!("{}", runout::solvers::table(&rows));
             }
             Ok(ExitCode::SUCCESS)
         }
@@ -228,47 +238,57 @@ fn real_main() -> Result<ExitCode> {
             every.extend(reuse.filter(|&n| n > 1));
             let rows = runout::bench::run(&sizes, &scenes, steps, &every, &petsc, !json)?;
             if json {
-                println!("{}", serde_json::to_string_pretty(&rows)?);
+                runout::outln!("{}", serde_json::to_string_pretty(&rows)?);
             } else {
-                println!("seconds per step by stage; pc: preconditioner rebuilt every N steps; B/part: peak memory over fluid + wall particles");
-                print!("{}", runout::bench::table(&rows));
+                runout::outln!("seconds per step by stage; pc: preconditioner rebuilt every N steps; B/part: peak memory over fluid + wall particles");
+                runout::out!("{}", runout::bench::table(&rows));
                 for line in runout::bench::targets(&rows) {
-                    println!("{line}");
+                    runout::outln!("{line}");
                 }
             }
             Ok(ExitCode::SUCCESS)
         }
-        Command::Study { scene, dx, rtol, h_factor, dir, petsc } => {
+        Command::Study { scene, dx, rtol, h_factor, dir, force, petsc } => {
+            // The folder is claimed before any run: a name from the scene is made safe.
+            let base = Scene::from_file(&scene)?;
+            runout::study::require_reference(&scene, &base)?;
+            let dir = dir.unwrap_or_else(|| PathBuf::from(format!("study_{}", runout::output::files::safe_file_name(&base.name))));
+            let claim = runout::output::files::OutputDir::claim(&dir, "study folder", &runout::study::FILES, &[], force)?;
             runout::petsc::initialize(&petsc)?;
             let study = runout::study::run(&scene, &dx, &rtol, &h_factor, true);
             runout::petsc::finalize()?;
             let study = study?;
-            print!("{}", runout::study::table(&study));
-            let dir = dir.unwrap_or_else(|| PathBuf::from(format!("study_{}", study.scene)));
-            for path in runout::study::write(&study, &dir)? {
-                println!("wrote {}", path.display());
+            runout::out!("{}", runout::study::table(&study));
+            for path in runout::study::write(&study, &claim.path)? {
+                runout::outln!("wrote {}", path.display());
             }
             Ok(ExitCode::SUCCESS)
         }
-        Command::Plot { output, dir, panels } => {
+        Command::Plot { output, dir, panels, force } => {
+            match std::fs::metadata(&output) {
+                Ok(m) if m.is_file() => {}
+                Ok(_) => anyhow::bail!("cannot open {}: not a regular file; give the NetCDF output of `runout run --out`", output.display()),
+                Err(e) => anyhow::bail!("cannot open {}: {}", output.display(), runout::output::files::io_text(&e)),
+            }
             let dir = dir.unwrap_or_else(|| output.with_extension(""));
-            for path in runout::output::plot::plot(&output, &dir, panels)? {
-                println!("wrote {}", path.display());
+            let claim = runout::output::files::OutputDir::claim(&dir, "plot folder", &runout::output::plot::FILES, &[], force)?;
+            for path in runout::output::plot::plot(&output, &claim.path, panels)? {
+                runout::outln!("wrote {}", path.display());
             }
             Ok(ExitCode::SUCCESS)
         }
-        Command::Check { scene, steps, petsc } => {
-            let s = Scene::from_file(&scene)?;
+        Command::Check { scene, steps, set, petsc } => {
+            let (s, _) = Scene::from_file_with(&scene, &set)?;
             runout::petsc::initialize(&petsc)?;
             let mut sim = runout::simulation::Simulation::new(s)?;
             let p = &sim.particles;
-            println!("scene      {} ({})", sim.scene.name, scene.display());
-            println!("particles  {} fluid, {} wall (dx = {} m, h/dx = {})", p.n_fluid, p.n_wall(), sim.scene.resolution.dx, sim.scene.resolution.h_factor);
-            println!("effects    {}", sim.effects().join(", "));
+            runout::outln!("scene      {} ({})", sim.scene.name, scene.display());
+            runout::outln!("particles  {} fluid, {} wall (dx = {} m, h/dx = {})", p.n_fluid, p.n_wall(), sim.scene.resolution.dx, sim.scene.resolution.h_factor);
+            runout::outln!("effects    {}", sim.effects().join(", "));
             let (dt, limit) = sim.dt_estimate();
             let end = sim.scene.time.end;
             let n_steps = (end / dt).ceil();
-            println!("time step  {dt:.3e} s, limited by {} (about {n_steps:.0} steps to t = {end} s)", limit.as_str());
+            runout::outln!("time step  {dt:.3e} s, limited by {} (about {n_steps:.0} steps to t = {end} s)", limit.as_str());
             let started = std::time::Instant::now();
             let mut done = 0;
             while done < steps && sim.time < end {
@@ -277,7 +297,7 @@ fn real_main() -> Result<ExitCode> {
             }
             let per_step = started.elapsed().as_secs_f64() / done.max(1) as f64;
             let t = &sim.timings;
-            println!(
+            runout::outln!(
                 "cost       {:.2} ms per step over {done} steps (neighbours {:.2}, density {:.2}, PPE {:.2}, viscous {:.2}, other {:.2}): about {:.0} s for the run",
                 1e3 * per_step,
                 1e3 * t.neighbours / done.max(1) as f64,
@@ -292,16 +312,22 @@ fn real_main() -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Run { scene, out, summary, quiet, force, set, max_steps, restart, dump_ppe, dump_steps, petsc } => {
-            for path in out.iter().chain(summary.iter()) {
-                let continued = restart.as_ref().is_some_and(|r| r == path);
-                // netcdf-c unlinks a file it fails to create: never hand it a device.
-                if path.exists() && !path.is_file() && out.as_ref() == Some(path) {
-                    anyhow::bail!("{} exists and is not a regular file; give --out a file path", path.display());
-                }
-                if path.exists() && !force && !continued {
-                    anyhow::bail!("{} exists; pass --force to overwrite it", path.display());
+            use runout::output::files::{real_path, same_file, OutputDir, OutputFile};
+            // Every output is claimed (checked, locked) before the scene is even read.
+            let restart_real = restart.as_ref().map(|r| real_path(r).map(|p| (r.clone(), p))).transpose()?;
+            let continues = |p: &std::path::Path| restart_real.as_ref().is_some_and(|(_, r)| real_path(p).is_ok_and(|q| same_file(&q, r)));
+            let out_claim = match (&out, &restart_real) {
+                (Some(o), _) => Some(OutputFile::claim(o, "--out", force, continues(o))?),
+                (None, Some((given, _))) => Some(OutputFile::claim(given, "--restart", true, true)?),
+                (None, None) => None,
+            };
+            let summary_claim = summary.as_ref().map(|s| OutputFile::claim_with(s, "--summary", force, false, true)).transpose()?;
+            if let (Some(s), Some((given, r))) = (&summary_claim, &restart_real) {
+                if same_file(&s.real, r) {
+                    anyhow::bail!("--summary {} and --restart {} name the same file", s.given.display(), given.display());
                 }
             }
+            let dump_claim = dump_ppe.as_ref().map(|d| OutputDir::claim(d, "--dump-ppe", &[], &["ppe_step"], force)).transpose()?;
             let (scene_obj, text, origin) = match &scene {
                 Some(path) => {
                     let (s, text) = Scene::from_file_with(path, &set)?;
@@ -314,27 +340,28 @@ fn real_main() -> Result<ExitCode> {
             let command = std::env::args().collect::<Vec<_>>().join(" ");
             runout::run::catch_interrupts()?;
             let dump_ppe = dump_ppe.map(|d| (d, dump_steps.into_iter().collect()));
-            let opts = runout::run::RunOptions { out: out.clone().or_else(|| restart.clone()), quiet, command, scene_text: text, restart, max_steps, dump_ppe };
+            let opts = runout::run::RunOptions { out: out_claim.as_ref().map(|c| c.real.clone()), quiet, command, scene_text: text, restart: restart_real.map(|(_, r)| r), max_steps, dump_ppe };
             let (mut sum, outcome) = runout::run::run(scene_obj, &opts)?;
             sum.petsc_options.unused = runout::petsc::unused_options();
-            if let Some(path) = &summary {
+            if let Some(claim) = &summary_claim {
                 let json = serde_json::to_string_pretty(&sum)?;
-                std::fs::write(path, json + "\n").with_context(|| format!("cannot write summary {}", path.display()))?;
+                claim.write_all((json + "\n").as_bytes())?;
             }
+            drop(dump_claim);
             for o in &sum.petsc_options.unused {
-                eprintln!("warning: PETSc option {o} was given but not used");
+                runout::errln!("warning: PETSc option {o} was given but not used");
             }
             if !quiet {
-                println!("scene      {} ({origin})", sum.scene);
-                println!("particles  {} fluid, {} wall", sum.particles.fluid, sum.particles.wall);
-                println!("steps      {} to t = {:.4} s in {:.2} s wall", sum.steps, sum.sim_time_s, sum.wall_time_s);
-                println!("PPE        {} + {}: {:.1} iterations mean, {} max", sum.petsc_options.ksp_type, sum.petsc_options.pc_type, sum.ppe.iterations_mean, sum.ppe.iterations_max);
-                println!("run-out    {:.4} m (front of the fluid at the last frame); deposit toe {:.4} m, moved {:.4} m", sum.runout_m, sum.deposit_toe_m, sum.toe_travel_m);
+                runout::outln!("scene      {} ({origin})", sum.scene);
+                runout::outln!("particles  {} fluid, {} wall", sum.particles.fluid, sum.particles.wall);
+                runout::outln!("steps      {} to t = {:.4} s in {:.2} s wall", sum.steps, sum.sim_time_s, sum.wall_time_s);
+                runout::outln!("PPE        {} + {}: {:.1} iterations mean, {} max", sum.petsc_options.ksp_type, sum.petsc_options.pc_type, sum.ppe.iterations_mean, sum.ppe.iterations_max);
+                runout::outln!("run-out    {:.4} m (front of the fluid at the last frame); deposit toe {:.4} m, moved {:.4} m", sum.runout_m, sum.deposit_toe_m, sum.toe_travel_m);
                 if let Some(t) = sum.stopped_at_s {
-                    println!("at rest    from t = {t:.3} s (kinetic energy below 1e-3 of its peak)");
+                    runout::outln!("at rest    from t = {t:.3} s (kinetic energy below 1e-3 of its peak)");
                 }
                 if sum.particles.lost > 0 {
-                    println!("lost       {} fluid particles left the domain", sum.particles.lost);
+                    runout::outln!("lost       {} fluid particles left the domain", sum.particles.lost);
                 }
                 let t = &sum.timings;
                 let mut stages = vec![format!("neighbours {:.2}", t.neighbours), format!("density {:.2}", t.density), format!("PPE assemble {:.2}", t.ppe_assemble), format!("PPE setup {:.2}", t.ppe_setup), format!("PPE solve {:.2}", t.ppe_solve)];
@@ -348,9 +375,9 @@ fn real_main() -> Result<ExitCode> {
                     stages.push(format!("output {:.2}", t.output));
                 }
                 stages.push(format!("other {:.2} (of which {})", t.other, t.forces.iter().map(|(k, v)| format!("{k} {v:.2}")).collect::<Vec<_>>().join(", ")));
-                println!("time (s)   {}", stages.join(", "));
-                if let Some(o) = &out {
-                    println!("output     {}", o.display());
+                runout::outln!("time (s)   {}", stages.join(", "));
+                if let Some(o) = &out_claim {
+                    runout::outln!("output     {}", o.given.display());
                 }
             }
             drop(opts);
@@ -358,11 +385,11 @@ fn real_main() -> Result<ExitCode> {
             match outcome {
                 runout::run::Outcome::Completed => Ok(ExitCode::SUCCESS),
                 runout::run::Outcome::Failed(e) => {
-                    eprintln!("error: {e}");
+                    runout::errln!("error: {e}");
                     Ok(ExitCode::FAILURE)
                 }
                 runout::run::Outcome::Interrupted => {
-                    eprintln!("error: {}", sum.error.as_deref().unwrap_or("interrupted"));
+                    runout::errln!("error: {}", sum.error.as_deref().unwrap_or("interrupted"));
                     Ok(ExitCode::from(130))
                 }
             }

@@ -1,7 +1,7 @@
 //! Drives a simulation to its end time: output frames, progress, the summary, restarts
 //! and interruption.
 
-use crate::output::netcdf::{read_restart, FrameDiagnostics, FrameWriter, OutputMeta};
+use crate::output::netcdf::{read_restart, rewrite, FrameDiagnostics, FrameWriter, Format, OutputMeta};
 use crate::output::products::ProfileProducts;
 use crate::output::summary::{stop_time, ParticleCounts, PetscOptions, PpeSummary, Summary, ViscousSummary};
 use crate::scene::Scene;
@@ -60,7 +60,9 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Outcome)> {
     let (mut front, mut energy, mut bulk);
     let mut writer = match &opts.restart {
         Some(from) => {
-            let r = read_restart(from, &sim.scene.name, sim.particles.n_fluid)?;
+            let grid = products.current().x.clone();
+            // Every check happens before any file is touched.
+            let r = read_restart(from, &sim, &opts.scene_text, &grid)?;
             if r.state.time >= end - 1e-9 * interval {
                 bail!("{} already reaches t = {} s, the scene's end; raise time.end to continue", from.display(), r.state.time);
             }
@@ -70,16 +72,27 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Outcome)> {
             front = r.front;
             energy = r.energy;
             bulk = r.energy_bulk;
-            let target = match &opts.out {
-                Some(out) if out != from => {
-                    std::fs::copy(from, out).with_context(|| format!("cannot copy {} to {}", from.display(), out.display()))?;
-                    out.clone()
-                }
-                _ => from.clone(),
-            };
-            let w = FrameWriter::append(&target, &sim)?;
+            for w in &r.warnings {
+                let msg = format!("restart: the scene's {w} since {} was written", from.display());
+                crate::errln!("warning: {msg}");
+                sim.warnings.push(msg);
+            }
+            let mut history = vec![format!("restarted at t = {} s (frame {}) from {} by: {}", r.state.time, r.frames - 1, from.display(), opts.command)];
+            history.extend(r.warnings.iter().map(|w| format!("  restart warning: {w}")));
+            // The frames so far go into a fresh classic (live) copy under a temporary name,
+            // renamed over the target: a torn last frame is left behind, a finished
+            // NetCDF-4 file becomes appendable again without risk to it, and a kill at any
+            // moment leaves either the old file or the new one.
+            let target = opts.out.clone().unwrap_or_else(|| from.clone());
+            let tmp = crate::output::files::temp_beside(&target, "restart");
+            let copied = rewrite(from, &tmp, Format::Classic, r.frames, &[]).and_then(|_| std::fs::rename(&tmp, &target).with_context(|| format!("cannot move {} into place", target.display())));
+            if let Err(e) = copied {
+                let _ = std::fs::remove_file(&tmp);
+                return Err(e.context(format!("cannot restart from {}", from.display())));
+            }
+            let w = FrameWriter::append(&target, &sim, history)?;
             if w.frames() != r.frames {
-                bail!("{} changed while it was read", target.display());
+                bail!("{} changed while it was read", from.display());
             }
             Some(w)
         }

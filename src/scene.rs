@@ -18,8 +18,122 @@ pub enum SceneError {
     Read { path: String, source: std::io::Error },
     #[error("{path}: {message}")]
     Parse { path: String, message: String },
-    #[error("{path}: `{key}` {message}")]
-    Invalid { path: String, key: String, message: String },
+    /// The file could not be read as a scene (the message names it).
+    #[error("{0}")]
+    Input(String),
+    /// `at` says where the key is: ", line N" in the file, " (from --set K=V)", or empty.
+    #[error("{path}{at}: `{key}` {message}")]
+    Invalid { path: String, key: String, message: String, at: String },
+}
+
+/// The 1-based line of byte offset `at` in `text`.
+fn line_of(text: &str, at: usize) -> usize {
+    text[..at.min(text.len())].matches('\n').count() + 1
+}
+
+/// The line where a key path (`fluid.density`, `release[0].polygon`, `box[1]`) is
+/// written in scene text: the key itself, or the deepest table on its path that is.
+pub fn locate_key(text: &str, key: &str) -> Option<usize> {
+    let doc = toml_edit::ImDocument::parse(text).ok()?;
+    let mut table: &toml_edit::Table = doc.as_table();
+    let mut found: Option<usize> = None;
+    for segment in key.split('.') {
+        let (name, index) = match segment.split_once('[') {
+            Some((n, rest)) => (n, rest.trim_end_matches(']').parse::<usize>().ok()),
+            None => (segment, None),
+        };
+        let Some((k, item)) = table.get_key_value(name) else { break };
+        if let Some(span) = k.span() {
+            found = Some(span.start);
+        }
+        match (item, index) {
+            (toml_edit::Item::Table(t), None) => {
+                if let Some(span) = t.span() {
+                    found = Some(span.start);
+                }
+                table = t;
+            }
+            (toml_edit::Item::ArrayOfTables(a), Some(i)) => match a.get(i) {
+                Some(t) => {
+                    if let Some(span) = t.span() {
+                        found = Some(span.start);
+                    }
+                    table = t;
+                }
+                None => break,
+            },
+            (toml_edit::Item::ArrayOfTables(a), None) => {
+                if let Some(span) = a.get(0).and_then(|t| t.span()) {
+                    found = Some(span.start);
+                }
+                break;
+            }
+            (toml_edit::Item::Value(v), _) => {
+                if found.is_none() {
+                    found = v.span().map(|s| s.start);
+                }
+                break;
+            }
+            _ => break,
+        }
+    }
+    found.map(|at| line_of(text, at))
+}
+
+/// Where `key` came from: the `--set` that gave it (or one of its tables), else its line
+/// in the file text.
+fn whereabouts(key: &str, file_text: &str, overrides: &[String]) -> String {
+    let base = key.split('[').next().unwrap_or(key);
+    for o in overrides {
+        let k = o.split_once('=').map(|(k, _)| k.trim()).unwrap_or(o);
+        let hit = k == base || k.starts_with(&format!("{base}.")) || base.starts_with(&format!("{k}."));
+        if hit {
+            return format!(" (from --set {})", crate::output::files::shorten(o, 80));
+        }
+    }
+    match locate_key(file_text, key) {
+        Some(line) => format!(", line {line}"),
+        None => String::new(),
+    }
+}
+
+impl SceneError {
+    /// Adds where an invalid key is written.
+    fn located(self, file_text: &str, overrides: &[String]) -> SceneError {
+        match self {
+            SceneError::Invalid { path, key, message, at } if at.is_empty() => {
+                let at = whereabouts(&key, file_text, overrides);
+                SceneError::Invalid { path, key, message, at }
+            }
+            e => e,
+        }
+    }
+}
+
+/// Largest scene file or CSV read (bytes): larger is not a scene but a mistake.
+pub const MAX_INPUT_BYTES: u64 = 64 << 20;
+
+/// Deserialises exactly two numbers `[x, z]` (this is a 2D scene: a third is an error,
+/// not ignored).
+fn pair<'de, D: serde::Deserializer<'de>>(d: D) -> Result<[f64; 2], D::Error> {
+    let v: Vec<f64> = Vec::deserialize(d)?;
+    match v.as_slice() {
+        [a, b] => Ok([*a, *b]),
+        _ => Err(serde::de::Error::invalid_length(v.len(), &"two numbers [x, z] (a 2D scene)")),
+    }
+}
+
+/// A list of `[x, z]` points, each exactly two numbers.
+fn points<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<Vec<[f64; 2]>>, D::Error> {
+    let v: Vec<Vec<f64>> = Vec::deserialize(d)?;
+    v.into_iter()
+        .enumerate()
+        .map(|(k, p)| match p.as_slice() {
+            [a, b] => Ok([*a, *b]),
+            _ => Err(serde::de::Error::custom(format!("point {k} has {} numbers; each point is two numbers [x, z] (a 2D scene)", p.len()))),
+        })
+        .collect::<Result<Vec<_>, _>>()
+        .map(Some)
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -31,7 +145,7 @@ pub struct Scene {
     pub description: String,
     pub fluid: Fluid,
     /// Gravity vector (x, z) in m/s^2.
-    #[serde(default = "default_gravity")]
+    #[serde(default = "default_gravity", deserialize_with = "pair")]
     pub gravity: [f64; 2],
     pub resolution: Resolution,
     pub time: Time,
@@ -331,7 +445,7 @@ pub struct TerrainSpec {
     #[serde(default)]
     pub profile: Option<String>,
     /// Inline (x, z) points.
-    #[serde(default)]
+    #[serde(default, deserialize_with = "points")]
     pub points: Option<Vec<[f64; 2]>>,
 }
 
@@ -339,14 +453,14 @@ pub struct TerrainSpec {
 #[serde(deny_unknown_fields)]
 pub struct Release {
     /// Polygon vertices (x, z) in m, in order: fluid where it lies above the terrain.
-    #[serde(default)]
+    #[serde(default, deserialize_with = "points")]
     pub polygon: Option<Vec<[f64; 2]>>,
     /// Pre-failure surface, a CSV of (x, z) relative to the scene file: fluid between it
     /// and the terrain (the post-failure surface) wherever it lies above the terrain.
     #[serde(default)]
     pub pre_failure: Option<String>,
     /// The pre-failure surface given inline.
-    #[serde(default)]
+    #[serde(default, deserialize_with = "points")]
     pub pre_failure_points: Option<Vec<[f64; 2]>>,
     /// The loaded pre-failure profile (resolved when the scene is read).
     #[serde(skip)]
@@ -387,6 +501,7 @@ impl Default for WallsSpec {
 #[serde(deny_unknown_fields)]
 pub struct Georeference {
     /// Map coordinates (easting, northing) in m of the point x = 0 of the profile.
+    #[serde(deserialize_with = "pair")]
     pub origin: [f64; 2],
     /// Direction of +x on the map, degrees clockwise from grid north.
     pub azimuth_deg: f64,
@@ -485,6 +600,7 @@ pub enum ReferenceKind {
 #[serde(deny_unknown_fields)]
 pub struct Periodic {
     /// The period in x, [x_min, x_max] in m: a particle leaving at x_max enters at x_min.
+    #[serde(deserialize_with = "pair")]
     pub x: [f64; 2],
 }
 
@@ -492,8 +608,10 @@ pub struct Periodic {
 #[serde(deny_unknown_fields)]
 pub struct Rect {
     /// Lower-left corner (x, z) in m.
+    #[serde(deserialize_with = "pair")]
     pub min: [f64; 2],
     /// Upper-right corner (x, z) in m.
+    #[serde(deserialize_with = "pair")]
     pub max: [f64; 2],
 }
 
@@ -510,14 +628,16 @@ pub enum Side {
 #[serde(deny_unknown_fields)]
 pub struct WallBox {
     /// Interior (fluid side) of the container.
+    #[serde(deserialize_with = "pair")]
     pub min: [f64; 2],
+    #[serde(deserialize_with = "pair")]
     pub max: [f64; 2],
     /// Sides that carry walls; the default is an open-topped tank.
     #[serde(default = "default_sides")]
     pub sides: Vec<Side>,
     /// Velocity (m/s) of the wall surface: walls stay in place but drag the fluid
     /// (a conveyor; with periodic x, a Couette plate).
-    #[serde(default)]
+    #[serde(default, deserialize_with = "pair")]
     pub velocity: [f64; 2],
 }
 
@@ -535,34 +655,46 @@ impl Scene {
     /// Returns the scene and the text it was read from, overrides included.
     pub fn from_file_with(path: &Path, overrides: &[String]) -> Result<(Scene, String), SceneError> {
         let p = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| SceneError::Read { path: p.clone(), source })?;
+        let text = crate::output::files::read_input(path, "scene", MAX_INPUT_BYTES).map_err(SceneError::Input)?;
+        let base = path.parent().unwrap_or(Path::new("."));
         if overrides.is_empty() {
-            let scene = Scene::from_str_in(&text, &p, path.parent().unwrap_or(Path::new(".")))?;
+            let scene = Scene::from_str_in(&text, &p, base)?;
             return Ok((scene, text));
         }
-        let invalid = |key: &str, message: String| SceneError::Invalid { path: p.clone(), key: key.to_string(), message };
+        let invalid = |key: &str, o: &str, message: String| SceneError::Invalid { path: p.clone(), key: key.to_string(), message, at: format!(" (from --set {})", crate::output::files::shorten(o, 80)) };
+        // The file's own syntax first, so its errors name the file's lines.
         let mut doc: toml::Value = toml::from_str(&text).map_err(|e| SceneError::Parse { path: p.clone(), message: parse_message(&e, &text) })?;
         for o in overrides {
             let Some((key, value)) = o.split_once('=') else {
-                return Err(invalid(o, "an override is KEY=VALUE, e.g. time.end=10".into()));
+                return Err(invalid(o, o, "an override is KEY=VALUE, e.g. time.end=10".into()));
             };
             let key = key.trim();
             let value: toml::Value = toml::from_str::<toml::Table>(&format!("v = {}", value.trim()))
-                .map_err(|e| invalid(key, format!("value {value:?} is not TOML: {}", e.message())))?
+                .map_err(|e| invalid(key, o, format!("value {:?} is not TOML: {}", crate::output::files::shorten(value, 80), e.message().trim())))?
                 .remove("v")
                 .expect("parsed above");
             let parts: Vec<&str> = key.split('.').collect();
+            if parts.iter().any(|k| k.is_empty()) {
+                return Err(invalid(key, o, "is not a dotted key path such as time.end".into()));
+            }
             let mut node = &mut doc;
             for part in &parts[..parts.len() - 1] {
-                let table = node.as_table_mut().ok_or_else(|| invalid(key, format!("{part} is not a table")))?;
+                let table = node.as_table_mut().ok_or_else(|| invalid(key, o, format!("{part} is not a table")))?;
                 node = table.entry(part.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
             }
-            let table = node.as_table_mut().ok_or_else(|| invalid(key, "does not name a table key".into()))?;
+            let table = node.as_table_mut().ok_or_else(|| invalid(key, o, "does not name a table key".into()))?;
             table.insert(parts[parts.len() - 1].to_string(), value);
         }
-        let text = format!("# {p} with --set {}\n{}", overrides.join(" --set "), toml::to_string(&doc).expect("a TOML value serialises"));
-        let scene = Scene::from_str_in(&text, &p, path.parent().unwrap_or(Path::new(".")))?;
-        Ok((scene, text))
+        // Deserialised from the tree, not from rewritten text, so that an error names the
+        // key path, and through it the file's line or the --set that gave it.
+        let scene: Scene = serde_path_to_error::deserialize(doc.clone()).map_err(|e| {
+            let key = e.path().to_string();
+            let message = e.inner().message().trim().replace('\n', " ");
+            SceneError::Invalid { path: p.clone(), key: key.clone(), message: format!("is wrong: {message}"), at: whereabouts(&key, &text, overrides) }
+        })?;
+        let scene = scene.finish(&p, base).map_err(|e| e.located(&text, overrides))?;
+        let merged = format!("# {p} with --set {}\n{}", overrides.join(" --set "), toml::to_string(&doc).expect("a TOML value serialises"));
+        Ok((scene, merged))
     }
 
     /// Parses and validates scene text; `origin` names it in error messages. Files the
@@ -573,35 +705,41 @@ impl Scene {
 
     /// As `from_str`, with files the scene names read relative to `base`.
     pub fn from_str_in(text: &str, origin: &str, base: &Path) -> Result<Scene, SceneError> {
-        let mut scene: Scene = toml::from_str(text).map_err(|e| SceneError::Parse { path: origin.to_string(), message: parse_message(&e, text) })?;
+        let scene: Scene = toml::from_str(text).map_err(|e| SceneError::Parse { path: origin.to_string(), message: parse_message(&e, text) })?;
+        scene.finish(origin, base).map_err(|e| e.located(text, &[]))
+    }
+
+    /// Loads the files the scene names and validates it.
+    fn finish(mut self, origin: &str, base: &Path) -> Result<Scene, SceneError> {
+        let scene = &mut self;
         if let Some(t) = &scene.terrain {
-            let invalid = |message: String| SceneError::Invalid { path: origin.to_string(), key: "terrain".into(), message };
+            let invalid = |key: &str, message: String| SceneError::Invalid { path: origin.to_string(), key: key.into(), message, at: String::new() };
             scene.profile = Some(match (&t.profile, &t.points) {
-                (Some(file), None) => Profile::from_csv(&base.join(file)).map_err(invalid)?,
-                (None, Some(points)) => Profile::new(points, "terrain.points").map_err(invalid)?,
-                _ => return Err(invalid("needs exactly one of `profile` (a CSV file) or `points`".into())),
+                (Some(file), None) => Profile::from_csv(&base.join(file)).map_err(|m| invalid("terrain.profile", m))?,
+                (None, Some(points)) => Profile::new(points, "terrain.points").map_err(|m| invalid("terrain.points", m))?,
+                _ => return Err(invalid("terrain", "needs exactly one of `profile` (a CSV file) or `points`".into())),
             });
         }
         for (k, r) in scene.releases.iter_mut().enumerate() {
-            let invalid = |message: String| SceneError::Invalid { path: origin.to_string(), key: format!("release[{k}]"), message };
+            let invalid = |what: &str, message: String| SceneError::Invalid { path: origin.to_string(), key: format!("release[{k}]{what}"), message, at: String::new() };
             r.pre_failure_profile = match (&r.polygon, &r.pre_failure, &r.pre_failure_points) {
                 (Some(_), None, None) => None,
-                (None, Some(file), None) => Some(Profile::from_csv(&base.join(file)).map_err(invalid)?),
-                (None, None, Some(points)) => Some(Profile::new(points, &format!("release[{k}].pre_failure_points")).map_err(invalid)?),
-                _ => return Err(invalid("needs exactly one of `polygon`, `pre_failure` (a CSV file) or `pre_failure_points`".into())),
+                (None, Some(file), None) => Some(Profile::from_csv(&base.join(file)).map_err(|m| invalid(".pre_failure", m))?),
+                (None, None, Some(points)) => Some(Profile::new(points, &format!("release[{k}].pre_failure_points")).map_err(|m| invalid(".pre_failure_points", m))?),
+                _ => return Err(invalid("", "needs exactly one of `polygon`, `pre_failure` (a CSV file) or `pre_failure_points`".into())),
             };
             if r.pre_failure_profile.is_some() && scene.profile.is_none() {
-                return Err(invalid("a pre-failure release needs a [terrain] (the post-failure surface) to fill down to".into()));
+                return Err(invalid("", "a pre-failure release needs a [terrain] (the post-failure surface) to fill down to".into()));
             }
         }
         if let Some(r) = scene.reference.as_mut() {
             r.data_path = r.data.as_ref().map(|d| base.join(d));
             if r.kind == ReferenceKind::MartinMoyceFront && r.data.is_none() {
-                return Err(SceneError::Invalid { path: origin.to_string(), key: "reference.data".into(), message: "martin_moyce_front needs the experiment's CSV (T, Z)".into() });
+                return Err(SceneError::Invalid { path: origin.to_string(), key: "reference.data".into(), message: "martin_moyce_front needs the experiment's CSV (T, Z)".into(), at: String::new() });
             }
         }
-        scene.validate(origin)?;
-        Ok(scene)
+        self.validate(origin)?;
+        Ok(self)
     }
 
     pub fn default_scene() -> Scene {
@@ -613,7 +751,22 @@ impl Scene {
     }
 
     fn validate(&self, origin: &str) -> Result<(), SceneError> {
-        let bad = |key: &str, message: String| Err(SceneError::Invalid { path: origin.to_string(), key: key.to_string(), message });
+        let bad = |key: &str, message: String| Err(SceneError::Invalid { path: origin.to_string(), key: key.to_string(), message, at: String::new() });
+        // A name ends up in NetCDF attributes and file names: C strings end at a NUL.
+        if self.name.trim().is_empty() || self.name.chars().any(|c| c.is_control()) {
+            return bad("name", format!("must be a non-empty name without control characters, got {:?}", crate::output::files::shorten(&self.name, 60)));
+        }
+        if self.description.chars().any(|c| c.is_control() && c != '\n' && c != '\t') {
+            return bad("description", "must not contain control characters (other than newline and tab)".into());
+        }
+        // Polygons are checked before the layout estimate below, which reads their extent.
+        for (k, r) in self.releases.iter().enumerate() {
+            if let Some(poly) = &r.polygon {
+                if let Err(message) = check_polygon(poly) {
+                    return bad(&format!("release[{k}].polygon"), message);
+                }
+            }
+        }
         let positive = |key: &str, v: f64| -> Result<(), SceneError> {
             if v.is_finite() && v > 0.0 {
                 Ok(())
@@ -742,9 +895,6 @@ impl Scene {
             let key = match &r.polygon {
                 Some(poly) => {
                     let key = format!("release[{k}].polygon");
-                    if poly.len() < 3 || !poly.iter().flatten().all(|v| v.is_finite()) {
-                        return bad(&key, format!("needs at least three finite (x, z) vertices, got {}", poly.len()));
-                    }
                     if let Some(p) = &self.profile {
                         let (x0, x1) = p.x_range();
                         if poly.iter().any(|v| v[0] < x0 || v[0] > x1) {
@@ -784,6 +934,36 @@ impl Scene {
     }
 }
 
+/// A release polygon: at least three finite vertices, a non-zero area, and no two edges
+/// crossing (a self-intersecting outline fills only part of what it seems to enclose).
+fn check_polygon(poly: &[[f64; 2]]) -> Result<(), String> {
+    if poly.len() < 3 || !poly.iter().flatten().all(|v| v.is_finite()) {
+        return Err(format!("needs at least three finite (x, z) vertices, got {}", poly.len()));
+    }
+    let n = poly.len();
+    let area = 0.5 * (0..n).map(|i| poly[i][0] * poly[(i + 1) % n][1] - poly[(i + 1) % n][0] * poly[i][1]).sum::<f64>();
+    let scale = poly.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs())).max(1e-300);
+    if area.abs() <= 1e-12 * scale * scale {
+        return Err("encloses no area (its vertices lie on one line)".into());
+    }
+    let cross = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]);
+    for i in 0..n {
+        let (a, b) = (poly[i], poly[(i + 1) % n]);
+        for j in i + 1..n {
+            // Neighbouring edges share a vertex: not a crossing.
+            if j == i + 1 || (i == 0 && j == n - 1) {
+                continue;
+            }
+            let (c, d) = (poly[j], poly[(j + 1) % n]);
+            let (d1, d2, d3, d4) = (cross(c, d, a), cross(c, d, b), cross(a, b, c), cross(a, b, d));
+            if d1 * d2 < 0.0 && d3 * d4 < 0.0 {
+                return Err(format!("crosses itself: edge {i} ({a:?} to {b:?}) crosses edge {j} ({c:?} to {d:?}); give the vertices in order around the outline"));
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Largest number of particles a scene may lay out (a few KB each: tens of GB).
 const MAX_SITES: f64 = 2.0e7;
 
@@ -794,7 +974,7 @@ fn parse_message(e: &toml::de::Error, text: &str) -> String {
         Some(span) => {
             let line = text[..span.start.min(text.len())].matches('\n').count() + 1;
             let col = span.start - text[..span.start.min(text.len())].rfind('\n').map(|p| p + 1).unwrap_or(0) + 1;
-            let source = text.lines().nth(line - 1).unwrap_or("").trim();
+            let source = crate::output::files::shorten(text.lines().nth(line - 1).unwrap_or("").trim(), 120);
             format!("line {line}, column {col}: {}  (in `{source}`)", msg.trim().replace('\n', " "))
         }
         None => msg,

@@ -192,6 +192,12 @@ impl Simulation {
         let source = SourceTerm { kind: scene.pressure.source, relaxation: scene.pressure.relaxation };
         let neighbours = NeighbourList::build_periodic(&particles.x, &particles.z, kernel.support(), particles.period);
         let outflow = Outflow::new(&particles, 2.0 * kernel.h);
+        let mut warnings = Vec::new();
+        if particles.n_wall() == 0 && g > 0.0 {
+            let msg = "the scene has no walls (no [[box]], [[wall]] or [terrain]): nothing holds the fluid, which falls freely under gravity".to_string();
+            crate::errln!("warning: {msg}");
+            warnings.push(msg);
+        }
         Ok(Simulation {
             shifting: scene.shifting.map(|s| Shifting { model: s.model, coefficient: s.coefficient() }),
             scene,
@@ -200,7 +206,7 @@ impl Simulation {
             time: 0.0,
             step: 0,
             timings: Timings::default(),
-            warnings: Vec::new(),
+            warnings,
             dump: None,
             ppe_iterations_total: 0,
             rho0,
@@ -369,7 +375,7 @@ impl Simulation {
                     self.stepper.cfl * self.kernel.h / u_max,
                     self.time
                 );
-                eprintln!("warning: {msg}");
+                crate::errln!("warning: {msg}");
                 self.warnings.push(msg);
                 self.cfl_warned = true;
             }
@@ -540,7 +546,7 @@ impl Simulation {
                     out.lost()
                 );
                 if self.warnings.len() < 20 {
-                    eprintln!("warning: {msg}");
+                    crate::errln!("warning: {msg}");
                     self.warnings.push(msg);
                 }
             }

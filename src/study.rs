@@ -37,11 +37,17 @@ pub struct Study {
 }
 
 /// Runs every combination; `dxs`, `rtols`, `h_factors` empty means the scene's value.
+/// Refuses a scene without a `[reference]`: there is nothing to measure the error against.
+pub fn require_reference(path: &Path, scene: &Scene) -> Result<crate::scene::ReferenceSpec> {
+    match &scene.reference {
+        Some(spec) => Ok(spec.clone()),
+        None => bail!("{} names no [reference] (kind = \"martin_moyce_front\", \"poiseuille_startup\" or \"bingham_poiseuille\"), so there is nothing to measure the error against", path.display()),
+    }
+}
+
 pub fn run(path: &Path, dxs: &[f64], rtols: &[f64], h_factors: &[f64], progress: bool) -> Result<Study> {
     let base = Scene::from_file(path)?;
-    let Some(spec) = base.reference.clone() else {
-        bail!("{} names no [reference] (kind = \"martin_moyce_front\", \"poiseuille_startup\" or \"bingham_poiseuille\"), so there is nothing to measure the error against", path.display());
-    };
+    let spec = require_reference(path, &base)?;
     let data = match &spec.data_path {
         Some(p) => Some(reference::read_xy_csv(p).map_err(anyhow::Error::msg).context("reference.data")?),
         None => None,
@@ -56,7 +62,7 @@ pub fn run(path: &Path, dxs: &[f64], rtols: &[f64], h_factors: &[f64], progress:
                 let sets = [format!("resolution.dx={dx:e}"), format!("resolution.h_factor={h:e}"), format!("solver.rtol={rtol:e}")];
                 let (scene, _) = Scene::from_file_with(path, &sets)?;
                 if progress {
-                    eprintln!("study: dx = {dx}, h/dx = {h}, rtol = {rtol:e}");
+                    crate::errln!("study: dx = {dx}, h/dx = {h}, rtol = {rtol:e}");
                 }
                 let started = Instant::now();
                 let mut sim = Simulation::new(scene)?;
@@ -106,6 +112,10 @@ pub fn table(study: &Study) -> String {
 }
 
 /// Writes study.csv and study.png into `dir`; returns their paths.
+/// The files `write` puts in its folder.
+pub const FILES: [&str; 2] = ["study.csv", "study.png"];
+
+/// Writes study.csv and study.png into `dir` (claimed by the caller), each whole.
 pub fn write(study: &Study, dir: &Path) -> Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let csv = dir.join("study.csv");
@@ -113,10 +123,10 @@ pub fn write(study: &Study, dir: &Path) -> Result<Vec<PathBuf>> {
     for r in &study.rows {
         text.push_str(&format!("{},{},{:e},{},{},{:.2},{:.3},{:.5},{}\n", r.dx, r.h_factor, r.rtol, r.fluid, r.steps, r.ppe_iterations_mean, r.wall_s, r.error, r.best));
     }
-    std::fs::write(&csv, text).with_context(|| format!("cannot write {}", csv.display()))?;
+    crate::output::files::write_atomic(&csv, text.as_bytes()).with_context(|| format!("cannot write {}", csv.display()))?;
     let png = dir.join("study.png");
     crate::output::plot::register_font()?;
-    draw(study, &png).map_err(|e| anyhow::anyhow!("drawing {}: {e}", png.display()))?;
+    crate::output::files::produce(&png, |tmp| draw(study, tmp))?;
     Ok(vec![csv, png])
 }
 

@@ -22,7 +22,10 @@ impl Variation {
         if names.is_empty() {
             bail!("--vary {spec:?}: no parameter named before '='");
         }
-        for n in &names {
+        for (k, n) in names.iter().enumerate() {
+            if names[..k].contains(n) {
+                bail!("--vary {spec:?}: {n} is named twice; each parameter once per variant (the factors would multiply)");
+            }
             if !PARAMETERS.iter().any(|(p, _)| p == n) {
                 bail!("--vary {spec:?}: unknown parameter {n:?}; known: {}", PARAMETERS.iter().map(|(p, _)| *p).collect::<Vec<_>>().join(", "));
             }
@@ -178,10 +181,15 @@ pub fn table(rows: &[SweepRow]) -> String {
             (Some(v), Some(b)) if r.label != "base" && b != 0.0 => format!("{:+.1} %", 100.0 * (v - b) / b),
             _ => "".into(),
         };
-        let show = |v: Option<f64>| v.map(|v| format!("{v:.3}")).unwrap_or_else(|| "failed".into());
+        // A run that finished without a value has none to give (no deposit 2 dx thick),
+        // which is not a failure.
+        let missing = if r.error.is_some() { "failed" } else { "none" };
+        let show = |v: Option<f64>| v.map(|v| format!("{v:.3}")).unwrap_or_else(|| missing.into());
         out.push_str(&format!("{:<28} {:>10} {:>12} {:>10} {:>9.1}", r.label, show(r.runout_m), show(r.travel_m), change, r.wall_s));
         if let Some(e) = &r.error {
             out.push_str(&format!("  ({e})"));
+        } else if r.travel_m.is_none() {
+            out.push_str("  (ran to the end; no deposit toe: nowhere is the fluid at least 2 dx thick)");
         }
         out.push('\n');
     }
@@ -200,6 +208,20 @@ mod tests {
         assert!(Variation::parse("colour=x2").unwrap_err().to_string().contains("unknown parameter"));
         assert!(Variation::parse("viscosity=x-1").unwrap_err().to_string().contains("positive"));
         assert!(Variation::parse("viscosity").is_err());
+        assert!(Variation::parse("viscosity,viscosity=x2").unwrap_err().to_string().contains("named twice"));
+    }
+
+    #[test]
+    fn a_finished_run_without_a_toe_is_not_a_failure() {
+        let rows = [
+            SweepRow { label: "base".into(), runout_m: Some(1.0), travel_m: Some(0.5), wall_s: 1.0, error: None },
+            SweepRow { label: "viscosity x2".into(), runout_m: Some(1.2), travel_m: None, wall_s: 1.0, error: None },
+            SweepRow { label: "viscosity x5".into(), runout_m: None, travel_m: None, wall_s: 1.0, error: Some("blew up".into()) },
+        ];
+        let t = table(&rows);
+        let lines: Vec<&str> = t.lines().collect();
+        assert!(lines[2].contains("none") && lines[2].contains("no deposit toe") && !lines[2].contains("failed"), "{t}");
+        assert!(lines[3].contains("failed") && lines[3].contains("blew up"), "{t}");
     }
 
     #[test]

@@ -43,7 +43,7 @@ impl Profile {
     /// Reads a two-column CSV (x, z); errors name the file and the line.
     pub fn from_csv(path: &Path) -> Result<Profile, String> {
         let name = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read terrain profile {name}: {e}"))?;
+        let text = crate::output::files::read_input(path, "profile CSV", crate::scene::MAX_INPUT_BYTES)?;
         let mut points = Vec::new();
         let mut header_allowed = true;
         for (n, line) in text.lines().enumerate() {
@@ -57,7 +57,7 @@ impl Profile {
                 Some(v) if v.len() == 2 => points.push([v[0], v[1]]),
                 Some(v) => return Err(format!("{name}, line {}: expected two columns x, z, found {}", n + 1, v.len())),
                 None if header_allowed => {}
-                None => return Err(format!("{name}, line {}: non-numeric cell in {line:?}", n + 1)),
+                None => return Err(format!("{name}, line {}: non-numeric cell in {:?}", n + 1, crate::output::files::shorten(line, 80))),
             }
             header_allowed = false;
         }

@@ -31,9 +31,11 @@ fn scene(end: f64) -> PathBuf {
     p
 }
 
+/// The complete frames (a kill mid-frame leaves a last one without its time).
 fn frames(path: &PathBuf) -> (Vec<f64>, Vec<Vec<f64>>) {
     let f = netcdf::open(path).unwrap_or_else(|e| panic!("{} does not open: {e}", path.display()));
-    let time: Vec<f64> = f.variable("time").unwrap().get_values::<f64, _>(..).unwrap();
+    let mut time: Vec<f64> = f.variable("time").unwrap().get_values::<f64, _>(..).unwrap();
+    time.truncate(runout::output::netcdf::complete_frames(&f));
     let x = f.variable("x").unwrap();
     let xs = (0..time.len()).map(|k| x.get_values::<f64, _>((k, ..)).unwrap()).collect();
     (time, xs)
@@ -72,6 +74,11 @@ fn sigkill_at_random_times_leaves_every_synced_frame() {
         }
         println!("SIGKILL after {:.2} s: {} of {} frames, all equal to the uninterrupted run", at.as_secs_f64(), t.len(), ref_t.len());
         kept.push(t.len());
+        // Whatever the kill left, a restart continues from its last complete frame.
+        if !t.is_empty() && t.len() < ref_t.len() {
+            let out = runout().args(["run", sc.to_str().unwrap(), "-q", "--max-steps", "3", "--restart", path.to_str().unwrap()]).output().unwrap();
+            assert!(out.status.success(), "restart from the killed file: {}", String::from_utf8_lossy(&out.stderr));
+        }
     }
     assert!(kept.iter().any(|&n| n > 1 && n < ref_t.len()), "some kill fell mid-run: {kept:?}");
 }

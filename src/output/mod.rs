@@ -1,3 +1,4 @@
+pub mod files;
 pub mod netcdf;
 pub mod plot;
 pub mod products;

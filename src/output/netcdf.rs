@@ -14,6 +14,14 @@
 //! as NetCDF-4 with the frame variables chunked one frame per chunk and compressed
 //! (deflate 4 + shuffle), then renames it over the classic one.
 //!
+//! A frame is complete once its `time` is written: every other value of the frame is
+//! written and synced first, then `time`, then a second sync. A SIGKILL between the two
+//! leaves a last frame whose `time` is the fill value; [`complete_frames`] counts the
+//! frames before it, and every reader (restart, plot, the xarray recipe in
+//! docs/OUTPUT.md) stops there. The file appears under its name only once its header is
+//! written (created under a temporary name, then renamed), so a reader never meets a
+//! half-defined file.
+//!
 //! All netcdf calls happen on the calling (main) thread.
 
 use crate::output::products::ProfileProducts;
@@ -102,6 +110,10 @@ pub struct FrameWriter {
     classic: bool,
     /// Opened to append to (a restart).
     appended: bool,
+    /// Lines added to the `history` attribute when the file is closed (restarts).
+    history: Vec<String>,
+    /// A lock on the live file's inode while frames go in (see `files::hold`).
+    _held: std::fs::File,
 }
 
 fn put_text(v: &mut netcdf::VariableMut, name: &str, value: &str) -> Result<()> {
@@ -113,6 +125,22 @@ impl FrameWriter {
     /// Creates the output as classic CDF-5 with every variable defined.
     pub fn create(path: &Path, sim: &Simulation, products: &ProfileProducts, meta: &OutputMeta) -> Result<FrameWriter> {
         let n = sim.particles.len();
+        let tmp = crate::output::files::temp_beside(path, "new");
+        let made = Self::define(&tmp, sim, products, meta, n);
+        let file = match made {
+            Ok(f) => f,
+            Err(e) => {
+                let _ = std::fs::remove_file(&tmp);
+                return Err(e);
+            }
+        };
+        // The open file follows the rename: frames go on into `path`.
+        let held = crate::output::files::hold(&tmp).with_context(|| format!("cannot lock {}", tmp.display()))?;
+        std::fs::rename(&tmp, path).with_context(|| format!("cannot move {} into place", path.display()))?;
+        Ok(FrameWriter { file, path: path.to_path_buf(), frames: 0, n, classic: true, appended: false, history: Vec::new(), _held: held })
+    }
+
+    fn define(path: &Path, sim: &Simulation, products: &ProfileProducts, meta: &OutputMeta, n: usize) -> Result<netcdf::FileMut> {
         let mut file = netcdf::create_with(path, netcdf::Options::_64BIT_DATA).with_context(|| format!("cannot create {}", path.display()))?;
         file.add_attribute("Conventions", "CF-1.8")?;
         file.add_attribute("title", format!("runout ISPH simulation: {}", sim.scene.name).as_str())?;
@@ -261,20 +289,22 @@ impl FrameWriter {
             file.variable_mut(&name).expect("defined above").put_values(&data, ..)?;
         }
         file.sync()?;
-        Ok(FrameWriter { file, path: path.to_path_buf(), frames: 0, n, classic: true, appended: false })
+        Ok(file)
     }
 
-    /// Opens an existing output to append frames after its last one (a restart).
-    pub fn append(path: &Path, sim: &Simulation) -> Result<FrameWriter> {
+    /// Opens an existing output to append frames after its last complete one (a
+    /// restart); `history` is added to the file's history attribute at close.
+    pub fn append(path: &Path, sim: &Simulation, history: Vec<String>) -> Result<FrameWriter> {
+        let held = crate::output::files::hold(path).with_context(|| format!("cannot lock {}", path.display()))?;
         let file = netcdf::append(path).with_context(|| format!("cannot open {} to append", path.display()))?;
-        let frames = file.dimension("time").map(|d| d.len()).unwrap_or(0);
+        let frames = complete_frames(&file);
         let n = file.dimension("particle").map(|d| d.len()).unwrap_or(0);
         if n != sim.particles.len() {
             bail!("{} holds {n} particles but the scene lays out {}", path.display(), sim.particles.len());
         }
         // Only NetCDF-4 files have a root group.
         let classic = file.root().is_none();
-        Ok(FrameWriter { file, path: path.to_path_buf(), frames, n, classic, appended: true })
+        Ok(FrameWriter { file, path: path.to_path_buf(), frames, n, classic, appended: true, history, _held: held })
     }
 
     pub fn write_frame(&mut self, sim: &Simulation, products: &ProfileProducts, diag: &FrameDiagnostics) -> Result<()> {
@@ -300,7 +330,6 @@ impl FrameWriter {
         put("flow_depth", &along.deposit_thickness)?;
         put("surface_elevation", &along.final_surface_z)?;
         let scalars = [
-            ("time", sim.time),
             ("front", sim.front()),
             ("deposit_toe", along.deposit_toe_x),
             ("kinetic_energy", sim.kinetic_energy()),
@@ -326,6 +355,9 @@ impl FrameWriter {
         for (name, data) in [("max_flow_depth", &along.max_flow_depth), ("max_speed", &along.max_speed), ("max_pressure", &along.max_pressure), ("deposit_thickness", &along.deposit_thickness)] {
             self.file.variable_mut(name).with_context(|| format!("no variable {name}"))?.put_values(data.as_slice(), ..)?;
         }
+        // The frame's time goes in last, after the rest is synced: it marks the frame complete.
+        self.file.sync()?;
+        self.file.variable_mut("time").context("no variable time")?.put_value(sim.time, [t])?;
         self.file.sync()?;
         self.frames += 1;
         Ok(())
@@ -337,72 +369,140 @@ impl FrameWriter {
 
     /// Closes the file; a classic (live) file is rewritten as compressed NetCDF-4.
     pub fn close(self) -> Result<()> {
-        let FrameWriter { file, path, classic, .. } = self;
-        file.close()?;
+        let FrameWriter { mut file, path, classic, frames, history, .. } = self;
         if classic {
-            compress(&path)?;
+            file.close()?;
+            let tmp = crate::output::files::temp_beside(&path, "nc4-partial");
+            rewrite(&path, &tmp, Format::Compressed, frames, &history).inspect_err(|_| {
+                let _ = std::fs::remove_file(&tmp);
+            })?;
+            std::fs::rename(&tmp, &path).with_context(|| format!("cannot move {} over {}", tmp.display(), path.display()))?;
+        } else {
+            if !history.is_empty() {
+                let old = text_attribute(&file, "history").unwrap_or_default();
+                file.add_attribute("history", format!("{old}\n{}", history.join("\n")).as_str())?;
+            }
+            file.close()?;
         }
         Ok(())
     }
 }
 
-/// Rewrites a classic file as NetCDF-4: frame variables chunked one frame per chunk and
-/// compressed (deflate level 4, shuffle); renamed over the original only when complete.
-pub fn compress(path: &Path) -> Result<()> {
-    let tmp = path.with_extension("nc4-partial");
-    {
-        let src = netcdf::open(path).with_context(|| format!("cannot reopen {}", path.display()))?;
-        let mut dst = netcdf::create(&tmp).with_context(|| format!("cannot create {}", tmp.display()))?;
-        for a in src.attributes() {
-            dst.add_attribute(a.name(), a.value()?)?;
-        }
-        for d in src.dimensions() {
-            if d.is_unlimited() {
-                dst.add_unlimited_dimension(&d.name())?;
-            } else {
-                dst.add_dimension(&d.name(), d.len())?;
-            }
-        }
-        for v in src.variables() {
-            let name = v.name();
-            let dims: Vec<String> = v.dimensions().iter().map(|d| d.name()).collect();
-            let dim_refs: Vec<&str> = dims.iter().map(|s| s.as_str()).collect();
-            let len: Vec<usize> = v.dimensions().iter().map(|d| d.len()).collect();
-            let is_u8 = matches!(v.vartype(), netcdf::types::NcVariableType::Int(netcdf::types::IntType::U8));
-            let is_i32 = matches!(v.vartype(), netcdf::types::NcVariableType::Int(netcdf::types::IntType::I32));
-            let mut out = if is_u8 {
-                dst.add_variable::<u8>(&name, &dim_refs)?
-            } else if is_i32 {
-                dst.add_variable::<i32>(&name, &dim_refs)?
-            } else {
-                dst.add_variable::<f64>(&name, &dim_refs)?
-            };
-            if dims.len() == 2 && dims[0] == "time" {
-                out.set_chunking(&[1, len[1].max(1)])?;
-                out.set_compression(4, true)?;
-            }
-            for a in v.attributes() {
-                out.put_attribute(a.name(), a.value()?)?;
-            }
-            if is_u8 {
-                out.put_values(&v.get_values::<u8, _>(..)?, ..)?;
-            } else if is_i32 {
-                out.put_values(&v.get_values::<i32, _>(..)?, ..)?;
-            } else if dims.is_empty() {
-                out.put_value(v.get_value::<f64, _>(())?, ())?;
-            } else if dims[0] == "time" && dims.len() == 2 {
-                // Frame by frame: the whole array need not fit in memory.
-                for t in 0..len[0] {
-                    out.put_values(&v.get_values::<f64, _>((t, ..))?, (t, ..))?;
-                }
-            } else {
-                out.put_values(&v.get_values::<f64, _>(..)?, ..)?;
-            }
-        }
-        dst.close()?;
+/// How [`rewrite`] lays out its copy.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    /// Classic CDF-5, the live format (a restart continues in it).
+    Classic,
+    /// NetCDF-4, frame variables chunked one frame per chunk and compressed (deflate
+    /// level 4, shuffle): the format of a finished run.
+    Compressed,
+}
+
+/// Copies the first `frames` frames of `src` into a new file `dst` in `format`, with
+/// `history` lines added to the history attribute.
+pub fn rewrite(src: &Path, dst: &Path, format: Format, frames: usize, history: &[String]) -> Result<()> {
+    let src_file = netcdf::open(src).with_context(|| format!("cannot reopen {}", src.display()))?;
+    let mut out = match format {
+        Format::Classic => netcdf::create_with(dst, netcdf::Options::_64BIT_DATA),
+        Format::Compressed => netcdf::create(dst),
     }
-    std::fs::rename(&tmp, path).with_context(|| format!("cannot move {} over {}", tmp.display(), path.display()))?;
+    .with_context(|| format!("cannot create {}", dst.display()))?;
+    for a in src_file.attributes() {
+        if a.name() == "history" && !history.is_empty() {
+            let old = text_attribute(&src_file, "history").unwrap_or_default();
+            out.add_attribute("history", format!("{old}\n{}", history.join("\n")).as_str())?;
+        } else {
+            out.add_attribute(a.name(), a.value()?)?;
+        }
+    }
+    for d in src_file.dimensions() {
+        if d.is_unlimited() {
+            out.add_unlimited_dimension(&d.name())?;
+        } else {
+            out.add_dimension(&d.name(), d.len())?;
+        }
+    }
+    // Definitions first (classic files take values only after them), then the values.
+    let mut plan = Vec::new();
+    for v in src_file.variables() {
+        let name = v.name();
+        let dims: Vec<String> = v.dimensions().iter().map(|d| d.name()).collect();
+        let dim_refs: Vec<&str> = dims.iter().map(|s| s.as_str()).collect();
+        let len: Vec<usize> = v.dimensions().iter().map(|d| d.len()).collect();
+        let kind = match v.vartype() {
+            netcdf::types::NcVariableType::Int(netcdf::types::IntType::U8) => 0,
+            netcdf::types::NcVariableType::Int(netcdf::types::IntType::I32) => 1,
+            _ => 2,
+        };
+        let mut o = match kind {
+            0 => out.add_variable::<u8>(&name, &dim_refs)?,
+            1 => out.add_variable::<i32>(&name, &dim_refs)?,
+            _ => out.add_variable::<f64>(&name, &dim_refs)?,
+        };
+        if format == Format::Compressed && dims.len() == 2 && dims[0] == "time" {
+            o.set_chunking(&[1, len[1].max(1)])?;
+            o.set_compression(4, true)?;
+        }
+        for a in v.attributes() {
+            o.put_attribute(a.name(), a.value()?)?;
+        }
+        plan.push((name, dims, len, kind));
+    }
+    if format == Format::Classic {
+        out.enddef()?;
+    }
+    for (name, dims, len, kind) in plan {
+        let v = src_file.variable(&name).expect("listed above");
+        let mut o = out.variable_mut(&name).expect("defined above");
+        let timed = dims.first().is_some_and(|d| d == "time");
+        match kind {
+            0 => o.put_values(&v.get_values::<u8, _>(..)?, ..)?,
+            1 if dims.is_empty() => o.put_value(v.get_value::<i32, _>(())?, ())?,
+            1 => o.put_values(&v.get_values::<i32, _>(..)?, ..)?,
+            _ if dims.is_empty() => o.put_value(v.get_value::<f64, _>(())?, ())?,
+            _ if timed && dims.len() == 2 => {
+                // Frame by frame: the whole array need not fit in memory.
+                for t in 0..frames.min(len[0]) {
+                    o.put_values(&v.get_values::<f64, _>((t, ..))?, (t, ..))?;
+                }
+            }
+            _ if timed => {
+                let all = v.get_values::<f64, _>(..)?;
+                if frames > 0 {
+                    o.put_values(&all[..frames.min(all.len())], ..)?;
+                }
+            }
+            _ => o.put_values(&v.get_values::<f64, _>(..)?, ..)?,
+        }
+    }
+    out.close()?;
     Ok(())
+}
+
+/// A global text attribute.
+fn text_attribute(file: &netcdf::File, name: &str) -> Option<String> {
+    match file.attribute(name).map(|a| a.value()) {
+        Some(Ok(netcdf::AttributeValue::Str(s))) => Some(s),
+        _ => None,
+    }
+}
+
+/// The number of complete frames: those before the first whose `time` is missing (the
+/// fill value, or not after the frame before: a frame cut short by a kill).
+pub fn complete_frames(file: &netcdf::File) -> usize {
+    let Some(v) = file.variable("time") else { return 0 };
+    let Ok(time) = v.get_values::<f64, _>(..) else { return 0 };
+    let steps = file.variable("steps").and_then(|s| s.get_values::<f64, _>(..).ok()).unwrap_or_default();
+    let valid = |x: f64| x.is_finite() && x.abs() < 1e30;
+    let mut n = 0;
+    for (k, &t) in time.iter().enumerate() {
+        let step_ok = steps.get(k).is_none_or(|&s| valid(s));
+        if !valid(t) || !step_ok || (k > 0 && t <= time[k - 1]) {
+            break;
+        }
+        n = k + 1;
+    }
+    n
 }
 
 /// What a restart takes from an output: the state at its last frame and the history
@@ -417,23 +517,53 @@ pub struct Restart {
     pub max_speed: Vec<f64>,
     pub max_pressure: Vec<f64>,
     pub initial_toe_x: f64,
+    /// What the scene changed since the file was written (physics keys), one per line.
+    pub warnings: Vec<String>,
 }
 
-pub fn read_restart(path: &Path, scene_name: &str, n_fluid: usize) -> Result<Restart> {
+/// Reads the state at the last complete frame of `path` for a restart of the scene `sim`
+/// (laid out from `scene_text`, with products on `grid`). Refuses, naming what differs,
+/// an output of another layout: scene name, particle counts, wall positions, dx, h/dx,
+/// the geometry keys, or the products' grid. Changed physics (fluid, gravity, solver...)
+/// is accepted with a warning per key, returned in `warnings`.
+pub fn read_restart(path: &Path, sim: &Simulation, scene_text: &str, grid: &[f64]) -> Result<Restart> {
+    let scene_name = sim.scene.name.as_str();
+    let n_fluid = sim.particles.n_fluid;
+    if !path.is_file() {
+        bail!("cannot restart from {}: not a file", path.display());
+    }
     let f = netcdf::open(path).with_context(|| format!("cannot open {} to restart from", path.display()))?;
     match f.attribute("scene_name").map(|a| a.value()) {
         Some(Ok(netcdf::AttributeValue::Str(name))) if name == scene_name => {}
         Some(Ok(netcdf::AttributeValue::Str(name))) => bail!("{} is an output of scene `{name}`, not `{scene_name}`: cannot restart from it", path.display()),
         _ => bail!("{} has no scene_name attribute: not a runout output to restart from", path.display()),
     }
+    let refuse = |what: String| -> anyhow::Error { anyhow::anyhow!("cannot restart from {}: {what}; the run it holds cannot be continued with this scene (start a new run instead)", path.display()) };
+    let warnings = match text_attribute(&f, "scene") {
+        Some(recorded) => compare_scenes(&recorded, scene_text).map_err(refuse)?,
+        None => bail!("{} does not record its scene: not a runout output to restart from", path.display()),
+    };
     let n_file = f.dimension("particle").map(|d| d.len()).unwrap_or(0);
-    let n_fluid_file = f.variable("kind").map(|k| k.get_values::<u8, _>(..).map(|v| v.iter().filter(|&&k| k == 0).count()).unwrap_or(0)).unwrap_or(0);
-    if n_fluid_file != n_fluid {
-        bail!("{} holds {n_fluid_file} fluid particles ({n_file} in all) but the scene lays out {n_fluid}: it comes from another version of the scene", path.display());
+    let kinds: Vec<u8> = f.variable("kind").and_then(|k| k.get_values::<u8, _>(..).ok()).unwrap_or_default();
+    let n_fluid_file = kinds.iter().filter(|&&k| k == 0).count();
+    if n_fluid_file != n_fluid || n_file != sim.particles.len() {
+        return Err(refuse(format!("it holds {n_fluid_file} fluid and {} wall particles, the scene lays out {n_fluid} and {}", n_file - n_fluid_file, sim.particles.n_wall())));
     }
     let get = |name: &str| -> Result<Vec<f64>> { Ok(f.variable(name).with_context(|| format!("{} has no `{name}`: not a runout output", path.display()))?.get_values::<f64, _>(..)?) };
+    let frames = complete_frames(&f);
+    let Some(k) = frames.checked_sub(1) else { bail!("{} holds no complete frame to restart from", path.display()) };
+    // Walls never move: the file's wall particles must be the scene's.
+    let (x0, z0): (Vec<f64>, Vec<f64>) = (f.variable("x").context("no `x`")?.get_values::<f64, _>((0, ..))?, f.variable("z").context("no `z`")?.get_values::<f64, _>((0, ..))?);
+    let p = &sim.particles;
+    let tol = 1e-9 * sim.scene.resolution.dx.max(1e-300) * 1e3;
+    if let Some(i) = (n_fluid..p.len()).find(|&i| (x0[i] - p.x[i]).abs() > tol || (z0[i] - p.z[i]).abs() > tol) {
+        return Err(refuse(format!("wall particle {i} lies at ({}, {}) in the file and at ({}, {}) in the scene: the walls or the terrain moved", x0[i], z0[i], p.x[i], p.z[i])));
+    }
+    let distance = get("distance")?;
+    if distance.len() != grid.len() || distance.iter().zip(grid).any(|(a, b)| (a - b).abs() > tol) {
+        return Err(refuse(format!("its products' grid has {} bins from {:?} to {:?} m, the scene's {} from {:?} to {:?} m", distance.len(), distance.first(), distance.last(), grid.len(), grid.first(), grid.last())));
+    }
     let time = get("time")?;
-    let Some(k) = time.len().checked_sub(1) else { bail!("{} holds no frame to restart from", path.display()) };
     let frame = |name: &str| -> Result<Vec<f64>> {
         let v: Vec<f64> = f.variable(name).with_context(|| format!("no `{name}`"))?.get_values::<f64, _>((k, ..))?;
         Ok(v[..n_fluid.min(v.len())].to_vec())
@@ -452,15 +582,91 @@ pub fn read_restart(path: &Path, scene_name: &str, n_fluid: usize) -> Result<Res
         pressure: frame("pressure")?,
         density: frame("density")?,
     };
+    if let Some(bad) = [&state.x, &state.z, &state.u, &state.w].iter().find_map(|v| v.iter().position(|x| !x.is_finite() || x.abs() > 1e30)) {
+        bail!("{}: frame {k} (t = {} s) has no valid value for fluid particle {bad}: the file is damaged", path.display(), time[k]);
+    }
+    let series = |v: &[f64]| time[..frames].iter().zip(v).map(|(&t, &x)| [t, x]).collect::<Vec<_>>();
     Ok(Restart {
         state,
-        frames: time.len(),
-        front: time.iter().zip(&front).map(|(&t, &x)| [t, x]).collect(),
-        energy: time.iter().zip(&energy).map(|(&t, &e)| [t, e]).collect(),
-        energy_bulk: time.iter().zip(&bulk).map(|(&t, &e)| [t, e]).collect(),
+        frames,
+        front: series(&front),
+        energy: series(&energy),
+        energy_bulk: series(&bulk),
         max_flow_depth: get("max_flow_depth")?,
         max_speed: get("max_speed")?,
         max_pressure: get("max_pressure")?,
         initial_toe_x: toe[0],
+        warnings,
     })
+}
+
+/// Scene keys a restart may change without a word: when to stop and how often to write.
+const RESTART_FREE: [&str; 6] = ["name", "description", "time.end", "time.stop_at_rest", "output.interval", "reference"];
+
+/// Scene keys that fix the layout: a restart that changes one is refused.
+const RESTART_LAYOUT: [&str; 9] = ["resolution", "fluid_block", "box", "wall", "release", "terrain", "periodic", "georeference", "output.grid_spacing"];
+
+/// The differences between the scene a file records and the one given for its restart:
+/// an error naming the first layout key that differs, else a warning per changed key.
+pub fn compare_scenes(recorded: &str, given: &str) -> std::result::Result<Vec<String>, String> {
+    let parse = |t: &str| -> std::result::Result<toml::Table, String> { toml::from_str(t).map_err(|e| format!("the recorded scene does not parse: {}", e.message())) };
+    let (a, b) = (parse(recorded)?, parse(given)?);
+    let (mut fa, mut fb) = (Vec::new(), Vec::new());
+    flatten("", &toml::Value::Table(a), &mut fa);
+    flatten("", &toml::Value::Table(b), &mut fb);
+    let get = |v: &[(String, String)], k: &str| v.iter().find(|(key, _)| key == k).map(|(_, x)| x.clone());
+    let mut keys: Vec<String> = fa.iter().chain(&fb).map(|(k, _)| k.clone()).collect();
+    keys.sort();
+    keys.dedup();
+    let starts = |k: &str, p: &str| k == p || k.starts_with(&format!("{p}.")) || k.starts_with(&format!("{p}["));
+    let mut warnings = Vec::new();
+    for k in keys {
+        let (x, y) = (get(&fa, &k), get(&fb, &k));
+        if x == y || RESTART_FREE.iter().any(|p| starts(&k, p)) {
+            continue;
+        }
+        let show = |v: &Option<String>| v.clone().unwrap_or_else(|| "(absent)".into());
+        if RESTART_LAYOUT.iter().any(|p| starts(&k, p)) {
+            return Err(format!("the scene's `{k}` is {} in the file and {} now", show(&x), show(&y)));
+        }
+        warnings.push(format!("`{k}` changed from {} to {}", show(&x), show(&y)));
+    }
+    Ok(warnings)
+}
+
+/// Leaf values of a TOML tree as (dotted key, value text); arrays of tables indexed.
+fn flatten(prefix: &str, v: &toml::Value, out: &mut Vec<(String, String)>) {
+    match v {
+        toml::Value::Table(t) => {
+            for (k, x) in t {
+                let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+                flatten(&key, x, out);
+            }
+        }
+        toml::Value::Array(items) if items.iter().all(|i| i.is_table()) && !items.is_empty() => {
+            for (i, x) in items.iter().enumerate() {
+                flatten(&format!("{prefix}[{i}]"), x, out);
+            }
+        }
+        // Numbers compare by value: 1000 and 1000.0 are one density.
+        toml::Value::Integer(i) => out.push((prefix.to_string(), format!("{}", *i as f64))),
+        toml::Value::Float(x) => out.push((prefix.to_string(), format!("{x}"))),
+        other => out.push((prefix.to_string(), other.to_string())),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::compare_scenes;
+
+    #[test]
+    fn restart_scene_comparison() {
+        let a = "name = \"s\"\n[time]\nend = 1.0\n[fluid]\ndensity = 1000\n[resolution]\ndx = 0.01\n";
+        assert_eq!(compare_scenes(a, &a.replace("end = 1.0", "end = 2.0")).unwrap(), Vec::<String>::new());
+        assert_eq!(compare_scenes(a, &a.replace("1000", "1000.0")).unwrap(), Vec::<String>::new());
+        let w = compare_scenes(a, &a.replace("density = 1000", "density = 1200")).unwrap();
+        assert!(w.len() == 1 && w[0].contains("fluid.density"), "{w:?}");
+        let e = compare_scenes(a, &a.replace("dx = 0.01", "dx = 0.02")).unwrap_err();
+        assert!(e.contains("resolution.dx") && e.contains("0.01") && e.contains("0.02"), "{e}");
+    }
 }

@@ -47,9 +47,11 @@ impl Run {
             let v = file.variable(name).with_context(|| format!("{} has no variable `{name}`; is it a runout output?", path.display()))?;
             Ok(v.get_values::<f64, _>(..)?)
         };
-        let times = read("time")?;
+        let mut times = read("time")?;
+        // A run killed mid-frame leaves a last frame without its time: draw up to it.
+        times.truncate(crate::output::netcdf::complete_frames(&file));
         if times.is_empty() {
-            bail!("{} holds no frames", path.display());
+            bail!("{} holds no complete frame", path.display());
         }
         let kind: Vec<u8> = file.variable("kind").context("no `kind` variable")?.get_values::<u8, _>(..)?;
         let fluid: Vec<usize> = (0..kind.len()).filter(|&i| kind[i] == 0).collect();
@@ -122,7 +124,11 @@ pub(crate) fn register_font() -> Result<()> {
     bail!("no TrueType font found for plot labels (tried {:?}); install fonts-dejavu-core or set RUNOUT_FONT", candidates)
 }
 
-/// Writes snapshots.png and deposit.png into `out_dir`; returns the paths written.
+/// The files `plot` puts in its folder.
+pub const FILES: [&str; 2] = ["snapshots.png", "deposit.png"];
+
+/// Writes snapshots.png and deposit.png into `out_dir` (claimed by the caller), each
+/// whole; returns the paths written.
 pub fn plot(nc: &Path, out_dir: &Path, panels: usize) -> Result<Vec<PathBuf>> {
     register_font()?;
     let run = Run::open(nc)?;
@@ -132,11 +138,11 @@ pub fn plot(nc: &Path, out_dir: &Path, panels: usize) -> Result<Vec<PathBuf>> {
     let picks: Vec<usize> = if panels == 1 { vec![n - 1] } else { (0..panels).map(|k| k * (n - 1) / (panels - 1)).collect() };
     let frames = picks.iter().map(|&k| run.frame(k)).collect::<Result<Vec<_>>>()?;
     let snapshots = out_dir.join("snapshots.png");
-    draw_snapshots(&run, &frames, &snapshots).map_err(|e| anyhow::anyhow!("drawing {}: {e}", snapshots.display()))?;
+    crate::output::files::produce(&snapshots, |tmp| draw_snapshots(&run, &frames, tmp))?;
     let first = run.frame(0)?;
     let last = run.frame(n - 1)?;
     let deposit = out_dir.join("deposit.png");
-    draw_deposit(&run, &first, &last, &deposit).map_err(|e| anyhow::anyhow!("drawing {}: {e}", deposit.display()))?;
+    crate::output::files::produce(&deposit, |tmp| draw_deposit(&run, &first, &last, tmp))?;
     Ok(vec![snapshots, deposit])
 }
 

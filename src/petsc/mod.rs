@@ -82,6 +82,11 @@ pub fn initialize(options: &[String]) -> Result<()> {
         }
         return Ok(());
     }
+    check_options(options, "the command line after --").map_err(|message| PetscError { code: -1, call: "PetscInitialize", message })?;
+    if let Ok(env) = std::env::var("PETSC_OPTIONS") {
+        let words: Vec<String> = env.split_whitespace().map(str::to_string).collect();
+        check_options(&words, "PETSC_OPTIONS").map_err(|message| PetscError { code: -1, call: "PetscInitialize", message })?;
+    }
     let mut args: Vec<CString> = vec![CString::new("runout").unwrap()];
     for o in options {
         args.push(CString::new(o.as_str()).map_err(|_| PetscError {
@@ -105,7 +110,52 @@ pub fn initialize(options: &[String]) -> Result<()> {
             "PetscPushErrorHandler",
         )?;
     }
+    // PETSc's signal handler turns SIGPIPE (a closed `| head`) into MPI_Abort; a closed
+    // terminal must not stop a simulation, so the signal goes back to being ignored and
+    // writes to a closed pipe fail quietly instead.
+    ignore_sigpipe();
     *rt = Some(Runtime { _args: args, _argv: argv, finalized: false });
+    Ok(())
+}
+
+fn ignore_sigpipe() {
+    // SAFETY: signal() with SIG_IGN installs no handler code.
+    unsafe {
+        signal(SIGPIPE, SIG_IGN);
+    }
+}
+
+const SIGPIPE: c_int = 13;
+const SIG_IGN: usize = 1;
+
+extern "C" {
+    fn signal(signum: c_int, handler: usize) -> usize;
+}
+
+/// Checks a list of PETSc options before PETSc sees it (`source` names it in messages:
+/// "the command line after --", "PETSC_OPTIONS"): every word is an option (`-name`) or
+/// the value right after one, and an `-options_file` names a readable file. PETSc itself
+/// drops stray words silently and prints a traceback for a missing options file.
+pub fn check_options(words: &[String], source: &str) -> std::result::Result<(), String> {
+    let is_option = |w: &str| w.starts_with('-') && w.len() > 1 && !w[1..].starts_with(|c: char| c.is_ascii_digit() || c == '.');
+    let mut after_option = false;
+    for (k, w) in words.iter().enumerate() {
+        if is_option(w) {
+            if w == "-options_file" || w == "-options_file_yaml" {
+                let Some(file) = words.get(k + 1).filter(|f| !is_option(f)) else {
+                    return Err(format!("PETSc option {w} in {source} needs a file name"));
+                };
+                if !std::path::Path::new(file).is_file() || std::fs::File::open(file).is_err() {
+                    return Err(format!("PETSc option {w} in {source}: cannot read options file {file}"));
+                }
+            }
+            after_option = true;
+        } else if after_option {
+            after_option = false;
+        } else {
+            return Err(format!("PETSc options in {source}: `{w}` is neither an option (-name) nor the value of one"));
+        }
+    }
     Ok(())
 }
 
@@ -116,7 +166,10 @@ pub fn finalize() -> Result<()> {
         Some(r) if !r.finalized => {
             r.finalized = true;
             // SAFETY: PETSc was initialised and all objects are expected to be dropped.
-            check(unsafe { ffi::PetscFinalize() }, "PetscFinalize")
+            let done = check(unsafe { ffi::PetscFinalize() }, "PetscFinalize");
+            // PetscFinalize puts every signal back to its default, SIGPIPE's being death.
+            ignore_sigpipe();
+            done
         }
         _ => Ok(()),
     }
