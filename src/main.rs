@@ -184,10 +184,31 @@ fn main() -> ExitCode {
     match real_main() {
         Ok(code) => code,
         Err(e) => {
-            runout::errln!("error: {e:#}");
+            runout::errln!("error: {}", error_text(&e));
             ExitCode::FAILURE
         }
     }
+}
+
+/// An error and its causes on one line, each said once: a cause whose text a context
+/// already quotes is not repeated, nor is the "(os error N)" code after the OS's words.
+fn error_text(e: &anyhow::Error) -> String {
+    let mut text = String::new();
+    for cause in e.chain() {
+        let s = cause.to_string();
+        let s = match s.find(" (os error ") {
+            Some(k) if s.ends_with(')') => s[..k].to_string(),
+            _ => s,
+        };
+        if text.contains(s.as_str()) {
+            continue;
+        }
+        if !text.is_empty() {
+            text.push_str(": ");
+        }
+        text.push_str(&s);
+    }
+    text
 }
 
 fn real_main() -> Result<ExitCode> {
@@ -195,6 +216,7 @@ fn real_main() -> Result<ExitCode> {
     match cli.command {
         Command::Sweep { scene, vary, jobs, dx, petsc } => {
             Scene::from_file(&scene)?;
+            runout::petsc::check_options(&petsc, "the command line after --").map_err(anyhow::Error::msg)?;
             let variations = vary.iter().map(|v| runout::sweep::Variation::parse(v)).collect::<Result<Vec<_>>>()?;
             let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
             let rows = runout::sweep::run(&scene, &variations, jobs, dx, &petsc)?;
@@ -225,6 +247,7 @@ fn real_main() -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Bench { sizes, steps, scenes, reuse, json, petsc } => {
+            runout::petsc::check_options(&petsc, "the command line after --").map_err(anyhow::Error::msg)?;
             use runout::bench::BenchScene;
             let scenes = scenes
                 .iter()

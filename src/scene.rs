@@ -941,11 +941,6 @@ fn check_polygon(poly: &[[f64; 2]]) -> Result<(), String> {
         return Err(format!("needs at least three finite (x, z) vertices, got {}", poly.len()));
     }
     let n = poly.len();
-    let area = 0.5 * (0..n).map(|i| poly[i][0] * poly[(i + 1) % n][1] - poly[(i + 1) % n][0] * poly[i][1]).sum::<f64>();
-    let scale = poly.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs())).max(1e-300);
-    if area.abs() <= 1e-12 * scale * scale {
-        return Err("encloses no area (its vertices lie on one line)".into());
-    }
     let cross = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]);
     for i in 0..n {
         let (a, b) = (poly[i], poly[(i + 1) % n]);
@@ -960,6 +955,11 @@ fn check_polygon(poly: &[[f64; 2]]) -> Result<(), String> {
                 return Err(format!("crosses itself: edge {i} ({a:?} to {b:?}) crosses edge {j} ({c:?} to {d:?}); give the vertices in order around the outline"));
             }
         }
+    }
+    let area = 0.5 * (0..n).map(|i| poly[i][0] * poly[(i + 1) % n][1] - poly[(i + 1) % n][0] * poly[i][1]).sum::<f64>();
+    let scale = poly.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs())).max(1e-300);
+    if area.abs() <= 1e-12 * scale * scale {
+        return Err("encloses no area (its vertices lie on one line)".into());
     }
     Ok(())
 }

@@ -177,3 +177,173 @@ fn petsc_trouble_and_foreign_restart_files() {
     assert_eq!(std::fs::read(&other).unwrap(), before, "the foreign file is left as it was");
     refuses(&["run", &scene, "-q", "--restart", "/nonexistent.nc"], &["/nonexistent.nc"]);
 }
+
+/// The 1-based line of the first line of `text` that starts with `prefix`.
+fn line_of(text: &str, prefix: &str) -> usize {
+    text.lines().position(|l| l.trim_start().starts_with(prefix)).unwrap() + 1
+}
+
+#[test]
+fn vectors_of_the_wrong_dimension_are_refused() {
+    refuses_scene(dam_break_with("[fluid]\n", "gravity = [0.0, -9.81, 3.0]\n\n[fluid]\n"), &["gravity", "two numbers"]);
+    refuses_scene(dam_break_with("min = [0.0, 0.0]", "min = [0.0, 0.0, 7.0]"), &["line", "two numbers"]);
+    refuses_scene(dam_break_with("min = [0.0, 0.0]", "min = [0.0]"), &["line", "two numbers"]);
+    let scene = case("dam_break.toml");
+    refuses(&["run", &scene, "-q", "--set", "gravity=[0, -9.81, 3]"], &["gravity", "--set", "two numbers"]);
+    let base = std::fs::read_to_string(case("slope_release.toml")).unwrap();
+    let p = tmp("points3.toml");
+    std::fs::write(&p, base.replace("[2.0, 0.0], [5.0, 0.0]]", "[2.0, 0.0, 1.0], [5.0, 0.0]]")).unwrap();
+    refuses_scene(p, &["point 1", "two numbers"]);
+}
+
+#[test]
+fn range_errors_name_the_line_also_under_set() {
+    let text = std::fs::read_to_string(case("dam_break.toml")).unwrap();
+    let density_line = format!("line {}", line_of(&text, "density = 1000.0"));
+    refuses_scene(dam_break_with("density = 1000.0", "density = -1.0"), &["fluid.density", &density_line]);
+    // A --set elsewhere in the scene does not move the file's line numbers.
+    let p = dam_break_with("density = 1000.0", "density = -1.0");
+    refuses(&["run", p.to_str().unwrap(), "-q", "--set", "time.end=0.02", "--set", "solver.rtol=1e-6"], &["fluid.density", &density_line]);
+    // An error in a --set value names the --set.
+    refuses(&["run", &case("dam_break.toml"), "-q", "--set", "fluid.density=-3"], &["fluid.density", "--set fluid.density=-3"]);
+    refuses(&["run", &case("dam_break.toml"), "-q", "--set", "time.ennd=1"], &["ennd", "--set time.ennd=1"]);
+    // A file error under --set still names the file's line.
+    let p = dam_break_with("[fluid]\n", "[fluid]\nviscosty = 1.0\n");
+    let line = format!("line {}", line_of(&std::fs::read_to_string(&p).unwrap(), "viscosty"));
+    refuses(&["run", p.to_str().unwrap(), "-q", "--set", "time.end=0.02"], &["viscosty", &line]);
+}
+
+#[test]
+fn sweep_refuses_a_parameter_named_twice() {
+    let t0 = std::time::Instant::now();
+    refuses(&["sweep", &case("dam_break.toml"), "--vary", "viscosity,viscosity=x2"], &["viscosity", "named twice"]);
+    assert!(t0.elapsed().as_secs() < 10, "refused before any run");
+}
+
+#[test]
+fn csv_inputs_with_a_byte_order_mark_or_of_no_file_kind() {
+    let scene_with = |csv_path: &str, k: usize| {
+        let text = std::fs::read_to_string(case("slope_release.toml")).unwrap().replace("points = [[-0.1, 1.26], [2.0, 0.0], [5.0, 0.0]]", &format!("profile = {csv_path:?}"));
+        let p = tmp(&format!("csv-kind-{k}.toml"));
+        std::fs::write(&p, text).unwrap();
+        p
+    };
+    // A spreadsheet's BOM is not a non-numeric cell.
+    let csv = tmp("bom.csv");
+    std::fs::write(&csv, "\u{feff}x,z\n-0.1,1.26\n2.0,0.0\n5.0,0.0\n").unwrap();
+    let s = runout::scene::Scene::from_file(&scene_with(csv.to_str().unwrap(), 0)).expect("a BOM is skipped");
+    assert_eq!(s.profile.unwrap().x.len(), 3);
+    let csv = tmp("bom-nohdr.csv");
+    std::fs::write(&csv, "\u{feff}-0.1,1.26\n2.0,0.0\n5.0,0.0\n").unwrap();
+    assert_eq!(runout::scene::Scene::from_file(&scene_with(csv.to_str().unwrap(), 1)).expect("BOM before data").profile.unwrap().x.len(), 3);
+    // A device reads without end: refused at once.
+    let t0 = std::time::Instant::now();
+    refuses_scene(scene_with("/dev/zero", 2), &["/dev/zero", "not a regular file"]);
+    refuses_scene(scene_with("/tmp", 3), &["not a regular file"]);
+    assert!(t0.elapsed().as_secs() < 10);
+    refuses(&["run", "/dev/zero"], &["not a regular file"]);
+}
+
+#[test]
+fn long_lines_are_not_echoed_whole() {
+    let long = "z".repeat(400_000);
+    let p = tmp("long-line.toml");
+    std::fs::write(&p, format!("{long}\n")).unwrap();
+    let err = refuses(&["run", p.to_str().unwrap(), "-q"], &["line 1"]);
+    assert!(err.len() < 1000, "{} bytes of message", err.len());
+    let csv = tmp("long-line.csv");
+    std::fs::write(&csv, format!("x,z\n-0.1,1.26\n2.0,{long}\n5,0\n")).unwrap();
+    let text = std::fs::read_to_string(case("slope_release.toml")).unwrap().replace("points = [[-0.1, 1.26], [2.0, 0.0], [5.0, 0.0]]", &format!("profile = {:?}", csv.to_str().unwrap()));
+    let sc = tmp("long-line-csv.toml");
+    std::fs::write(&sc, text).unwrap();
+    let err = refuses_scene_err(sc, &["line 3", "non-numeric"]);
+    assert!(err.len() < 1000, "{} bytes of message", err.len());
+    // (One argument may hold at most 128 kB.)
+    let err = refuses(&["run", &case("dam_break.toml"), "-q", "--set", &format!("fluid.density={}", &long[..100_000])], &["--set"]);
+    assert!(err.len() < 1000, "{} bytes of message", err.len());
+}
+
+fn refuses_scene_err(p: PathBuf, needles: &[&str]) -> String {
+    let args = run_scene(&p);
+    let args: Vec<&str> = args.iter().map(|s| s.as_str()).collect();
+    refuses(&args, needles)
+}
+
+#[test]
+fn os_errors_are_said_once() {
+    for args in [vec!["run", "/nonexistent/scene.toml"], vec!["solvers", "--load", "/nonexistent/ppe.petsc"], vec!["plot", "/nonexistent/out.nc"]] {
+        let err = refuses(&args, &["No such file"]);
+        assert_eq!(err.matches("No such file").count(), 1, "{err}");
+        assert!(!err.contains("os error"), "{err}");
+    }
+}
+
+#[test]
+fn release_polygons_that_enclose_nothing_or_cross_themselves() {
+    let base = std::fs::read_to_string(case("slope_release.toml")).unwrap();
+    let poly = "polygon = [[0.05, 1.17], [0.5, 0.9], [0.5, 1.1], [0.05, 1.37]]";
+    assert!(base.contains(poly));
+    for (k, (new, needle)) in [
+        ("polygon = []", "at least three"),
+        ("polygon = [[0.05, 1.17], [0.5, 0.9]]", "at least three"),
+        ("polygon = [[0.05, 1.17], [0.5, 0.9], [0.5, 1.1], [0.05, 1.37]]".replace("[0.5, 1.1], [0.05, 1.37]", "[0.05, 1.37], [0.5, 1.1]").leak() as &str, "crosses itself"),
+        ("polygon = [[0.1, 1.2], [0.2, 1.2], [0.3, 1.2]]", "no area"),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let p = tmp(&format!("poly-{k}.toml"));
+        std::fs::write(&p, base.replace(poly, new)).unwrap();
+        let err = refuses_scene_err(p, &["release[0].polygon", needle, "line"]);
+        assert!(!err.contains("inf"), "{err}");
+    }
+}
+
+#[test]
+fn names_with_control_characters_are_refused() {
+    refuses(&["run", &case("dam_break.toml"), "-q", "--set", "name=\"a\\u0000b\""], &["name", "control"]);
+    refuses_scene(dam_break_with("name = \"dam_break\"", "name = \"dam\\u0007break\""), &["name", "control", "line"]);
+    refuses_scene(dam_break_with("name = \"dam_break\"", "name = \"\""), &["name"]);
+}
+
+#[test]
+fn a_scene_without_walls_runs_with_a_warning() {
+    let text = std::fs::read_to_string(case("dam_break.toml")).unwrap();
+    let start = text.find("[[box]]").expect("the dam break has a box");
+    let end = text[start..].find("\n\n").map(|k| start + k).unwrap_or(text.len());
+    let p = tmp("no-walls.toml");
+    std::fs::write(&p, format!("{}{}", &text[..start], &text[end..])).unwrap();
+    let out = runout().args(["run", p.to_str().unwrap(), "-q", "--max-steps", "2"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("warning: the scene has no walls"), "{}", String::from_utf8_lossy(&out.stderr));
+}
+
+#[test]
+fn petsc_garbage_is_reported_alike_from_both_sources() {
+    let scene = case("dam_break.toml");
+    let a = refuses(&["run", &scene, "-q", "--", "garbage"], &["`garbage` is neither an option"]);
+    let out = runout().env("PETSC_OPTIONS", "garbage").args(["run", &scene, "-q"]).output().unwrap();
+    let b = String::from_utf8_lossy(&out.stderr).to_string();
+    assert!(!out.status.success() && b.contains("`garbage` is neither an option") && b.contains("PETSC_OPTIONS"), "{b}");
+    assert_eq!(a.replace("the command line after --", "X"), b.replace("PETSC_OPTIONS", "X"));
+    // A missing options file: one line naming it, no PETSc traceback.
+    for (env, args) in [(None, vec!["run", &scene, "-q", "--", "-options_file", "/missing/opts"]), (Some("-options_file /missing/opts"), vec!["run", &scene, "-q"])] {
+        let mut c = runout();
+        if let Some(e) = env {
+            c.env("PETSC_OPTIONS", e);
+        }
+        let out = c.args(&args).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr).to_string();
+        assert!(!out.status.success() && err.contains("/missing/opts") && !err.contains("PETSC ERROR") && err.lines().count() == 1, "{err}");
+    }
+    refuses(&["sweep", &scene, "--vary", "viscosity=x2", "--", "garbage"], &["garbage"]);
+}
+
+#[test]
+fn check_takes_set_like_run() {
+    let out = runout().args(["check", &case("dam_break.toml"), "--steps", "1", "--set", "time.end=0.05", "--set", "resolution.dx=0.01"]).output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(text.contains("to t = 0.05 s") && text.contains("dx = 0.01 m"), "{text}");
+    refuses(&["check", &case("dam_break.toml"), "--set", "fluid.density=0"], &["fluid.density", "--set"]);
+}

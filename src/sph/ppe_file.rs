@@ -68,7 +68,7 @@ impl SavedPpe {
     pub fn load(path: &Path) -> Result<SavedPpe, String> {
         let fail = |e: &dyn std::fmt::Display| format!("cannot read the PPE system {}: {e}", path.display());
         let side = path.with_extension("json");
-        let text = std::fs::read_to_string(&side).map_err(|e| format!("cannot read {} (the sidecar of a saved PPE system): {e}", side.display()))?;
+        let text = crate::output::files::read_input(&side, "saved-system sidecar", crate::scene::MAX_INPUT_BYTES).map_err(|e| format!("{e} (the JSON beside a saved PPE system)"))?;
         let info: PpeFileInfo = serde_json::from_str(&text).map_err(|e| format!("{}: {e}", side.display()))?;
         if !path.is_file() {
             return Err(fail(&"not a file"));
