@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Runs every shipped case for a few steps and checks its NetCDF output with xarray
 # (ci/check_output.py): it opens without warnings, carries the CF attributes and units,
-# and the run-out recomputed from the data equals the summary's. Then `runout solvers`
+# and the run-out recomputed from the data equals the summary's (and, on the dam break,
+# that docs/OUTPUT.md's recipe drops a torn frame: ci/check_torn.py). Then `runout solvers`
 # runs every default option set on every case.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -12,6 +13,8 @@ for scene in cases/*.toml; do
   target/release/runout run "$scene" -q --set time.end=0.04 --set output.interval=0.02 \
     --out "$dir/$name.nc" --summary "$dir/$name.json"
   .venv/bin/python ci/check_output.py "$dir/$name.nc" "$dir/$name.json"
+  # The docs' xarray recipe drops a frame cut short by a kill.
+  if [ "$name" = dam_break ]; then .venv/bin/python ci/check_torn.py "$dir/$name.nc"; fi
   # Every solver option set of `runout solvers` runs on every case (2 steps each).
   target/release/runout solvers "$scene" --steps 2 --json > "$dir/$name-solvers.json"
   python3 - "$dir/$name-solvers.json" "$name" <<'PY'
