@@ -14,8 +14,6 @@ pub const DEFAULT_SCENE: &str = include_str!("../cases/default.toml");
 
 #[derive(Debug, thiserror::Error)]
 pub enum SceneError {
-    #[error("cannot read scene {path}: {source}")]
-    Read { path: String, source: std::io::Error },
     #[error("{path}: {message}")]
     Parse { path: String, message: String },
     /// The file could not be read as a scene (the message names it).

@@ -169,6 +169,11 @@ impl OutputFile {
                     let holder = if holder.is_empty() { "another runout process".to_string() } else { holder.to_string() };
                     bail!("{} {} is being written by {holder}; wait for it to finish or choose another name", self.what, self.given.display());
                 }
+                Err(std::fs::TryLockError::Error(e)) if unsupported(&e) => {
+                    crate::errln!("warning: {} cannot be locked on its file system ({}): a second run naming it would not be stopped", self.given.display(), io_text(&e));
+                    let _ = std::fs::remove_file(&lock_path);
+                    return Ok(());
+                }
                 Err(std::fs::TryLockError::Error(e)) => bail!("cannot lock {}: {}", lock_path.display(), io_text(&e)),
             }
             // The previous holder may have removed the lock file between our open and our
@@ -226,10 +231,19 @@ impl Drop for OutputFile {
 
 /// Locks the file at `path` itself (its inode) for as long as the returned handle lives,
 /// so a claim through another name (a hard link) sees it is in use.
-pub fn hold(path: &Path) -> std::io::Result<File> {
+pub fn hold(path: &Path) -> std::io::Result<Option<File>> {
     let f = File::open(path)?;
-    f.lock()?;
-    Ok(f)
+    match f.lock() {
+        Ok(()) => Ok(Some(f)),
+        // A file system without locks (some network mounts): the path lock warned.
+        Err(e) if unsupported(&e) => Ok(None),
+        Err(e) => Err(e),
+    }
+}
+
+/// A file system that does not do `flock` (ENOLCK, or not supported at all).
+fn unsupported(e: &std::io::Error) -> bool {
+    e.kind() == std::io::ErrorKind::Unsupported || e.raw_os_error() == Some(37)
 }
 
 /// Whether two real paths name one file (equal, or one inode through a hard link).

@@ -113,7 +113,7 @@ pub struct FrameWriter {
     /// Lines added to the `history` attribute when the file is closed (restarts).
     history: Vec<String>,
     /// A lock on the live file's inode while frames go in (see `files::hold`).
-    _held: std::fs::File,
+    _held: Option<std::fs::File>,
 }
 
 fn put_text(v: &mut netcdf::VariableMut, name: &str, value: &str) -> Result<()> {
