@@ -7,10 +7,10 @@
 //! smallest, seconds per particle-step at the largest within 1.5 x of the middle one,
 //! and under 2 KB of memory per particle at the largest.
 
+use crate::run::{child_run, read_summary};
 use anyhow::{bail, Context, Result};
 use serde::Serialize;
 use std::path::Path;
-use crate::run::{child_run, read_summary};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -79,7 +79,14 @@ pub struct BenchRow {
 }
 
 /// Runs every scene at every size (sequentially: they are timed).
-pub fn run(sizes: &[usize], scenes: &[BenchScene], steps: u64, rebuild_every: &[u32], petsc: &[String], progress: bool) -> Result<Vec<BenchRow>> {
+pub fn run(
+    sizes: &[usize],
+    scenes: &[BenchScene],
+    steps: u64,
+    rebuild_every: &[u32],
+    petsc: &[String],
+    progress: bool,
+) -> Result<Vec<BenchRow>> {
     let dir = std::env::temp_dir().join(format!("runout-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
     let mut rows = Vec::new();
@@ -88,7 +95,10 @@ pub fn run(sizes: &[usize], scenes: &[BenchScene], steps: u64, rebuild_every: &[
             for &n in sizes {
                 for &every in rebuild_every {
                     if progress {
-                        crate::errln!("bench: {} at {n} fluid particles, {steps} steps, preconditioner rebuilt every {every} step(s)", scene.name());
+                        crate::errln!(
+                            "bench: {} at {n} fluid particles, {steps} steps, preconditioner rebuilt every {every} step(s)",
+                            scene.name()
+                        );
                     }
                     rows.push(run_one(&dir, scene, n, steps, every, petsc)?);
                 }
@@ -150,7 +160,25 @@ fn run_one(dir: &Path, scene: BenchScene, n: usize, steps: u64, every: u32, pets
 pub fn table(rows: &[BenchRow]) -> String {
     let mut out = format!(
         "{:<10} {:>9} {:>7} {:>5} {:>4} {:>6} {:>4} {:>6} | {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} | {:>11} {:>8} {:>7}\n",
-        "scene", "fluid", "wall", "steps", "pc", "ppe it", "max", "visc it", "neigh", "density", "assemble", "setup", "solve", "viscous", "other", "s/step", "part-step/s", "peak MB", "B/part"
+        "scene",
+        "fluid",
+        "wall",
+        "steps",
+        "pc",
+        "ppe it",
+        "max",
+        "visc it",
+        "neigh",
+        "density",
+        "assemble",
+        "setup",
+        "solve",
+        "viscous",
+        "other",
+        "s/step",
+        "part-step/s",
+        "peak MB",
+        "B/part"
     );
     for r in rows {
         let ps = &r.per_step;
@@ -192,15 +220,32 @@ pub fn targets(rows: &[BenchRow]) -> Vec<String> {
         let (small, large) = (rs[0], rs[rs.len() - 1]);
         let verdict = |ok: bool| if ok { "meets" } else { "MISSES" };
         let it = large.ppe_iterations_mean / small.ppe_iterations_mean;
-        lines.push(format!("{}: PPE iterations at {} / at {} = {it:.2} ({} the 1.5 x target)", scene.name(), large.fluid, small.fluid, verdict(it <= 1.5)));
+        lines.push(format!(
+            "{}: PPE iterations at {} / at {} = {it:.2} ({} the 1.5 x target)",
+            scene.name(),
+            large.fluid,
+            small.fluid,
+            verdict(it <= 1.5)
+        ));
         if rs.len() >= 3 {
             let mid = rs[rs.len() - 2];
             let c = large.s_per_particle_step / mid.s_per_particle_step;
-            lines.push(format!("{}: seconds per particle-step at {} / at {} = {c:.2} ({} the 1.5 x target)", scene.name(), large.fluid, mid.fluid, verdict(c <= 1.5)));
+            lines.push(format!(
+                "{}: seconds per particle-step at {} / at {} = {c:.2} ({} the 1.5 x target)",
+                scene.name(),
+                large.fluid,
+                mid.fluid,
+                verdict(c <= 1.5)
+            ));
         }
         // At scale: the smaller runs carry the libraries' fixed ~45 MB.
         let b = large.bytes_per_particle;
-        lines.push(format!("{}: peak memory at {} particles {b:.0} bytes per particle ({} the 2 KB target)", scene.name(), large.fluid + large.wall, verdict(b < 2048.0)));
+        lines.push(format!(
+            "{}: peak memory at {} particles {b:.0} bytes per particle ({} the 2 KB target)",
+            scene.name(),
+            large.fluid + large.wall,
+            verdict(b < 2048.0)
+        ));
     }
     lines
 }

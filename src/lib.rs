@@ -34,14 +34,14 @@ macro_rules! errln {
 
 pub mod bench;
 pub mod output;
+pub mod petsc;
 pub mod reference;
 pub mod rheology;
-pub mod petsc;
 pub mod run;
 pub mod scene;
 pub mod simulation;
 pub mod solvers;
+pub mod sph;
 pub mod study;
 pub mod sweep;
 pub mod terrain;
-pub mod sph;

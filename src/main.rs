@@ -263,7 +263,9 @@ fn real_main() -> Result<ExitCode> {
             if json {
                 runout::outln!("{}", serde_json::to_string_pretty(&rows)?);
             } else {
-                runout::outln!("seconds per step by stage; pc: preconditioner rebuilt every N steps; B/part: peak memory over fluid + wall particles");
+                runout::outln!(
+                    "seconds per step by stage; pc: preconditioner rebuilt every N steps; B/part: peak memory over fluid + wall particles"
+                );
                 runout::out!("{}", runout::bench::table(&rows));
                 for line in runout::bench::targets(&rows) {
                     runout::outln!("{line}");
@@ -290,7 +292,9 @@ fn real_main() -> Result<ExitCode> {
         Command::Plot { output, dir, panels, force } => {
             match std::fs::metadata(&output) {
                 Ok(m) if m.is_file() => {}
-                Ok(_) => anyhow::bail!("cannot open {}: not a regular file; give the NetCDF output of `runout run --out`", output.display()),
+                Ok(_) => {
+                    anyhow::bail!("cannot open {}: not a regular file; give the NetCDF output of `runout run --out`", output.display())
+                }
                 Err(e) => anyhow::bail!("cannot open {}: {}", output.display(), runout::output::files::io_text(&e)),
             }
             let dir = dir.unwrap_or_else(|| output.with_extension(""));
@@ -306,7 +310,13 @@ fn real_main() -> Result<ExitCode> {
             let mut sim = runout::simulation::Simulation::new(s)?;
             let p = &sim.particles;
             runout::outln!("scene      {} ({})", sim.scene.name, scene.display());
-            runout::outln!("particles  {} fluid, {} wall (dx = {} m, h/dx = {})", p.n_fluid, p.n_wall(), sim.scene.resolution.dx, sim.scene.resolution.h_factor);
+            runout::outln!(
+                "particles  {} fluid, {} wall (dx = {} m, h/dx = {})",
+                p.n_fluid,
+                p.n_wall(),
+                sim.scene.resolution.dx,
+                sim.scene.resolution.h_factor
+            );
             runout::outln!("effects    {}", sim.effects().join(", "));
             let (dt, limit) = sim.dt_estimate();
             let end = sim.scene.time.end;
@@ -363,7 +373,15 @@ fn real_main() -> Result<ExitCode> {
             let command = std::env::args().collect::<Vec<_>>().join(" ");
             runout::run::catch_interrupts()?;
             let dump_ppe = dump_ppe.map(|d| (d, dump_steps.into_iter().collect()));
-            let opts = runout::run::RunOptions { out: out_claim.as_ref().map(|c| c.real.clone()), quiet, command, scene_text: text, restart: restart_real.map(|(_, r)| r), max_steps, dump_ppe };
+            let opts = runout::run::RunOptions {
+                out: out_claim.as_ref().map(|c| c.real.clone()),
+                quiet,
+                command,
+                scene_text: text,
+                restart: restart_real.map(|(_, r)| r),
+                max_steps,
+                dump_ppe,
+            };
             let (mut sum, outcome) = runout::run::run(scene_obj, &opts)?;
             sum.petsc_options.unused = runout::petsc::unused_options();
             if let Some(claim) = &summary_claim {
@@ -378,8 +396,19 @@ fn real_main() -> Result<ExitCode> {
                 runout::outln!("scene      {} ({origin})", sum.scene);
                 runout::outln!("particles  {} fluid, {} wall", sum.particles.fluid, sum.particles.wall);
                 runout::outln!("steps      {} to t = {:.4} s in {:.2} s wall", sum.steps, sum.sim_time_s, sum.wall_time_s);
-                runout::outln!("PPE        {} + {}: {:.1} iterations mean, {} max", sum.petsc_options.ksp_type, sum.petsc_options.pc_type, sum.ppe.iterations_mean, sum.ppe.iterations_max);
-                runout::outln!("run-out    {:.4} m (front of the fluid at the last frame); deposit toe {:.4} m, moved {:.4} m", sum.runout_m, sum.deposit_toe_m, sum.toe_travel_m);
+                runout::outln!(
+                    "PPE        {} + {}: {:.1} iterations mean, {} max",
+                    sum.petsc_options.ksp_type,
+                    sum.petsc_options.pc_type,
+                    sum.ppe.iterations_mean,
+                    sum.ppe.iterations_max
+                );
+                runout::outln!(
+                    "run-out    {:.4} m (front of the fluid at the last frame); deposit toe {:.4} m, moved {:.4} m",
+                    sum.runout_m,
+                    sum.deposit_toe_m,
+                    sum.toe_travel_m
+                );
                 if let Some(t) = sum.stopped_at_s {
                     runout::outln!("at rest    from t = {t:.3} s (kinetic energy below 1e-3 of its peak)");
                 }
@@ -387,7 +416,13 @@ fn real_main() -> Result<ExitCode> {
                     runout::outln!("lost       {} fluid particles left the domain", sum.particles.lost);
                 }
                 let t = &sum.timings;
-                let mut stages = vec![format!("neighbours {:.2}", t.neighbours), format!("density {:.2}", t.density), format!("PPE assemble {:.2}", t.ppe_assemble), format!("PPE setup {:.2}", t.ppe_setup), format!("PPE solve {:.2}", t.ppe_solve)];
+                let mut stages = vec![
+                    format!("neighbours {:.2}", t.neighbours),
+                    format!("density {:.2}", t.density),
+                    format!("PPE assemble {:.2}", t.ppe_assemble),
+                    format!("PPE setup {:.2}", t.ppe_setup),
+                    format!("PPE solve {:.2}", t.ppe_solve),
+                ];
                 if t.viscous > 0.0 {
                     stages.push(format!("viscous {:.2}", t.viscous));
                 }
@@ -397,7 +432,11 @@ fn real_main() -> Result<ExitCode> {
                 if t.output > 0.0 {
                     stages.push(format!("output {:.2}", t.output));
                 }
-                stages.push(format!("other {:.2} (of which {})", t.other, t.forces.iter().map(|(k, v)| format!("{k} {v:.2}")).collect::<Vec<_>>().join(", ")));
+                stages.push(format!(
+                    "other {:.2} (of which {})",
+                    t.other,
+                    t.forces.iter().map(|(k, v)| format!("{k} {v:.2}")).collect::<Vec<_>>().join(", ")
+                ));
                 runout::outln!("time (s)   {}", stages.join(", "));
                 if let Some(o) = &out_claim {
                     runout::outln!("output     {}", o.given.display());

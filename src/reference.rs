@@ -100,7 +100,8 @@ pub fn measure(sim: &mut Simulation, kind: ReferenceKind, data: Option<&[(f64, f
             let Some(Rheology::Bingham { viscosity: eta, yield_stress, .. }) = scene.fluid.rheology else {
                 return Err(SimError::Setup("bingham_poiseuille needs a Bingham fluid with a yield stress".into()));
             };
-            let tau_y = yield_stress.yield_stress.ok_or_else(|| SimError::Setup("bingham_poiseuille needs fluid.rheology.yield_stress".into()))?;
+            let tau_y =
+                yield_stress.yield_stress.ok_or_else(|| SimError::Setup("bingham_poiseuille needs fluid.rheology.yield_stress".into()))?;
             let (g, l, end) = (scene.fluid.density * scene.gravity[0], channel_width(scene), scene.time.end);
             let u_plug = bingham_poiseuille(0.5 * l, g, tau_y, eta, l);
             run_to(sim, end)?;

@@ -133,7 +133,9 @@ impl Rheology {
     pub fn eta_max(&self) -> f64 {
         match *self {
             Rheology::Newtonian { viscosity } => viscosity,
-            Rheology::Bingham { eta_max, .. } | Rheology::Papanastasiou { eta_max, .. } | Rheology::HerschelBulkley { eta_max, .. } => eta_max,
+            Rheology::Bingham { eta_max, .. } | Rheology::Papanastasiou { eta_max, .. } | Rheology::HerschelBulkley { eta_max, .. } => {
+                eta_max
+            }
         }
     }
 
@@ -238,7 +240,12 @@ mod tests {
         assert!((pap.viscosity(10.0, 0.0) - bing.viscosity(10.0, 0.0)).abs() < 1e-9, "large m g: Bingham");
         let hb = Rheology::HerschelBulkley { consistency: 1.0, index: 1.0, yield_stress: ys, eta_max: 1e8 };
         assert!((hb.viscosity(10.0, 0.0) - bing.viscosity(10.0, 0.0)).abs() < 1e-9, "n = 1: Bingham");
-        let shear_thinning = Rheology::HerschelBulkley { consistency: 2.0, index: 0.5, yield_stress: YieldStress { yield_stress: Some(0.0), ..Default::default() }, eta_max: 1e8 };
+        let shear_thinning = Rheology::HerschelBulkley {
+            consistency: 2.0,
+            index: 0.5,
+            yield_stress: YieldStress { yield_stress: Some(0.0), ..Default::default() },
+            eta_max: 1e8,
+        };
         assert!((shear_thinning.viscosity(4.0, 0.0) - 1.0).abs() < 1e-12);
     }
 

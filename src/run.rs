@@ -1,7 +1,7 @@
 //! Drives a simulation to its end time: output frames, progress, the summary, restarts
 //! and interruption.
 
-use crate::output::netcdf::{read_restart, rewrite, FrameDiagnostics, FrameWriter, Format, OutputMeta};
+use crate::output::netcdf::{read_restart, rewrite, Format, FrameDiagnostics, FrameWriter, OutputMeta};
 use crate::output::products::ProfileProducts;
 use crate::output::summary::{stop_time, ParticleCounts, PetscOptions, PpeSummary, Summary, ViscousSummary};
 use crate::scene::Scene;
@@ -77,7 +77,8 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Outcome)> {
                 crate::errln!("warning: {msg}");
                 sim.warnings.push(msg);
             }
-            let mut history = vec![format!("restarted at t = {} s (frame {}) from {} by: {}", r.state.time, r.frames - 1, from.display(), opts.command)];
+            let mut history =
+                vec![format!("restarted at t = {} s (frame {}) from {} by: {}", r.state.time, r.frames - 1, from.display(), opts.command)];
             history.extend(r.warnings.iter().map(|w| format!("  restart warning: {w}")));
             // The frames so far go into a fresh classic (live) copy under a temporary name,
             // renamed over the target: a torn last frame is left behind, a finished
@@ -85,7 +86,8 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Outcome)> {
             // moment leaves either the old file or the new one.
             let target = opts.out.clone().unwrap_or_else(|| from.clone());
             let tmp = crate::output::files::temp_beside(&target, "restart");
-            let copied = rewrite(from, &tmp, Format::Classic, r.frames, &[]).and_then(|_| std::fs::rename(&tmp, &target).with_context(|| format!("cannot move {} into place", target.display())));
+            let copied = rewrite(from, &tmp, Format::Classic, r.frames, &[])
+                .and_then(|_| std::fs::rename(&tmp, &target).with_context(|| format!("cannot move {} into place", target.display())));
             if let Err(e) = copied {
                 let _ = std::fs::remove_file(&tmp);
                 return Err(e.context(format!("cannot restart from {}", from.display())));
@@ -105,7 +107,8 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Outcome)> {
                 Some(path) => {
                     let petsc_options = crate::petsc::all_options();
                     let meta = OutputMeta { scene_text: &opts.scene_text, command: &opts.command, petsc_options: &petsc_options };
-                    let mut w = FrameWriter::create(path, &sim, &products, &meta).with_context(|| format!("cannot create NetCDF output {}", path.display()))?;
+                    let mut w = FrameWriter::create(path, &sim, &products, &meta)
+                        .with_context(|| format!("cannot create NetCDF output {}", path.display()))?;
                     w.write_frame(&sim, &products, &FrameDiagnostics::default()).context("writing NetCDF frame")?;
                     Some(w)
                 }
@@ -197,7 +200,15 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Outcome)> {
             }
         }
         bar.set_position(((sim.time / end) * 1000.0) as u64);
-        bar.set_message(format!("t = {:.4}/{:.3} s  step {}  dt {:.2e} ({})  PPE its {}", sim.time, end, sim.step, rep.dt, rep.limit.as_str(), rep.ppe_iterations));
+        bar.set_message(format!(
+            "t = {:.4}/{:.3} s  step {}  dt {:.2e} ({})  PPE its {}",
+            sim.time,
+            end,
+            sim.step,
+            rep.dt,
+            rep.limit.as_str(),
+            rep.ppe_iterations
+        ));
     }
     bar.finish_and_clear();
     if let Some(w) = writer {
@@ -210,7 +221,10 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Outcome)> {
     let error = match &outcome {
         Outcome::Completed => None,
         Outcome::Failed(e) => Some(e.to_string()),
-        Outcome::Interrupted => Some(format!("interrupted (SIGINT/SIGTERM) at t = {} s after step {}; the output holds every frame up to then", sim.time, sim.step)),
+        Outcome::Interrupted => Some(format!(
+            "interrupted (SIGINT/SIGTERM) at t = {} s after step {}; the output holds every frame up to then",
+            sim.time, sim.step
+        )),
     };
     let summary = Summary {
         scene: sim.scene.name.clone(),

@@ -2,11 +2,11 @@
 //! stepping, solver defaults and output. Every table rejects unknown keys, and
 //! `Scene::validate` names the key and the allowed range of every bad value.
 
-use serde::{Deserialize, Serialize};
 use crate::rheology::Rheology;
-use crate::terrain::{release_between, release_sites, Profile};
 use crate::sph::free_surface::SurfaceCondition;
 use crate::sph::ppe_source::SourceKind;
+use crate::terrain::{release_between, release_sites, Profile};
+use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 /// The built-in default scene: a small dam break that runs in seconds.
@@ -659,16 +659,24 @@ impl Scene {
             let scene = Scene::from_str_in(&text, &p, base)?;
             return Ok((scene, text));
         }
-        let invalid = |key: &str, o: &str, message: String| SceneError::Invalid { path: p.clone(), key: key.to_string(), message, at: format!(" (from --set {})", crate::output::files::shorten(o, 80)) };
+        let invalid = |key: &str, o: &str, message: String| SceneError::Invalid {
+            path: p.clone(),
+            key: key.to_string(),
+            message,
+            at: format!(" (from --set {})", crate::output::files::shorten(o, 80)),
+        };
         // The file's own syntax first, so its errors name the file's lines.
-        let mut doc: toml::Value = toml::from_str(&text).map_err(|e| SceneError::Parse { path: p.clone(), message: parse_message(&e, &text) })?;
+        let mut doc: toml::Value =
+            toml::from_str(&text).map_err(|e| SceneError::Parse { path: p.clone(), message: parse_message(&e, &text) })?;
         for o in overrides {
             let Some((key, value)) = o.split_once('=') else {
                 return Err(invalid(o, o, "an override is KEY=VALUE, e.g. time.end=10".into()));
             };
             let key = key.trim();
             let value: toml::Value = toml::from_str::<toml::Table>(&format!("v = {}", value.trim()))
-                .map_err(|e| invalid(key, o, format!("value {:?} is not TOML: {}", crate::output::files::shorten(value, 80), e.message().trim())))?
+                .map_err(|e| {
+                    invalid(key, o, format!("value {:?} is not TOML: {}", crate::output::files::shorten(value, 80), e.message().trim()))
+                })?
                 .remove("v")
                 .expect("parsed above");
             let parts: Vec<&str> = key.split('.').collect();
@@ -688,7 +696,12 @@ impl Scene {
         let scene: Scene = serde_path_to_error::deserialize(doc.clone()).map_err(|e| {
             let key = e.path().to_string();
             let message = e.inner().message().trim().replace('\n', " ");
-            SceneError::Invalid { path: p.clone(), key: key.clone(), message: format!("is wrong: {message}"), at: whereabouts(&key, &text, overrides) }
+            SceneError::Invalid {
+                path: p.clone(),
+                key: key.clone(),
+                message: format!("is wrong: {message}"),
+                at: whereabouts(&key, &text, overrides),
+            }
         })?;
         let scene = scene.finish(&p, base).map_err(|e| e.located(&text, overrides))?;
         let merged = format!("# {p} with --set {}\n{}", overrides.join(" --set "), toml::to_string(&doc).expect("a TOML value serialises"));
@@ -703,7 +716,8 @@ impl Scene {
 
     /// As `from_str`, with files the scene names read relative to `base`.
     pub fn from_str_in(text: &str, origin: &str, base: &Path) -> Result<Scene, SceneError> {
-        let scene: Scene = toml::from_str(text).map_err(|e| SceneError::Parse { path: origin.to_string(), message: parse_message(&e, text) })?;
+        let scene: Scene =
+            toml::from_str(text).map_err(|e| SceneError::Parse { path: origin.to_string(), message: parse_message(&e, text) })?;
         scene.finish(origin, base).map_err(|e| e.located(text, &[]))
     }
 
@@ -711,7 +725,8 @@ impl Scene {
     fn finish(mut self, origin: &str, base: &Path) -> Result<Scene, SceneError> {
         let scene = &mut self;
         if let Some(t) = &scene.terrain {
-            let invalid = |key: &str, message: String| SceneError::Invalid { path: origin.to_string(), key: key.into(), message, at: String::new() };
+            let invalid =
+                |key: &str, message: String| SceneError::Invalid { path: origin.to_string(), key: key.into(), message, at: String::new() };
             scene.profile = Some(match (&t.profile, &t.points) {
                 (Some(file), None) => Profile::from_csv(&base.join(file)).map_err(|m| invalid("terrain.profile", m))?,
                 (None, Some(points)) => Profile::new(points, "terrain.points").map_err(|m| invalid("terrain.points", m))?,
@@ -719,11 +734,18 @@ impl Scene {
             });
         }
         for (k, r) in scene.releases.iter_mut().enumerate() {
-            let invalid = |what: &str, message: String| SceneError::Invalid { path: origin.to_string(), key: format!("release[{k}]{what}"), message, at: String::new() };
+            let invalid = |what: &str, message: String| SceneError::Invalid {
+                path: origin.to_string(),
+                key: format!("release[{k}]{what}"),
+                message,
+                at: String::new(),
+            };
             r.pre_failure_profile = match (&r.polygon, &r.pre_failure, &r.pre_failure_points) {
                 (Some(_), None, None) => None,
                 (None, Some(file), None) => Some(Profile::from_csv(&base.join(file)).map_err(|m| invalid(".pre_failure", m))?),
-                (None, None, Some(points)) => Some(Profile::new(points, &format!("release[{k}].pre_failure_points")).map_err(|m| invalid(".pre_failure_points", m))?),
+                (None, None, Some(points)) => {
+                    Some(Profile::new(points, &format!("release[{k}].pre_failure_points")).map_err(|m| invalid(".pre_failure_points", m))?)
+                }
                 _ => return Err(invalid("", "needs exactly one of `polygon`, `pre_failure` (a CSV file) or `pre_failure_points`".into())),
             };
             if r.pre_failure_profile.is_some() && scene.profile.is_none() {
@@ -733,7 +755,12 @@ impl Scene {
         if let Some(r) = scene.reference.as_mut() {
             r.data_path = r.data.as_ref().map(|d| base.join(d));
             if r.kind == ReferenceKind::MartinMoyceFront && r.data.is_none() {
-                return Err(SceneError::Invalid { path: origin.to_string(), key: "reference.data".into(), message: "martin_moyce_front needs the experiment's CSV (T, Z)".into(), at: String::new() });
+                return Err(SceneError::Invalid {
+                    path: origin.to_string(),
+                    key: "reference.data".into(),
+                    message: "martin_moyce_front needs the experiment's CSV (T, Z)".into(),
+                    at: String::new(),
+                });
             }
         }
         self.validate(origin)?;
@@ -749,10 +776,15 @@ impl Scene {
     }
 
     fn validate(&self, origin: &str) -> Result<(), SceneError> {
-        let bad = |key: &str, message: String| Err(SceneError::Invalid { path: origin.to_string(), key: key.to_string(), message, at: String::new() });
+        let bad = |key: &str, message: String| {
+            Err(SceneError::Invalid { path: origin.to_string(), key: key.to_string(), message, at: String::new() })
+        };
         // A name ends up in NetCDF attributes and file names: C strings end at a NUL.
         if self.name.trim().is_empty() || self.name.chars().any(|c| c.is_control()) {
-            return bad("name", format!("must be a non-empty name without control characters, got {:?}", crate::output::files::shorten(&self.name, 60)));
+            return bad(
+                "name",
+                format!("must be a non-empty name without control characters, got {:?}", crate::output::files::shorten(&self.name, 60)),
+            );
         }
         if self.description.chars().any(|c| c.is_control() && c != '\n' && c != '\t') {
             return bad("description", "must not contain control characters (other than newline and tab)".into());
@@ -868,7 +900,8 @@ impl Scene {
         for r in &self.releases {
             if let Some(poly) = &r.polygon {
                 let (xs, zs): (Vec<f64>, Vec<f64>) = poly.iter().map(|v| (v[0], v[1])).unzip();
-                let span = |v: &[f64]| v.iter().cloned().fold(f64::NEG_INFINITY, f64::max) - v.iter().cloned().fold(f64::INFINITY, f64::min);
+                let span =
+                    |v: &[f64]| v.iter().cloned().fold(f64::NEG_INFINITY, f64::max) - v.iter().cloned().fold(f64::INFINITY, f64::min);
                 sites += (span(&xs) * span(&zs) / (dx * dx)).abs();
             }
             if let Some(pre) = &r.pre_failure_profile {
@@ -884,7 +917,10 @@ impl Scene {
             sites += ((b - a) + dz) / dx * (2.0 * self.resolution.h_factor + 1.0);
         }
         if !(sites.is_finite() && sites <= MAX_SITES) {
-            return bad("resolution.dx", format!("lays out about {sites:.3e} particles at dx = {dx} m, more than {MAX_SITES:e}: raise dx or shrink the scene"));
+            return bad(
+                "resolution.dx",
+                format!("lays out about {sites:.3e} particles at dx = {dx} m, more than {MAX_SITES:e}: raise dx or shrink the scene"),
+            );
         }
         if self.fluid_blocks.is_empty() && self.releases.is_empty() {
             return bad("fluid_block", "at least one [[fluid_block]] or [[release]] is required".into());
@@ -904,7 +940,10 @@ impl Scene {
                 None => format!("release[{k}].pre_failure"),
             };
             if r.sites(self.resolution.dx, self.profile.as_ref()).is_empty() {
-                return bad(&key, "holds no particle above the terrain: the release zone lies under the terrain (or is thinner than dx)".into());
+                return bad(
+                    &key,
+                    "holds no particle above the terrain: the release zone lies under the terrain (or is thinner than dx)".into(),
+                );
             }
         }
         let check_rect = |key: String, min: [f64; 2], max: [f64; 2]| -> Result<(), SceneError> {
@@ -912,7 +951,10 @@ impl Scene {
                 return bad(&key, "corners must be finite".into());
             }
             if !(max[0] - min[0] >= self.resolution.dx && max[1] - min[1] >= self.resolution.dx) {
-                return bad(&key, format!("max must exceed min by at least dx = {} in x and z, got min {:?} max {:?}", self.resolution.dx, min, max));
+                return bad(
+                    &key,
+                    format!("max must exceed min by at least dx = {} in x and z, got min {:?} max {:?}", self.resolution.dx, min, max),
+                );
             }
             Ok(())
         };

@@ -13,16 +13,16 @@ use crate::petsc::PetscError;
 use crate::rheology::Rheology;
 use crate::scene::{GradientKind, Scene, ViscousScheme};
 use crate::sph::density::DensityField;
-use crate::sph::free_surface::{self, DeficiencyTable};
 use crate::sph::forces::{Force, ForceContext, Gravity, NewtonianViscosity, WallRepulsion};
+use crate::sph::free_surface::{self, DeficiencyTable};
 use crate::sph::kernel::CubicSpline;
 use crate::sph::neighbours::NeighbourList;
+use crate::sph::outflow::Outflow;
 use crate::sph::particles::Particles;
 use crate::sph::ppe_file::PpeDump;
 use crate::sph::ppe_source::SourceTerm;
-use crate::sph::outflow::Outflow;
-use crate::sph::shifting::Shifting;
 use crate::sph::pressure::{ppe_ksp_defaults, pressure_acceleration, pressure_acceleration_corrected, PpeSystem, PressureSolver};
+use crate::sph::shifting::Shifting;
 use crate::sph::timestep::{Limit, TimeStepper};
 use crate::sph::viscous::{self, ImplicitViscosity};
 use crate::sph::walls;
@@ -194,7 +194,9 @@ impl Simulation {
         let outflow = Outflow::new(&particles, 2.0 * kernel.h);
         let mut warnings = Vec::new();
         if particles.n_wall() == 0 && g > 0.0 {
-            let msg = "the scene has no walls (no [[box]], [[wall]] or [terrain]): nothing holds the fluid, which falls freely under gravity".to_string();
+            let msg =
+                "the scene has no walls (no [[box]], [[wall]] or [terrain]): nothing holds the fluid, which falls freely under gravity"
+                    .to_string();
             crate::errln!("warning: {msg}");
             warnings.push(msg);
         }
@@ -243,8 +245,14 @@ impl Simulation {
         if let Some(rs) = &self.rheology {
             e.push(format!("rheology ({})", rs.model.name()));
         }
-        e.push(format!("pressure projection (source {:?}, gradient {:?})", self.scene.pressure.source, self.scene.pressure.gradient).to_lowercase());
-        e.push(format!("free surface ({:?}, threshold {})", self.scene.free_surface.condition, self.scene.free_surface.threshold).to_lowercase());
+        e.push(
+            format!("pressure projection (source {:?}, gradient {:?})", self.scene.pressure.source, self.scene.pressure.gradient)
+                .to_lowercase(),
+        );
+        e.push(
+            format!("free surface ({:?}, threshold {})", self.scene.free_surface.condition, self.scene.free_surface.threshold)
+                .to_lowercase(),
+        );
         if let Some(sh) = &self.shifting {
             e.push(format!("particle shifting ({:?}, A = {})", sh.model, sh.coefficient).to_lowercase());
         }
@@ -318,7 +326,9 @@ impl Simulation {
     pub fn restore(&mut self, state: &SavedState) -> Result<(), SimError> {
         let p = &mut self.particles;
         let nf = p.n_fluid;
-        for (name, v) in [("x", &state.x), ("z", &state.z), ("u", &state.u), ("w", &state.w), ("pressure", &state.pressure), ("density", &state.density)] {
+        for (name, v) in
+            [("x", &state.x), ("z", &state.z), ("u", &state.u), ("w", &state.w), ("pressure", &state.pressure), ("density", &state.density)]
+        {
             if v.len() != nf {
                 return Err(SimError::Setup(format!("the restart frame has {} values of {name} for {nf} fluid particles", v.len())));
             }
@@ -472,7 +482,8 @@ impl Simulation {
 
         // 4. pressure Poisson equation
         let fs = &self.scene.free_surface;
-        let surface = free_surface::classify(p, &self.neighbours, &self.kernel, &density.raw, rho0, fs.threshold, fs.condition, &self.deficiency);
+        let surface =
+            free_surface::classify(p, &self.neighbours, &self.kernel, &density.raw, rho0, fs.threshold, fs.condition, &self.deficiency);
         let source = self.source.compute(p, &self.neighbours, &self.kernel, &density, rho0, gravity, dt);
         let mut sys = PpeSystem::assemble(p, &self.neighbours, &self.kernel, &density, &surface, &source, rho0, gravity);
         let guess: Vec<f64> = sys.particle_of.iter().map(|&i| p.pressure[i as usize]).collect();

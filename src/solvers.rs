@@ -7,10 +7,10 @@
 //! `runout run --dump-ppe`, all in this process: option set k is given to PETSc under
 //! the prefix `try{k}_`, so each set configures its own KSP.
 
+use crate::run::{child_run, read_summary};
 use crate::scene::Scene;
 use anyhow::{Context, Result};
 use serde::Serialize;
-use crate::run::{child_run, read_summary};
 use std::path::Path;
 
 /// The default comparison; the direct solve only below `DIRECT_MAX` unknowns.
@@ -58,7 +58,8 @@ fn option_sets(tries: &[String], unknowns: f64) -> Vec<String> {
 
 pub fn compare(scene_path: &Path, scene: &Scene, steps: u64, tries: &[String]) -> Result<Vec<SolverRow>> {
     // The unknowns are about the fluid particles.
-    let fluid: f64 = scene.fluid_blocks.iter().map(|r| (r.max[0] - r.min[0]) * (r.max[1] - r.min[1])).sum::<f64>() / scene.resolution.dx.powi(2);
+    let fluid: f64 =
+        scene.fluid_blocks.iter().map(|r| (r.max[0] - r.min[0]) * (r.max[1] - r.min[1])).sum::<f64>() / scene.resolution.dx.powi(2);
     let sets = option_sets(tries, fluid);
     let dir = std::env::temp_dir().join(format!("runout-solvers-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
@@ -66,7 +67,9 @@ pub fn compare(scene_path: &Path, scene: &Scene, steps: u64, tries: &[String]) -
     for (k, set) in sets.iter().enumerate() {
         let summary = dir.join(format!("set{k}.json"));
         let petsc: Vec<String> = set.split_whitespace().map(String::from).collect();
-        let out = child_run(scene_path, &summary, &["--max-steps".into(), steps.to_string()], &petsc)?.output().context("cannot start a solver run")?;
+        let out = child_run(scene_path, &summary, &["--max-steps".into(), steps.to_string()], &petsc)?
+            .output()
+            .context("cannot start a solver run")?;
         let Some(s) = read_summary(&summary) else {
             let err = String::from_utf8_lossy(&out.stderr).lines().last().unwrap_or("failed").to_string();
             rows.push(SolverRow::failed(set, err));
@@ -150,7 +153,12 @@ pub fn compare_saved(files: &[std::path::PathBuf], tries: &[String]) -> Result<V
                     solve += sol.solve_s;
                     res_max = res_max.max(sol.residual);
                     if !sol.stats.converged() && error.is_none() {
-                        error = Some(format!("{} did not converge: {} after {} iterations", file.display(), sol.stats.reason_text, sol.stats.iterations));
+                        error = Some(format!(
+                            "{} did not converge: {} after {} iterations",
+                            file.display(),
+                            sol.stats.reason_text,
+                            sol.stats.iterations
+                        ));
                     }
                 }
                 Err(e) => {
@@ -183,7 +191,10 @@ pub fn compare_saved(files: &[std::path::PathBuf], tries: &[String]) -> Result<V
 }
 
 pub fn table(rows: &[SolverRow]) -> String {
-    let mut out = format!("{:<58} {:>6} {:<16} {:>6} {:>5} {:>9} {:>9} {:>10}  {}\n", "options", "ksp", "pc", "its", "max", "setup ms", "solve ms", "residual", "result");
+    let mut out = format!(
+        "{:<58} {:>6} {:<16} {:>6} {:>5} {:>9} {:>9} {:>10}  {}\n",
+        "options", "ksp", "pc", "its", "max", "setup ms", "solve ms", "residual", "result"
+    );
     for r in rows {
         out.push_str(&format!(
             "{:<58} {:>6} {:<16} {:>6.1} {:>5} {:>9.3} {:>9.3} {:>10.1e}  {}\n",
@@ -207,7 +218,10 @@ mod tests {
 
     #[test]
     fn options_get_the_prefix_and_values_stay() {
-        assert_eq!(prefixed("-ksp_type cg -ksp_rtol 1e-6 -pc_hypre_boomeramg_strong_threshold 0.5", "try1_"), "-try1_ksp_type cg -try1_ksp_rtol 1e-6 -try1_pc_hypre_boomeramg_strong_threshold 0.5");
+        assert_eq!(
+            prefixed("-ksp_type cg -ksp_rtol 1e-6 -pc_hypre_boomeramg_strong_threshold 0.5", "try1_"),
+            "-try1_ksp_type cg -try1_ksp_rtol 1e-6 -try1_pc_hypre_boomeramg_strong_threshold 0.5"
+        );
         assert_eq!(prefixed("-ksp_divtol -1 -ksp_monitor", "t_"), "-t_ksp_divtol -1 -t_ksp_monitor");
     }
 }

@@ -53,7 +53,8 @@ pub fn run(path: &Path, dxs: &[f64], rtols: &[f64], h_factors: &[f64], progress:
         None => None,
     };
     let or_scene = |v: &[f64], s: f64| if v.is_empty() { vec![s] } else { v.to_vec() };
-    let (dxs, rtols, hfs) = (or_scene(dxs, base.resolution.dx), or_scene(rtols, base.solver.rtol), or_scene(h_factors, base.resolution.h_factor));
+    let (dxs, rtols, hfs) =
+        (or_scene(dxs, base.resolution.dx), or_scene(rtols, base.solver.rtol), or_scene(h_factors, base.resolution.h_factor));
     let mut rows = Vec::new();
     let mut what = String::new();
     for &h in &hfs {
@@ -66,11 +67,22 @@ pub fn run(path: &Path, dxs: &[f64], rtols: &[f64], h_factors: &[f64], progress:
                 }
                 let started = Instant::now();
                 let mut sim = Simulation::new(scene)?;
-                let Measured { error, what: w, .. } = reference::measure(&mut sim, spec.kind, data.as_deref()).with_context(|| format!("the run at dx = {dx}, h/dx = {h}, rtol = {rtol:e}"))?;
+                let Measured { error, what: w, .. } = reference::measure(&mut sim, spec.kind, data.as_deref())
+                    .with_context(|| format!("the run at dx = {dx}, h/dx = {h}, rtol = {rtol:e}"))?;
                 let wall_s = started.elapsed().as_secs_f64();
                 what = w;
                 let its = sim.ppe_iterations_total as f64 / sim.step.max(1) as f64;
-                rows.push(StudyRow { dx, h_factor: h, rtol, fluid: sim.particles.n_fluid, steps: sim.step, ppe_iterations_mean: its, wall_s, error, best: false });
+                rows.push(StudyRow {
+                    dx,
+                    h_factor: h,
+                    rtol,
+                    fluid: sim.particles.n_fluid,
+                    steps: sim.step,
+                    ppe_iterations_mean: its,
+                    wall_s,
+                    error,
+                    best: false,
+                });
             }
         }
     }
@@ -93,7 +105,10 @@ fn mark_pareto(rows: &mut [StudyRow]) {
 
 pub fn table(study: &Study) -> String {
     let mut out = format!("{}: error = {}; * = Pareto front (no faster run is more accurate)\n", study.scene, study.measure);
-    out.push_str(&format!("{:>10} {:>5} {:>8} {:>7} {:>6} {:>7} {:>9} {:>9}\n", "dx (m)", "h/dx", "rtol", "fluid", "steps", "PPE it", "wall (s)", "error"));
+    out.push_str(&format!(
+        "{:>10} {:>5} {:>8} {:>7} {:>6} {:>7} {:>9} {:>9}\n",
+        "dx (m)", "h/dx", "rtol", "fluid", "steps", "PPE it", "wall (s)", "error"
+    ));
     for r in &study.rows {
         out.push_str(&format!(
             "{:>10} {:>5} {:>8.0e} {:>7} {:>6} {:>7.1} {:>9.2} {:>8.2}%{}\n",
@@ -119,9 +134,15 @@ pub const FILES: [&str; 2] = ["study.csv", "study.png"];
 pub fn write(study: &Study, dir: &Path) -> Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let csv = dir.join("study.csv");
-    let mut text = format!("# runout study of {}: error = {}\ndx_m,h_factor,rtol,fluid,steps,ppe_iterations_mean,wall_s,error,pareto\n", study.scene, study.measure);
+    let mut text = format!(
+        "# runout study of {}: error = {}\ndx_m,h_factor,rtol,fluid,steps,ppe_iterations_mean,wall_s,error,pareto\n",
+        study.scene, study.measure
+    );
     for r in &study.rows {
-        text.push_str(&format!("{},{},{:e},{},{},{:.2},{:.3},{:.5},{}\n", r.dx, r.h_factor, r.rtol, r.fluid, r.steps, r.ppe_iterations_mean, r.wall_s, r.error, r.best));
+        text.push_str(&format!(
+            "{},{},{:e},{},{},{:.2},{:.3},{:.5},{}\n",
+            r.dx, r.h_factor, r.rtol, r.fluid, r.steps, r.ppe_iterations_mean, r.wall_s, r.error, r.best
+        ));
     }
     crate::output::files::write_atomic(&csv, text.as_bytes()).with_context(|| format!("cannot write {}", csv.display()))?;
     let png = dir.join("study.png");
@@ -158,10 +179,18 @@ fn draw(study: &Study, path: &Path) -> Result<(), Box<dyn std::error::Error>> {
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2)));
         chart.draw_series(pts.iter().map(|r| {
             let style = if r.best { colour.filled() } else { colour.stroke_width(2) };
-            EmptyElement::at((r.wall_s, r.error)) + Circle::new((0, 0), 6, style) + Text::new(format!("dx {}", r.dx), (8, -12), ("sans-serif", 12))
+            EmptyElement::at((r.wall_s, r.error))
+                + Circle::new((0, 0), 6, style)
+                + Text::new(format!("dx {}", r.dx), (8, -12), ("sans-serif", 12))
         }))?;
     }
-    chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).position(SeriesLabelPosition::UpperRight).label_font(("sans-serif", 13)).draw()?;
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::UpperRight)
+        .label_font(("sans-serif", 13))
+        .draw()?;
     root.present()?;
     Ok(())
 }

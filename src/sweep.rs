@@ -3,9 +3,9 @@
 //! processes (PETSc is one per process) up to `jobs` at a time, compared by run-out
 //! like the seed paper's Table 3.
 
+use crate::run::{child_run, read_summary};
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
-use crate::run::{child_run, read_summary};
 
 /// One `--vary` argument: parameters scaled together by each factor in turn.
 #[derive(Debug, Clone, PartialEq)]
@@ -17,7 +17,8 @@ pub struct Variation {
 impl Variation {
     /// Parses "viscosity=x0.2,x5" or "cohesion,friction=x0.5,x2".
     pub fn parse(spec: &str) -> Result<Variation> {
-        let (names, factors) = spec.split_once('=').with_context(|| format!("--vary {spec:?}: expected NAMES=xF,xF (e.g. viscosity=x0.2,x5)"))?;
+        let (names, factors) =
+            spec.split_once('=').with_context(|| format!("--vary {spec:?}: expected NAMES=xF,xF (e.g. viscosity=x0.2,x5)"))?;
         let names: Vec<String> = names.split(',').map(|n| n.trim().to_string()).filter(|n| !n.is_empty()).collect();
         if names.is_empty() {
             bail!("--vary {spec:?}: no parameter named before '='");
@@ -27,7 +28,10 @@ impl Variation {
                 bail!("--vary {spec:?}: {n} is named twice; each parameter once per variant (the factors would multiply)");
             }
             if !PARAMETERS.iter().any(|(p, _)| p == n) {
-                bail!("--vary {spec:?}: unknown parameter {n:?}; known: {}", PARAMETERS.iter().map(|(p, _)| *p).collect::<Vec<_>>().join(", "));
+                bail!(
+                    "--vary {spec:?}: unknown parameter {n:?}; known: {}",
+                    PARAMETERS.iter().map(|(p, _)| *p).collect::<Vec<_>>().join(", ")
+                );
             }
         }
         let factors = factors
@@ -226,7 +230,8 @@ mod tests {
 
     #[test]
     fn scales_the_parameter_where_it_lives() {
-        let mut d: toml::Value = toml::from_str("[fluid]\ndensity = 1000.0\n[fluid.rheology]\nmodel = \"bingham\"\nviscosity = 20\ncohesion = 100.0\n").unwrap();
+        let mut d: toml::Value =
+            toml::from_str("[fluid]\ndensity = 1000.0\n[fluid.rheology]\nmodel = \"bingham\"\nviscosity = 20\ncohesion = 100.0\n").unwrap();
         scale(&mut d, "viscosity", 5.0).unwrap();
         scale(&mut d, "cohesion", 0.5).unwrap();
         assert_eq!(d["fluid"]["rheology"]["viscosity"].as_float(), Some(100.0));

@@ -117,7 +117,8 @@ impl Profile {
                 (nx / l, nz / l)
             })
             .collect();
-        let seg_len: Vec<f64> = (0..n_pts - 1).map(|k| ((self.x[k + 1] - self.x[k]).powi(2) + (self.z[k + 1] - self.z[k]).powi(2)).sqrt()).collect();
+        let seg_len: Vec<f64> =
+            (0..n_pts - 1).map(|k| ((self.x[k + 1] - self.x[k]).powi(2) + (self.z[k + 1] - self.z[k]).powi(2)).sqrt()).collect();
         let total: f64 = seg_len.iter().sum();
         let stations = ((total / dx).round() as usize).max(1);
         let ds = total / stations as f64;
@@ -137,7 +138,13 @@ impl Profile {
             let blend = (2.0 * dx).min(0.5 * seg_len[k]);
             let (from_start, from_end) = (s - start, start + seg_len[k] - s);
             let sn = seg_normal(k);
-            let (v, f) = if from_start < blend { (vertex_normal[k], from_start / blend) } else if from_end < blend { (vertex_normal[k + 1], from_end / blend) } else { (sn, 1.0) };
+            let (v, f) = if from_start < blend {
+                (vertex_normal[k], from_start / blend)
+            } else if from_end < blend {
+                (vertex_normal[k + 1], from_end / blend)
+            } else {
+                (sn, 1.0)
+            };
             let (nx, nz) = ((1.0 - f) * v.0 + f * sn.0, (1.0 - f) * v.1 + f * sn.1);
             let l = (nx * nx + nz * nz).sqrt();
             let (nx, nz) = (nx / l, nz / l);

@@ -85,7 +85,12 @@ fn non_positive_density_dx_viscosity_and_bad_friction() {
     refuses_scene(dam_break_with("dx = 0.005", "dx = 0.0"), &["resolution.dx"]);
     refuses_scene(dam_break_with("dx = 0.005", "dx = -0.005"), &["resolution.dx"]);
     refuses_scene(dam_break_with("viscosity = 1.0e-3", "viscosity = -1.0"), &["fluid.viscosity"]);
-    let bingham = |phi: &str| dam_break_with("viscosity = 1.0e-3", &format!("\n[fluid.rheology]\nmodel = \"bingham\"\nviscosity = 1.0\ncohesion = 10.0\nfriction_deg = {phi}"));
+    let bingham = |phi: &str| {
+        dam_break_with(
+            "viscosity = 1.0e-3",
+            &format!("\n[fluid.rheology]\nmodel = \"bingham\"\nviscosity = 1.0\ncohesion = 10.0\nfriction_deg = {phi}"),
+        )
+    };
     refuses_scene(bingham("90.0"), &["friction_deg"]);
     refuses_scene(bingham("-1.0"), &["friction_deg"]);
     refuses_scene(bingham("nan"), &["friction_deg"]);
@@ -96,7 +101,9 @@ fn bad_terrain_profiles_name_file_and_line() {
     let scene = |csv: &str| {
         let path = tmp(&format!("profile-{:x}.csv", fxhash(csv, "")));
         std::fs::write(&path, csv).unwrap();
-        let text = std::fs::read_to_string(case("slope_release.toml")).unwrap().replace("points = [[-0.1, 1.26], [2.0, 0.0], [5.0, 0.0]]", &format!("profile = {:?}", path.to_str().unwrap()));
+        let text = std::fs::read_to_string(case("slope_release.toml"))
+            .unwrap()
+            .replace("points = [[-0.1, 1.26], [2.0, 0.0], [5.0, 0.0]]", &format!("profile = {:?}", path.to_str().unwrap()));
         let p = tmp(&format!("terrain-{:x}.toml", fxhash(csv, "t")));
         std::fs::write(&p, text).unwrap();
         p
@@ -112,9 +119,13 @@ fn bad_terrain_profiles_name_file_and_line() {
 #[test]
 fn release_zones_under_or_outside_the_terrain() {
     let base = std::fs::read_to_string(case("slope_release.toml")).unwrap();
-    for (poly, needle) in [("[[2.5, -0.5], [3.5, -0.5], [3.0, -0.1]]", "under the terrain"), ("[[-1.0, 1.17], [0.5, 0.9], [0.5, 1.1]]", "outside the terrain profile")] {
+    for (poly, needle) in [
+        ("[[2.5, -0.5], [3.5, -0.5], [3.0, -0.1]]", "under the terrain"),
+        ("[[-1.0, 1.17], [0.5, 0.9], [0.5, 1.1]]", "outside the terrain profile"),
+    ] {
         let p = tmp(&format!("release-{:x}.toml", fxhash(poly, "")));
-        std::fs::write(&p, base.replace("polygon = [[0.05, 1.17], [0.5, 0.9], [0.5, 1.1], [0.05, 1.37]]", &format!("polygon = {poly}"))).unwrap();
+        std::fs::write(&p, base.replace("polygon = [[0.05, 1.17], [0.5, 0.9], [0.5, 1.1], [0.05, 1.37]]", &format!("polygon = {poly}")))
+            .unwrap();
         refuses_scene(p, &["release[0].polygon", needle]);
     }
 }
@@ -142,7 +153,11 @@ fn a_disk_that_fills_up_mid_run_keeps_the_frames_before() {
     // where it is refused the test says so and checks nothing.
     let dir = tmp("small");
     std::fs::create_dir_all(&dir).unwrap();
-    let mounted = Command::new("mount").args(["-t", "tmpfs", "-o", "size=400k", "tmpfs", dir.to_str().unwrap()]).status().map(|s| s.success()).unwrap_or(false);
+    let mounted = Command::new("mount")
+        .args(["-t", "tmpfs", "-o", "size=400k", "tmpfs", dir.to_str().unwrap()])
+        .status()
+        .map(|s| s.success())
+        .unwrap_or(false);
     if !mounted {
         println!("skipped: cannot mount a small tmpfs here (not root)");
         return;
@@ -170,7 +185,20 @@ fn petsc_trouble_and_foreign_restart_files() {
     // A restart from another scene's output.
     let other = tmp("other.nc");
     let _ = std::fs::remove_file(&other);
-    let out = runout().args(["run", &case("hydrostatic.toml"), "-q", "--set", "time.end=0.004", "--set", "output.interval=0.002", "--out", other.to_str().unwrap()]).output().unwrap();
+    let out = runout()
+        .args([
+            "run",
+            &case("hydrostatic.toml"),
+            "-q",
+            "--set",
+            "time.end=0.004",
+            "--set",
+            "output.interval=0.002",
+            "--out",
+            other.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let before = std::fs::read(&other).unwrap();
     refuses(&["run", &scene, "-q", "--restart", other.to_str().unwrap()], &["hydrostatic", "dam_break", "cannot restart"]);
@@ -223,7 +251,9 @@ fn sweep_refuses_a_parameter_named_twice() {
 #[test]
 fn csv_inputs_with_a_byte_order_mark_or_of_no_file_kind() {
     let scene_with = |csv_path: &str, k: usize| {
-        let text = std::fs::read_to_string(case("slope_release.toml")).unwrap().replace("points = [[-0.1, 1.26], [2.0, 0.0], [5.0, 0.0]]", &format!("profile = {csv_path:?}"));
+        let text = std::fs::read_to_string(case("slope_release.toml"))
+            .unwrap()
+            .replace("points = [[-0.1, 1.26], [2.0, 0.0], [5.0, 0.0]]", &format!("profile = {csv_path:?}"));
         let p = tmp(&format!("csv-kind-{k}.toml"));
         std::fs::write(&p, text).unwrap();
         p
@@ -235,7 +265,10 @@ fn csv_inputs_with_a_byte_order_mark_or_of_no_file_kind() {
     assert_eq!(s.profile.unwrap().x.len(), 3);
     let csv = tmp("bom-nohdr.csv");
     std::fs::write(&csv, "\u{feff}-0.1,1.26\n2.0,0.0\n5.0,0.0\n").unwrap();
-    assert_eq!(runout::scene::Scene::from_file(&scene_with(csv.to_str().unwrap(), 1)).expect("BOM before data").profile.unwrap().x.len(), 3);
+    assert_eq!(
+        runout::scene::Scene::from_file(&scene_with(csv.to_str().unwrap(), 1)).expect("BOM before data").profile.unwrap().x.len(),
+        3
+    );
     // A device reads without end: refused at once.
     let t0 = std::time::Instant::now();
     refuses_scene(scene_with("/dev/zero", 2), &["/dev/zero", "not a regular file"]);
@@ -253,7 +286,9 @@ fn long_lines_are_not_echoed_whole() {
     assert!(err.len() < 1000, "{} bytes of message", err.len());
     let csv = tmp("long-line.csv");
     std::fs::write(&csv, format!("x,z\n-0.1,1.26\n2.0,{long}\n5,0\n")).unwrap();
-    let text = std::fs::read_to_string(case("slope_release.toml")).unwrap().replace("points = [[-0.1, 1.26], [2.0, 0.0], [5.0, 0.0]]", &format!("profile = {:?}", csv.to_str().unwrap()));
+    let text = std::fs::read_to_string(case("slope_release.toml"))
+        .unwrap()
+        .replace("points = [[-0.1, 1.26], [2.0, 0.0], [5.0, 0.0]]", &format!("profile = {:?}", csv.to_str().unwrap()));
     let sc = tmp("long-line-csv.toml");
     std::fs::write(&sc, text).unwrap();
     let err = refuses_scene_err(sc, &["line 3", "non-numeric"]);
@@ -271,7 +306,9 @@ fn refuses_scene_err(p: PathBuf, needles: &[&str]) -> String {
 
 #[test]
 fn os_errors_are_said_once() {
-    for args in [vec!["run", "/nonexistent/scene.toml"], vec!["solvers", "--load", "/nonexistent/ppe.petsc"], vec!["plot", "/nonexistent/out.nc"]] {
+    for args in
+        [vec!["run", "/nonexistent/scene.toml"], vec!["solvers", "--load", "/nonexistent/ppe.petsc"], vec!["plot", "/nonexistent/out.nc"]]
+    {
         let err = refuses(&args, &["No such file"]);
         assert_eq!(err.matches("No such file").count(), 1, "{err}");
         assert!(!err.contains("os error"), "{err}");
@@ -286,7 +323,12 @@ fn release_polygons_that_enclose_nothing_or_cross_themselves() {
     for (k, (new, needle)) in [
         ("polygon = []", "at least three"),
         ("polygon = [[0.05, 1.17], [0.5, 0.9]]", "at least three"),
-        ("polygon = [[0.05, 1.17], [0.5, 0.9], [0.5, 1.1], [0.05, 1.37]]".replace("[0.5, 1.1], [0.05, 1.37]", "[0.05, 1.37], [0.5, 1.1]").leak() as &str, "crosses itself"),
+        (
+            "polygon = [[0.05, 1.17], [0.5, 0.9], [0.5, 1.1], [0.05, 1.37]]"
+                .replace("[0.5, 1.1], [0.05, 1.37]", "[0.05, 1.37], [0.5, 1.1]")
+                .leak() as &str,
+            "crosses itself",
+        ),
         ("polygon = [[0.1, 1.2], [0.2, 1.2], [0.3, 1.2]]", "no area"),
     ]
     .into_iter()
@@ -327,21 +369,30 @@ fn petsc_garbage_is_reported_alike_from_both_sources() {
     assert!(!out.status.success() && b.contains("`garbage` is neither an option") && b.contains("PETSC_OPTIONS"), "{b}");
     assert_eq!(a.replace("the command line after --", "X"), b.replace("PETSC_OPTIONS", "X"));
     // A missing options file: one line naming it, no PETSc traceback.
-    for (env, args) in [(None, vec!["run", &scene, "-q", "--", "-options_file", "/missing/opts"]), (Some("-options_file /missing/opts"), vec!["run", &scene, "-q"])] {
+    for (env, args) in [
+        (None, vec!["run", &scene, "-q", "--", "-options_file", "/missing/opts"]),
+        (Some("-options_file /missing/opts"), vec!["run", &scene, "-q"]),
+    ] {
         let mut c = runout();
         if let Some(e) = env {
             c.env("PETSC_OPTIONS", e);
         }
         let out = c.args(&args).output().unwrap();
         let err = String::from_utf8_lossy(&out.stderr).to_string();
-        assert!(!out.status.success() && err.contains("/missing/opts") && !err.contains("PETSC ERROR") && err.lines().count() == 1, "{err}");
+        assert!(
+            !out.status.success() && err.contains("/missing/opts") && !err.contains("PETSC ERROR") && err.lines().count() == 1,
+            "{err}"
+        );
     }
     refuses(&["sweep", &scene, "--vary", "viscosity=x2", "--", "garbage"], &["garbage"]);
 }
 
 #[test]
 fn check_takes_set_like_run() {
-    let out = runout().args(["check", &case("dam_break.toml"), "--steps", "1", "--set", "time.end=0.05", "--set", "resolution.dx=0.01"]).output().unwrap();
+    let out = runout()
+        .args(["check", &case("dam_break.toml"), "--steps", "1", "--set", "time.end=0.05", "--set", "resolution.dx=0.01"])
+        .output()
+        .unwrap();
     let text = String::from_utf8_lossy(&out.stdout).to_string();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(text.contains("to t = 0.05 s") && text.contains("dx = 0.01 m"), "{text}");

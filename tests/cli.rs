@@ -45,7 +45,18 @@ fn petsc_options_after_double_dash_override_the_defaults() {
     let scene = short_dam_break();
     let summary = tmp("gmres.json");
     let s = succeeds_with_summary(
-        runout().args(["run", scene.to_str().unwrap(), "--quiet", "--summary", summary.to_str().unwrap(), "--", "-ksp_type", "gmres", "-pc_type", "gamg"]),
+        runout().args([
+            "run",
+            scene.to_str().unwrap(),
+            "--quiet",
+            "--summary",
+            summary.to_str().unwrap(),
+            "--",
+            "-ksp_type",
+            "gmres",
+            "-pc_type",
+            "gamg",
+        ]),
         &summary,
     );
     assert_eq!(s["petsc_options"]["ksp_type"], "gmres");
@@ -71,7 +82,13 @@ fn petsc_options_env_and_default_solver_reported() {
     assert_eq!(s["petsc_options"]["pc_type"], "hypre/boomeramg");
     let summary2 = tmp("env.json");
     let s = succeeds_with_summary(
-        runout().env("PETSC_OPTIONS", "-ksp_type bcgs").args(["run", scene.to_str().unwrap(), "-q", "--summary", summary2.to_str().unwrap()]),
+        runout().env("PETSC_OPTIONS", "-ksp_type bcgs").args([
+            "run",
+            scene.to_str().unwrap(),
+            "-q",
+            "--summary",
+            summary2.to_str().unwrap(),
+        ]),
         &summary2,
     );
     assert_eq!(s["petsc_options"]["ksp_type"], "bcgs");
@@ -82,7 +99,18 @@ fn a_solve_that_does_not_converge_stops_the_run_with_its_reason() {
     let scene = short_dam_break();
     let summary = tmp("diverged.json");
     let out = runout()
-        .args(["run", scene.to_str().unwrap(), "-q", "--summary", summary.to_str().unwrap(), "--", "-ksp_max_it", "1", "-ksp_rtol", "1e-14"])
+        .args([
+            "run",
+            scene.to_str().unwrap(),
+            "-q",
+            "--summary",
+            summary.to_str().unwrap(),
+            "--",
+            "-ksp_max_it",
+            "1",
+            "-ksp_rtol",
+            "1e-14",
+        ])
         .output()
         .unwrap();
     assert!(!out.status.success());
@@ -129,13 +157,27 @@ fn bad_scene_is_one_clear_error() {
 
 #[test]
 fn rheology_frames_and_viscous_summary() {
-    let text = std::fs::read_to_string(case("bingham_couette.toml")).unwrap().replace("end = 2.0", "end = 0.05").replace("interval = 0.1", "interval = 0.025");
+    let text = std::fs::read_to_string(case("bingham_couette.toml"))
+        .unwrap()
+        .replace("end = 2.0", "end = 0.05")
+        .replace("interval = 0.1", "interval = 0.025");
     let scene = tmp("couette.toml");
     std::fs::write(&scene, text).unwrap();
     let nc = tmp("couette.nc");
     let summary = tmp("couette.json");
     let s = succeeds_with_summary(
-        runout().args(["run", scene.to_str().unwrap(), "-q", "--out", nc.to_str().unwrap(), "--summary", summary.to_str().unwrap(), "--", "-visc_ksp_type", "minres"]),
+        runout().args([
+            "run",
+            scene.to_str().unwrap(),
+            "-q",
+            "--out",
+            nc.to_str().unwrap(),
+            "--summary",
+            summary.to_str().unwrap(),
+            "--",
+            "-visc_ksp_type",
+            "minres",
+        ]),
         &summary,
     );
     assert_eq!(s["rheology"], "bingham");
@@ -162,7 +204,10 @@ fn newtonian_scene_has_no_rheology_output() {
     let scene = short_dam_break();
     let nc = tmp("newtonian.nc");
     let summary = tmp("newtonian.json");
-    let s = succeeds_with_summary(runout().args(["run", scene.to_str().unwrap(), "-q", "--out", nc.to_str().unwrap(), "--summary", summary.to_str().unwrap()]), &summary);
+    let s = succeeds_with_summary(
+        runout().args(["run", scene.to_str().unwrap(), "-q", "--out", nc.to_str().unwrap(), "--summary", summary.to_str().unwrap()]),
+        &summary,
+    );
     assert!(s["viscous"].is_null());
     assert_eq!(s["timings"]["viscous"].as_f64().unwrap(), 0.0);
     assert!(s["timings"]["forces"].get("viscosity_implicit").is_none());
@@ -228,7 +273,10 @@ fn an_effect_that_is_off_costs_nothing_and_one_that_is_on_is_timed() {
     let mut timings = Vec::new();
     for scene in [&plain, &shifted] {
         let summary = tmp(&format!("effects-{}.json", scene.file_stem().unwrap().to_string_lossy()));
-        let s = succeeds_with_summary(runout().args(["run", scene.to_str().unwrap(), "-q", "--force", "--summary", summary.to_str().unwrap()]), &summary);
+        let s = succeeds_with_summary(
+            runout().args(["run", scene.to_str().unwrap(), "-q", "--force", "--summary", summary.to_str().unwrap()]),
+            &summary,
+        );
         timings.push(s["timings"].clone());
     }
     assert_eq!(timings[0]["shifting"].as_f64(), Some(0.0));
@@ -241,7 +289,19 @@ fn an_effect_that_is_off_costs_nothing_and_one_that_is_on_is_timed() {
     assert!(text.contains("particle shifting (skillen, a = 2)"), "{text}");
     // The wall repulsion switched off is gone from the effects and the timings.
     let summary = tmp("no-repulsion.json");
-    let s = succeeds_with_summary(runout().args(["run", plain.to_str().unwrap(), "-q", "--force", "--summary", summary.to_str().unwrap(), "--set", "walls.repulsion=false"]), &summary);
+    let s = succeeds_with_summary(
+        runout().args([
+            "run",
+            plain.to_str().unwrap(),
+            "-q",
+            "--force",
+            "--summary",
+            summary.to_str().unwrap(),
+            "--set",
+            "walls.repulsion=false",
+        ]),
+        &summary,
+    );
     let forces: Vec<&str> = s["timings"]["forces"].as_object().unwrap().keys().map(|k| k.as_str()).collect();
     assert_eq!(forces, ["gravity"]);
 }
@@ -289,11 +349,19 @@ fn plot_draws_snapshots_and_the_deposit_from_the_netcdf_alone() {
 fn stop_at_rest_ends_the_run_when_the_flow_has_stopped() {
     // The Bingham slope layer below its yield ratio barely moves: its kinetic energy
     // peaks at the start-up transient and decays, so the run ends long before `end`.
-    let text = std::fs::read_to_string(case("slope_release.toml")).unwrap().replace("end = 2.0", "end = 30.0\nstop_at_rest = true").replace("cohesion = 100.0", "cohesion = 2000.0");
+    let text = std::fs::read_to_string(case("slope_release.toml"))
+        .unwrap()
+        .replace("end = 2.0", "end = 30.0\nstop_at_rest = true")
+        .replace("cohesion = 100.0", "cohesion = 2000.0");
     let scene = tmp("rest.toml");
     std::fs::write(&scene, text).unwrap();
     let summary = tmp("rest.json");
-    let s = succeeds_with_summary(runout().args(["run", scene.to_str().unwrap(), "-q", "--force", "--summary", summary.to_str().unwrap()]).current_dir(env!("CARGO_MANIFEST_DIR")), &summary);
+    let s = succeeds_with_summary(
+        runout()
+            .args(["run", scene.to_str().unwrap(), "-q", "--force", "--summary", summary.to_str().unwrap()])
+            .current_dir(env!("CARGO_MANIFEST_DIR")),
+        &summary,
+    );
     let stopped = s["stopped_at_s"].as_f64().expect("the flow stops");
     let t_end = s["sim_time_s"].as_f64().unwrap();
     println!("stop_at_rest: stopped at {stopped} s, run ended at {t_end} s");
@@ -305,7 +373,16 @@ fn georeferenced_gridded_products_carry_easting_northing_and_a_grid_mapping() {
     let nc = tmp("geo.nc");
     let out = runout()
         .args(["run", &case("slope_release.toml"), "-q", "--force", "--out", nc.to_str().unwrap()])
-        .args(["--set", "time.end=0.05", "--set", "georeference.origin=[500000.0, 3400000.0]", "--set", "georeference.azimuth_deg=90.0", "--set", "georeference.epsg=32648"])
+        .args([
+            "--set",
+            "time.end=0.05",
+            "--set",
+            "georeference.origin=[500000.0, 3400000.0]",
+            "--set",
+            "georeference.azimuth_deg=90.0",
+            "--set",
+            "georeference.epsg=32648",
+        ])
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
@@ -322,7 +399,20 @@ fn georeferenced_gridded_products_carry_easting_northing_and_a_grid_mapping() {
     let depth = f.variable("flow_depth").unwrap();
     assert_eq!(depth.attribute("grid_mapping").unwrap().value().unwrap(), netcdf::AttributeValue::Str("crs".into()));
     // An EPSG code that is not WGS 84 / UTM is refused with the key.
-    let bad = runout().args(["run", &case("slope_release.toml"), "-q", "--set", "georeference.origin=[0.0, 0.0]", "--set", "georeference.azimuth_deg=0.0", "--set", "georeference.epsg=4326"]).output().unwrap();
+    let bad = runout()
+        .args([
+            "run",
+            &case("slope_release.toml"),
+            "-q",
+            "--set",
+            "georeference.origin=[0.0, 0.0]",
+            "--set",
+            "georeference.azimuth_deg=0.0",
+            "--set",
+            "georeference.epsg=4326",
+        ])
+        .output()
+        .unwrap();
     let err = String::from_utf8_lossy(&bad.stderr);
     assert!(!bad.status.success() && err.contains("georeference.epsg") && err.contains("EPSG:4326"), "{err}");
 }
@@ -330,7 +420,10 @@ fn georeferenced_gridded_products_carry_easting_northing_and_a_grid_mapping() {
 #[test]
 fn set_overrides_scene_values_and_names_bad_keys() {
     let summary = tmp("set.json");
-    let s = succeeds_with_summary(runout().args(["run", &case("dam_break.toml"), "-q", "--force", "--summary", summary.to_str().unwrap(), "--set", "time.end=0.02"]), &summary);
+    let s = succeeds_with_summary(
+        runout().args(["run", &case("dam_break.toml"), "-q", "--force", "--summary", summary.to_str().unwrap(), "--set", "time.end=0.02"]),
+        &summary,
+    );
     assert!((s["sim_time_s"].as_f64().unwrap() - 0.02).abs() < 1e-12);
     let bad = runout().args(["run", &case("dam_break.toml"), "-q", "--set", "time.ennd=0.02"]).output().unwrap();
     let err = String::from_utf8_lossy(&bad.stderr);
@@ -350,7 +443,10 @@ fn solvers_compares_option_sets_from_the_first_steps() {
         assert!(line.contains(ksp) && line.contains("converged, 3 steps"), "{line}");
     }
     // A set that cannot converge says why; JSON for scripts.
-    let out = runout().args(["solvers", &case("dam_break.toml"), "--steps", "2", "--json", "--try", "-ksp_type cg -pc_type none -ksp_max_it 2"]).output().unwrap();
+    let out = runout()
+        .args(["solvers", &case("dam_break.toml"), "--steps", "2", "--json", "--try", "-ksp_type cg -pc_type none -ksp_max_it 2"])
+        .output()
+        .unwrap();
     let rows: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert!(rows[0]["error"].as_str().unwrap().contains("DIVERGED_ITS"), "{rows}");
 }
@@ -362,7 +458,19 @@ fn a_dumped_ppe_system_solves_offline_as_it_did_in_the_run() {
     let _ = std::fs::remove_dir_all(&dir);
     let summary = tmp("dump.json");
     let s = succeeds_with_summary(
-        runout().args(["run", scene.to_str().unwrap(), "-q", "--max-steps", "2", "--dump-ppe", dir.to_str().unwrap(), "--dump-steps", "2,9", "--summary", summary.to_str().unwrap()]),
+        runout().args([
+            "run",
+            scene.to_str().unwrap(),
+            "-q",
+            "--max-steps",
+            "2",
+            "--dump-ppe",
+            dir.to_str().unwrap(),
+            "--dump-steps",
+            "2,9",
+            "--summary",
+            summary.to_str().unwrap(),
+        ]),
         &summary,
     );
     let saved: Vec<String> = s["ppe_saved"].as_array().unwrap().iter().map(|v| v.as_str().unwrap().to_string()).collect();
@@ -374,15 +482,37 @@ fn a_dumped_ppe_system_solves_offline_as_it_did_in_the_run() {
     // The run's default solver on the saved step 2 takes no more than the run's largest
     // iteration count, and a direct solve gets it to round-off.
     let out = runout()
-        .args(["solvers", "--json", "--load", &saved[0], "--try", "-ksp_type cg -pc_type hypre -pc_hypre_type boomeramg", "--try", "-ksp_type richardson -pc_type lu", "--try", "-ksp_type gmres -pc_type hypre -pc_hypre_type euclid", "--try", "-ksp_type cg -ksp_tpye gmres"])
+        .args([
+            "solvers",
+            "--json",
+            "--load",
+            &saved[0],
+            "--try",
+            "-ksp_type cg -pc_type hypre -pc_hypre_type boomeramg",
+            "--try",
+            "-ksp_type richardson -pc_type lu",
+            "--try",
+            "-ksp_type gmres -pc_type hypre -pc_hypre_type euclid",
+            "--try",
+            "-ksp_type cg -ksp_tpye gmres",
+        ])
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let rows: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let most = s["ppe"]["iterations_max"].as_f64().unwrap();
     assert!(rows[0]["error"].is_null(), "{}", rows[0]);
-    assert!(rows[0]["iterations_mean"].as_f64().unwrap() >= 1.0 && rows[0]["iterations_mean"].as_f64().unwrap() <= most, "{} vs the run's max {most}", rows[0]);
-    assert!(rows[0]["residual_max"].as_f64().unwrap() <= s["ppe"]["residual_max"].as_f64().unwrap() * 1.000001, "{} vs the run's {}", rows[0], s["ppe"]["residual_max"]);
+    assert!(
+        rows[0]["iterations_mean"].as_f64().unwrap() >= 1.0 && rows[0]["iterations_mean"].as_f64().unwrap() <= most,
+        "{} vs the run's max {most}",
+        rows[0]
+    );
+    assert!(
+        rows[0]["residual_max"].as_f64().unwrap() <= s["ppe"]["residual_max"].as_f64().unwrap() * 1.000001,
+        "{} vs the run's {}",
+        rows[0],
+        s["ppe"]["residual_max"]
+    );
     assert!(rows[0]["setup_s_per_step"].as_f64().unwrap() > 0.0 && rows[0]["solve_s_per_step"].as_f64().unwrap() > 0.0);
     assert!(rows[1]["residual_max"].as_f64().unwrap() < 1e-10, "LU: {}", rows[1]);
     // -pc_hypre_type reaches hypre (PCHYPRESetType used to shut it out).
@@ -399,9 +529,22 @@ fn a_dumped_ppe_system_solves_offline_as_it_did_in_the_run() {
 fn a_kept_preconditioner_gives_the_same_flow() {
     let scene = short_dam_break();
     let (a, b) = (tmp("rebuild1.json"), tmp("rebuild5.json"));
-    let s1 = succeeds_with_summary(runout().args(["run", scene.to_str().unwrap(), "-q", "--max-steps", "20", "--summary", a.to_str().unwrap()]), &a);
+    let s1 = succeeds_with_summary(
+        runout().args(["run", scene.to_str().unwrap(), "-q", "--max-steps", "20", "--summary", a.to_str().unwrap()]),
+        &a,
+    );
     let s5 = succeeds_with_summary(
-        runout().args(["run", scene.to_str().unwrap(), "-q", "--max-steps", "20", "--set", "solver.rebuild_preconditioner_every=5", "--summary", b.to_str().unwrap()]),
+        runout().args([
+            "run",
+            scene.to_str().unwrap(),
+            "-q",
+            "--max-steps",
+            "20",
+            "--set",
+            "solver.rebuild_preconditioner_every=5",
+            "--summary",
+            b.to_str().unwrap(),
+        ]),
         &b,
     );
     assert_eq!(s1["ppe"]["reused_preconditioner_steps"], 0);
@@ -447,7 +590,10 @@ fn bench_reports_stages_memory_and_iterations() {
         assert!(r["ppe_iterations_mean"].as_f64().unwrap() >= 1.0);
         assert!(r["peak_memory_mb"].as_f64().unwrap() > 1.0);
         let st = &r["per_step"];
-        let parts: f64 = ["neighbours", "density", "ppe_assemble", "ppe_setup", "ppe_solve", "viscous", "other"].iter().map(|k| st[*k].as_f64().unwrap()).sum();
+        let parts: f64 = ["neighbours", "density", "ppe_assemble", "ppe_setup", "ppe_solve", "viscous", "other"]
+            .iter()
+            .map(|k| st[*k].as_f64().unwrap())
+            .sum();
         assert!((parts - st["total"].as_f64().unwrap()).abs() < 1e-9 && parts > 0.0);
     }
     assert!(rows[2]["viscous_iterations_mean"].as_f64().unwrap() >= 1.0, "the Bingham column solves its viscous step implicitly");

@@ -14,7 +14,11 @@ fn front_follows_martin_moyce() {
     let mut sim = Simulation::new(scene).unwrap();
     let measured = runout::reference::measure(&mut sim, ReferenceKind::MartinMoyceFront, Some(&reference)).unwrap();
     let worst = measured.error;
-    let rows: Vec<String> = measured.samples.iter().map(|(t, z, z_ref)| format!("T={t:.2} Z_ref={z_ref:.2} Z={z:.3} ({:+.1} %)", 100.0 * (z - z_ref) / z_ref)).collect();
+    let rows: Vec<String> = measured
+        .samples
+        .iter()
+        .map(|(t, z, z_ref)| format!("T={t:.2} Z_ref={z_ref:.2} Z={z:.3} ({:+.1} %)", 100.0 * (z - z_ref) / z_ref))
+        .collect();
     println!("dam break ({} fluid particles, {} steps):\n  {}", sim.particles.n_fluid, sim.step, rows.join("\n  "));
     // The front is the single leading particle of a toe one or two particles thick, so
     // at a/20 it moves with every detail of the toe (measured: 3.6 % worst with an

@@ -38,7 +38,10 @@ fn run_checked_steps(sim: &mut Simulation, end: f64, max_steps: u64, every: f64,
         }
         let p = &sim.particles;
         for i in 0..p.n_fluid {
-            assert!(p.x[i].is_finite() && p.z[i].is_finite() && p.u[i].is_finite() && p.w[i].is_finite(), "particle {i} not finite at t = {t}");
+            assert!(
+                p.x[i].is_finite() && p.z[i].is_finite() && p.u[i].is_finite() && p.w[i].is_finite(),
+                "particle {i} not finite at t = {t}"
+            );
             if !sim.is_lost(i) {
                 assert!(!inside_wall(p.x[i], p.z[i]), "fluid particle {i} inside solid at ({}, {}), t = {t}", p.x[i], p.z[i]);
                 vmax = vmax.max((p.u[i] * p.u[i] + p.w[i] * p.w[i]).sqrt());
@@ -107,7 +110,11 @@ fn release_over_a_near_vertical_cliff_and_a_sharp_corner() {
     let mut sim = Simulation::new(scene).unwrap();
     let below = move |x: f64, z: f64| profile.elevation(x).is_some_and(|zt| z < zt - 0.01) || (x < 0.0 && z < 2.0);
     let (ratio, vmax) = run_checked(&mut sim, 1.5, 0.05, &below);
-    println!("cliff: KE - PE released <= {:.2} % of the PE available, max speed {vmax:.2} m/s (free fall over 0.8 m: {:.2})", 100.0 * ratio, (2.0f64 * 9.81 * 0.8).sqrt());
+    println!(
+        "cliff: KE - PE released <= {:.2} % of the PE available, max speed {vmax:.2} m/s (free fall over 0.8 m: {:.2})",
+        100.0 * ratio,
+        (2.0f64 * 9.81 * 0.8).sqrt()
+    );
 }
 
 #[test]
@@ -116,11 +123,17 @@ fn coarse_and_narrow_kernels_stay_stable() {
     let _petsc = common::init();
     let base = std::fs::read_to_string(common::case("dam_break.toml")).unwrap();
     for (dx, hf) in [(0.005, 1.2), (0.005, 1.5), (0.05, 2.0)] {
-        let text = base.replace("dx = 0.005", &format!("dx = {dx}")).replace("h_factor = 2.0", &format!("h_factor = {hf}")).replace("max = [0.1, 0.1]", if dx > 0.01 { "max = [0.2, 0.2]" } else { "max = [0.1, 0.1]" });
+        let text = base
+            .replace("dx = 0.005", &format!("dx = {dx}"))
+            .replace("h_factor = 2.0", &format!("h_factor = {hf}"))
+            .replace("max = [0.1, 0.1]", if dx > 0.01 { "max = [0.2, 0.2]" } else { "max = [0.1, 0.1]" });
         let mut sim = Simulation::new(Scene::from_str(&text, "variant.toml").unwrap()).unwrap();
         let n = sim.particles.n_fluid;
         let (ratio, vmax) = run_checked(&mut sim, 0.25, 0.05, &|x, z| z < 0.0 || ((x < 0.0 || x > 0.6) && z < 0.3));
-        println!("dam break dx = {dx}, h/dx = {hf}: {n} fluid particles, KE - PE released <= {:.2} % of the PE available, max speed {vmax:.2}", 100.0 * ratio);
+        println!(
+            "dam break dx = {dx}, h/dx = {hf}: {n} fluid particles, KE - PE released <= {:.2} % of the PE available, max speed {vmax:.2}",
+            100.0 * ratio
+        );
     }
 }
 
@@ -132,7 +145,9 @@ fn density_from_air_to_rock_scales_out() {
     let base = std::fs::read_to_string(common::case("dam_break.toml")).unwrap();
     let mut fronts = Vec::new();
     for rho in [1.0, 1000.0, 20000.0] {
-        let text = base.replace("density = 1000.0", &format!("density = {rho:.1}")).replace("viscosity = 1.0e-3", &format!("viscosity = {:e}", 1e-6 * rho));
+        let text = base
+            .replace("density = 1000.0", &format!("density = {rho:.1}"))
+            .replace("viscosity = 1.0e-3", &format!("viscosity = {:e}", 1e-6 * rho));
         let mut sim = Simulation::new(Scene::from_str(&text, "rho.toml").unwrap()).unwrap();
         let (ratio, _) = run_checked(&mut sim, 0.15, 0.05, &|x, z| z < 0.0 || ((x < 0.0 || x > 0.6) && z < 0.3));
         println!("rho = {rho}: front {:.5} m at 0.15 s, KE - PE released <= {:.2} %", sim.front(), 100.0 * ratio);
@@ -177,8 +192,14 @@ fn wenjia_for_20000_steps(shifting: bool) {
     // but the fastest 1 % of the particles) is below 1e-3 of the potential energy the
     // flow released.
     let (bulk, released) = (sim.kinetic_energy_bulk(), pe0 - potential(&sim));
-    println!("wenjia, shifting {}: bulk kinetic energy {bulk:.3e} J/m, potential energy released {released:.3e} J/m", if shifting { "on" } else { "off" });
-    assert!(bulk < 1e-3 * released, "the deposit still moves at step 20,000: bulk kinetic energy {bulk:.3e} J/m of {released:.3e} released");
+    println!(
+        "wenjia, shifting {}: bulk kinetic energy {bulk:.3e} J/m, potential energy released {released:.3e} J/m",
+        if shifting { "on" } else { "off" }
+    );
+    assert!(
+        bulk < 1e-3 * released,
+        "the deposit still moves at step 20,000: bulk kinetic energy {bulk:.3e} J/m of {released:.3e} released"
+    );
 }
 
 #[test]

@@ -76,7 +76,10 @@ fn sigkill_at_random_times_leaves_every_synced_frame() {
         kept.push(t.len());
         // Whatever the kill left, a restart continues from its last complete frame.
         if !t.is_empty() && t.len() < ref_t.len() {
-            let out = runout().args(["run", sc.to_str().unwrap(), "-q", "--max-steps", "3", "--restart", path.to_str().unwrap()]).output().unwrap();
+            let out = runout()
+                .args(["run", sc.to_str().unwrap(), "-q", "--max-steps", "3", "--restart", path.to_str().unwrap()])
+                .output()
+                .unwrap();
             assert!(out.status.success(), "restart from the killed file: {}", String::from_utf8_lossy(&out.stderr));
         }
     }
@@ -87,7 +90,10 @@ fn sigkill_at_random_times_leaves_every_synced_frame() {
 fn sigint_closes_the_output_and_writes_the_summary() {
     let sc = scene(5.0);
     let (nc, json) = (tmp("interrupted.nc"), tmp("interrupted.json"));
-    let child = runout().args(["run", sc.to_str().unwrap(), "-q", "--out", nc.to_str().unwrap(), "--summary", json.to_str().unwrap()]).spawn().unwrap();
+    let child = runout()
+        .args(["run", sc.to_str().unwrap(), "-q", "--out", nc.to_str().unwrap(), "--summary", json.to_str().unwrap()])
+        .spawn()
+        .unwrap();
     std::thread::sleep(Duration::from_secs(3));
     let status = Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
     assert!(status.success());
@@ -115,7 +121,17 @@ fn restart_continues_the_run_as_if_uninterrupted() {
     let second = tmp("second.nc");
     let summary = tmp("restart.json");
     let out = runout()
-        .args(["run", scene(1.0).to_str().unwrap(), "-q", "--restart", first.to_str().unwrap(), "--out", second.to_str().unwrap(), "--summary", summary.to_str().unwrap()])
+        .args([
+            "run",
+            scene(1.0).to_str().unwrap(),
+            "-q",
+            "--restart",
+            first.to_str().unwrap(),
+            "--out",
+            second.to_str().unwrap(),
+            "--summary",
+            summary.to_str().unwrap(),
+        ])
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));

@@ -26,7 +26,10 @@ fn case(name: &str) -> String {
 
 /// The slope release, `end` s long with a frame every 0.05 s, written into `dir`.
 fn slope(dir: &Path, end: f64, extra: &str) -> PathBuf {
-    let text = std::fs::read_to_string(case("slope_release.toml")).unwrap().replace("end = 2.0", &format!("end = {end}")).replace("interval = 0.1", "interval = 0.05");
+    let text = std::fs::read_to_string(case("slope_release.toml"))
+        .unwrap()
+        .replace("end = 2.0", &format!("end = {end}"))
+        .replace("interval = 0.1", "interval = 0.05");
     let p = dir.join(format!("slope-{end}-{:x}.toml", extra.len()));
     std::fs::write(&p, format!("{text}\n{extra}")).unwrap();
     p
@@ -144,7 +147,9 @@ fn two_outputs_naming_one_file_are_refused_before_the_run() {
     std::fs::write(&x, b"keep").unwrap();
     let h = dir.join("h.json");
     std::fs::hard_link(&x, &h).unwrap();
-    for (out, summary) in [(x.clone(), x.clone()), (x.clone(), dir.join("./x.nc")), (x.clone(), dir.join("sub/../x.nc")), (x.clone(), h.clone())] {
+    for (out, summary) in
+        [(x.clone(), x.clone()), (x.clone(), dir.join("./x.nc")), (x.clone(), dir.join("sub/../x.nc")), (x.clone(), h.clone())]
+    {
         std::fs::create_dir_all(dir.join("sub")).unwrap();
         let t0 = Instant::now();
         let o = runout().args(["run", s(&scene), "-q", "--force", "--out", s(&out), "--summary", s(&summary)]).output().unwrap();
@@ -232,7 +237,9 @@ fn study_folder_names_are_safe_and_never_overwritten() {
     let dir = folder("study");
     let text = std::fs::read_to_string(case("dam_break.toml")).unwrap();
     let data = format!("{}/data/reference/martin_moyce_1952_n1_front.csv", env!("CARGO_MANIFEST_DIR"));
-    let text = text.replace("name = \"dam_break\"", "name = \"a/../../../esc\"").replace("../data/reference/martin_moyce_1952_n1_front.csv", &data);
+    let text = text
+        .replace("name = \"dam_break\"", "name = \"a/../../../esc\"")
+        .replace("../data/reference/martin_moyce_1952_n1_front.csv", &data);
     let scene = dir.join("escape.toml");
     std::fs::write(&scene, text).unwrap();
     let work = dir.join("work/deep/er");
@@ -240,7 +247,10 @@ fn study_folder_names_are_safe_and_never_overwritten() {
     let o = runout().args(["study", s(&scene), "--dx", "0.02"]).current_dir(&work).output().unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
     let made = work.join("study_a_.._.._.._esc");
-    assert!(made.join("study.csv").is_file() && made.join("study.png").is_file(), "the study lands in a safe folder under the working directory");
+    assert!(
+        made.join("study.csv").is_file() && made.join("study.png").is_file(),
+        "the study lands in a safe folder under the working directory"
+    );
     assert!(!dir.join("esc").exists() && !dir.join("work/esc").exists());
     let before = std::fs::read(made.join("study.csv")).unwrap();
     let t0 = Instant::now();
@@ -256,7 +266,12 @@ fn a_closed_pipe_does_not_stop_a_run() {
     let scene = slope(&dir, 0.3, "");
     let (nc, json) = (dir.join("o.nc"), dir.join("s.json"));
     // Both of the child's pipes closed at once, like `runout run ... 2>&1 | head -0`.
-    let mut child = runout().args(["run", s(&scene), "--out", s(&nc), "--summary", s(&json)]).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+    let mut child = runout()
+        .args(["run", s(&scene), "--out", s(&nc), "--summary", s(&json)])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
     drop(child.stdout.take());
     drop(child.stderr.take());
     let status = child.wait().unwrap();
@@ -274,7 +289,8 @@ fn a_closed_pipe_does_not_stop_a_run() {
     drop(child.stderr.take());
     assert_eq!(child.wait().unwrap().code(), Some(0));
     // A failing run through a closed pipe still fails.
-    let mut child = runout().args(["run", s(&scene), "--", "-ksp_max_it", "1"]).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+    let mut child =
+        runout().args(["run", s(&scene), "--", "-ksp_max_it", "1"]).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
     drop(child.stdout.take());
     drop(child.stderr.take());
     assert_eq!(child.wait().unwrap().code(), Some(1));
@@ -314,9 +330,11 @@ fn a_frame_cut_short_is_never_read() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(std::fs::read(&torn).unwrap(), torn_bytes, "the source is left as it was");
     let (a, b) = (netcdf::open(&reference).unwrap(), netcdf::open(&resumed).unwrap());
-    let (ta, tb): (Vec<f64>, Vec<f64>) = (a.variable("time").unwrap().get_values(..).unwrap(), b.variable("time").unwrap().get_values(..).unwrap());
+    let (ta, tb): (Vec<f64>, Vec<f64>) =
+        (a.variable("time").unwrap().get_values(..).unwrap(), b.variable("time").unwrap().get_values(..).unwrap());
     assert_eq!(ta, tb);
-    let (xa, xb): (Vec<f64>, Vec<f64>) = (a.variable("x").unwrap().get_values((10, ..)).unwrap(), b.variable("x").unwrap().get_values((10, ..)).unwrap());
+    let (xa, xb): (Vec<f64>, Vec<f64>) =
+        (a.variable("x").unwrap().get_values((10, ..)).unwrap(), b.variable("x").unwrap().get_values((10, ..)).unwrap());
     let worst = xa.iter().zip(&xb).map(|(p, q)| (p - q).abs()).fold(0.0, f64::max);
     println!("restart from a file with a torn frame 6: frame 10 differs from the uninterrupted run by {worst:.2e} m");
     assert!(worst < 1e-6);
@@ -337,7 +355,11 @@ fn a_restart_refuses_another_layout_and_warns_of_changed_physics() {
     let text = std::fs::read_to_string(&base).unwrap().replace("end = 0.2", "end = 0.4");
     let moved = dir.join("moved.toml");
     assert!(text.contains("[[0.05, 1.17], [0.5, 0.9], [0.5, 1.1], [0.05, 1.37]]"));
-    std::fs::write(&moved, text.replace("[[0.05, 1.17], [0.5, 0.9], [0.5, 1.1], [0.05, 1.37]]", "[[0.06, 1.17], [0.51, 0.9], [0.51, 1.1], [0.06, 1.37]]")).unwrap();
+    std::fs::write(
+        &moved,
+        text.replace("[[0.05, 1.17], [0.5, 0.9], [0.5, 1.1], [0.05, 1.37]]", "[[0.06, 1.17], [0.51, 0.9], [0.51, 1.1], [0.06, 1.37]]"),
+    )
+    .unwrap();
     let out = dir.join("continued.nc");
     let o = runout().args(["run", s(&moved), "-q", "--restart", s(&first), "--out", s(&out)]).output().unwrap();
     refused(&o, &["cannot restart from", "first.nc", "release[0].polygon"]);
@@ -348,7 +370,10 @@ fn a_restart_refuses_another_layout_and_warns_of_changed_physics() {
     let csv = dir.join("terrain.csv");
     std::fs::write(&csv, "x,z\n-0.1,1.26\n2.0,0.0\n5.0,0.0\n").unwrap();
     let with_csv = |end: f64| {
-        let t = std::fs::read_to_string(&base).unwrap().replace("end = 0.2", &format!("end = {end}")).replace("points = [[-0.1, 1.26], [2.0, 0.0], [5.0, 0.0]]", &format!("profile = {:?}", s(&csv)));
+        let t = std::fs::read_to_string(&base)
+            .unwrap()
+            .replace("end = 0.2", &format!("end = {end}"))
+            .replace("points = [[-0.1, 1.26], [2.0, 0.0], [5.0, 0.0]]", &format!("profile = {:?}", s(&csv)));
         let p = dir.join(format!("csv-{end}.toml"));
         std::fs::write(&p, t).unwrap();
         p

@@ -2,9 +2,9 @@
 //! profile within 2 % of u_max at three times, and the error falls with resolution.
 mod common;
 
+use runout::reference::poiseuille_startup;
 use runout::scene::{Scene, ViscousScheme};
 use runout::simulation::Simulation;
-use runout::reference::poiseuille_startup;
 
 /// Max and L2 errors (relative to the steady u_max) at each time.
 fn errors(scene: Scene, times: &[f64]) -> Vec<(f64, f64)> {
@@ -38,7 +38,10 @@ fn startup_profile_matches_the_series_solution() {
         let mut scene = common::load("poiseuille.toml");
         scene.viscous.scheme = Some(scheme);
         let errs = errors(scene, &times);
-        println!("poiseuille {scheme:?} dx = L/40: {:?}", errs.iter().zip(times).map(|((m, l2), t)| format!("t={t}: max {:.2} % L2 {:.2} %", 100.0 * m, 100.0 * l2)).collect::<Vec<_>>());
+        println!(
+            "poiseuille {scheme:?} dx = L/40: {:?}",
+            errs.iter().zip(times).map(|((m, l2), t)| format!("t={t}: max {:.2} % L2 {:.2} %", 100.0 * m, 100.0 * l2)).collect::<Vec<_>>()
+        );
         for ((emax, _), t) in errs.iter().zip(times) {
             assert!(*emax < 0.02, "{scheme:?}: max error {emax} of u_max at t = {t}");
         }

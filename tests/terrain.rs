@@ -26,7 +26,15 @@ fn release_flows_down_the_profile_without_crossing_it() {
         }
     }
     let p = &sim.particles;
-    println!("slope release: {} fluid, {} wall particles, {} steps, front {:.3} -> {:.3} m, deepest below terrain {:.4} m", p.n_fluid, p.n_wall(), sim.step, front0, sim.front(), max_below);
+    println!(
+        "slope release: {} fluid, {} wall particles, {} steps, front {:.3} -> {:.3} m, deepest below terrain {:.4} m",
+        p.n_fluid,
+        p.n_wall(),
+        sim.step,
+        front0,
+        sim.front(),
+        max_below
+    );
     assert!(max_below < 0.5 * p.spacing, "a fluid particle went {max_below} m below the terrain");
     assert_eq!(sim.lost_particles(), 0, "no particle leaks out where the terrain meets the back wall");
     assert!(sim.front() > front0 + 0.2, "the release moves down the slope");
@@ -39,10 +47,13 @@ fn release_under_the_terrain_is_refused() {
         .replace("polygon = [[0.05, 1.17], [0.5, 0.9], [0.5, 1.1], [0.05, 1.37]]", "polygon = [[2.5, -0.5], [3.5, -0.5], [3.0, -0.1]]");
     let e = Scene::from_str(&text, "under.toml").unwrap_err().to_string();
     assert!(e.contains("release[0].polygon") && e.contains("under the terrain"), "{e}");
-    let text = std::fs::read_to_string(common::case("slope_release.toml")).unwrap().replace("[[-0.1, 1.26], [2.0, 0.0], [5.0, 0.0]]", "[[-0.1, 1.26], [2.0, 0.0], [1.0, 0.0]]");
+    let text = std::fs::read_to_string(common::case("slope_release.toml"))
+        .unwrap()
+        .replace("[[-0.1, 1.26], [2.0, 0.0], [5.0, 0.0]]", "[[-0.1, 1.26], [2.0, 0.0], [1.0, 0.0]]");
     let e = Scene::from_str(&text, "unsorted.toml").unwrap_err().to_string();
     assert!(e.contains("terrain") && e.contains("increase strictly"), "{e}");
-    let text = std::fs::read_to_string(common::case("slope_release.toml")).unwrap().replace("polygon = [[0.05, 1.17]", "polygon = [[-1.0, 1.17]");
+    let text =
+        std::fs::read_to_string(common::case("slope_release.toml")).unwrap().replace("polygon = [[0.05, 1.17]", "polygon = [[-1.0, 1.17]");
     let e = Scene::from_str(&text, "outside.toml").unwrap_err().to_string();
     assert!(e.contains("outside the terrain profile"), "{e}");
 }
@@ -58,7 +69,11 @@ fn layered_scene(pre: &str) -> String {
 #[test]
 fn release_between_pre_and_post_failure_profiles() {
     // The layer's top lies 0.3 m (measured vertically) above the bed for x in [0.1, 0.6].
-    let scene = Scene::from_str(&layered_scene("[[0.0, 1.2], [0.1, 1.14], [0.1001, 1.44], [0.6, 1.14], [0.6001, 0.84], [2.0, 0.0], [5.0, 0.0]]"), "layer.toml").unwrap();
+    let scene = Scene::from_str(
+        &layered_scene("[[0.0, 1.2], [0.1, 1.14], [0.1001, 1.44], [0.6, 1.14], [0.6001, 0.84], [2.0, 0.0], [5.0, 0.0]]"),
+        "layer.toml",
+    )
+    .unwrap();
     let _petsc = common::init();
     let sim = Simulation::new(scene).unwrap();
     let p = &sim.particles;
@@ -82,11 +97,13 @@ fn pre_failure_release_errors_name_the_key() {
     let e = Scene::from_str(&no_terrain, "bare.toml").unwrap_err().to_string();
     assert!(e.contains("release[0]") && e.contains("needs a [terrain]"), "{e}");
     // Both forms at once.
-    let both = layered_scene("[[0.0, 1.5], [1.0, 1.5]]").replace("pre_failure_points", "polygon = [[0.05, 1.17], [0.5, 0.9], [0.5, 1.1]]\npre_failure_points");
+    let both = layered_scene("[[0.0, 1.5], [1.0, 1.5]]")
+        .replace("pre_failure_points", "polygon = [[0.05, 1.17], [0.5, 0.9], [0.5, 1.1]]\npre_failure_points");
     let e = Scene::from_str(&both, "both.toml").unwrap_err().to_string();
     assert!(e.contains("exactly one of `polygon`, `pre_failure`"), "{e}");
     // A missing CSV names the file.
-    let missing = layered_scene("[[0.0, 1.5], [1.0, 1.5]]").replace("pre_failure_points = [[0.0, 1.5], [1.0, 1.5]]", "pre_failure = \"nowhere.csv\"");
+    let missing =
+        layered_scene("[[0.0, 1.5], [1.0, 1.5]]").replace("pre_failure_points = [[0.0, 1.5], [1.0, 1.5]]", "pre_failure = \"nowhere.csv\"");
     let e = Scene::from_str(&missing, "missing.toml").unwrap_err().to_string();
     assert!(e.contains("nowhere.csv"), "{e}");
 }

@@ -47,7 +47,9 @@ pub fn real_path(path: &Path) -> Result<PathBuf> {
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
         _ => PathBuf::from("."),
     };
-    let dir = parent.canonicalize().map_err(|e| anyhow::anyhow!("cannot write {}: folder {}: {}", path.display(), parent.display(), io_text(&e)))?;
+    let dir = parent
+        .canonicalize()
+        .map_err(|e| anyhow::anyhow!("cannot write {}: folder {}: {}", path.display(), parent.display(), io_text(&e)))?;
     if !dir.is_dir() {
         bail!("cannot write {}: {} is not a folder", path.display(), parent.display());
     }
@@ -98,7 +100,13 @@ impl OutputFile {
             use std::os::unix::fs::FileTypeExt;
             if let Ok(meta) = std::fs::metadata(path) {
                 if meta.file_type().is_char_device() || meta.file_type().is_fifo() {
-                    return Ok(OutputFile { given: path.to_path_buf(), real: path.to_path_buf(), what: what.to_string(), stream: true, lock: None });
+                    return Ok(OutputFile {
+                        given: path.to_path_buf(),
+                        real: path.to_path_buf(),
+                        what: what.to_string(),
+                        stream: true,
+                        lock: None,
+                    });
                 }
             }
         }
@@ -138,7 +146,12 @@ impl OutputFile {
     fn register(&self) -> Result<()> {
         let mut claimed = CLAIMED.lock().unwrap_or_else(|e| e.into_inner());
         if let Some((_, what, given)) = claimed.iter().find(|(real, _, _)| same_file(real, &self.real)) {
-            bail!("{what} {} and {} {} name the same file; give each output its own path", given.display(), self.what, self.given.display());
+            bail!(
+                "{what} {} and {} {} name the same file; give each output its own path",
+                given.display(),
+                self.what,
+                self.given.display()
+            );
         }
         claimed.push((self.real.clone(), self.what.clone(), self.given.clone()));
         Ok(())
@@ -167,10 +180,18 @@ impl OutputFile {
                     let _ = file.read_to_string(&mut holder);
                     let holder = holder.trim();
                     let holder = if holder.is_empty() { "another runout process".to_string() } else { holder.to_string() };
-                    bail!("{} {} is being written by {holder}; wait for it to finish or choose another name", self.what, self.given.display());
+                    bail!(
+                        "{} {} is being written by {holder}; wait for it to finish or choose another name",
+                        self.what,
+                        self.given.display()
+                    );
                 }
                 Err(std::fs::TryLockError::Error(e)) if unsupported(&e) => {
-                    crate::errln!("warning: {} cannot be locked on its file system ({}): a second run naming it would not be stopped", self.given.display(), io_text(&e));
+                    crate::errln!(
+                        "warning: {} cannot be locked on its file system ({}): a second run naming it would not be stopped",
+                        self.given.display(),
+                        io_text(&e)
+                    );
                     let _ = std::fs::remove_file(&lock_path);
                     return Ok(());
                 }
@@ -202,7 +223,11 @@ impl OutputFile {
 
     /// Writes the whole file under a temporary name, then renames it into place.
     pub fn write_all(&self, bytes: &[u8]) -> Result<()> {
-        let done = if self.stream { OpenOptions::new().write(true).open(&self.real).and_then(|mut f| f.write_all(bytes)) } else { write_atomic(&self.real, bytes) };
+        let done = if self.stream {
+            OpenOptions::new().write(true).open(&self.real).and_then(|mut f| f.write_all(bytes))
+        } else {
+            write_atomic(&self.real, bytes)
+        };
         done.map_err(|e| anyhow::anyhow!("cannot write {} {}: {}", self.what, self.given.display(), io_text(&e)))
     }
 
@@ -338,7 +363,8 @@ impl OutputDir {
 impl OutputFile {
     /// A lock on `real` (which need not exist) without the file checks: folders.
     fn claim_lock_only(real: &Path, what: &str, given: &Path) -> Result<OutputFile> {
-        let mut out = OutputFile { given: given.to_path_buf(), real: real.to_path_buf(), what: what.to_string(), stream: false, lock: None };
+        let mut out =
+            OutputFile { given: given.to_path_buf(), real: real.to_path_buf(), what: what.to_string(), stream: false, lock: None };
         out.register()?;
         out.lock()?;
         Ok(out)
@@ -380,8 +406,11 @@ pub fn read_input(path: &Path, what: &str, max_bytes: u64) -> std::result::Resul
         return Err(format!("{what} {} is {} bytes, more than the {max_bytes} a {what} may have", path.display(), meta.len()));
     }
     let mut bytes = Vec::new();
-    File::open(path).and_then(|f| f.take(max_bytes + 1).read_to_end(&mut bytes)).map_err(|e| format!("cannot read {what} {}: {}", path.display(), io_text(&e)))?;
-    let text = String::from_utf8(bytes).map_err(|e| format!("{what} {} is not UTF-8 text (byte {})", path.display(), e.utf8_error().valid_up_to()))?;
+    File::open(path)
+        .and_then(|f| f.take(max_bytes + 1).read_to_end(&mut bytes))
+        .map_err(|e| format!("cannot read {what} {}: {}", path.display(), io_text(&e)))?;
+    let text = String::from_utf8(bytes)
+        .map_err(|e| format!("{what} {} is not UTF-8 text (byte {})", path.display(), e.utf8_error().valid_up_to()))?;
     // A UTF-8 byte-order mark (spreadsheet exports) is not data.
     Ok(text.strip_prefix('\u{feff}').map(str::to_string).unwrap_or(text))
 }

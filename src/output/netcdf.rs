@@ -83,7 +83,11 @@ const DIAGNOSTICS: [(&str, &str, &str); 13] = [
     ("ppe_iterations", "pressure solve iterations per step since the previous frame (mean)", "1"),
     ("ppe_residual", "largest true relative residual of the pressure solves since the previous frame", "1"),
     ("viscous_iterations", "implicit viscous solve iterations per step since the previous frame (mean)", "1"),
-    ("viscous_residual", "largest final residual norm of the implicit viscous solves since the previous frame (as PETSc reports it)", "m s-1"),
+    (
+        "viscous_residual",
+        "largest final residual norm of the implicit viscous solves since the previous frame (as PETSc reports it)",
+        "m s-1",
+    ),
     ("step_wall_time", "wall time per step since the previous frame (mean)", "s"),
     ("dt", "time step of the last step before the frame", "s"),
     ("max_acceleration", "largest particle acceleration of the last step (the next step's force limit)", "m s-2"),
@@ -91,7 +95,8 @@ const DIAGNOSTICS: [(&str, &str, &str); 13] = [
 ];
 
 /// Gridded per-frame variables on (time, distance).
-const GRID_FRAME: [(&str, &str); 2] = [("flow_depth", "flow depth above the bed"), ("surface_elevation", "elevation of the flow surface (NaN without fluid)")];
+const GRID_FRAME: [(&str, &str); 2] =
+    [("flow_depth", "flow depth above the bed"), ("surface_elevation", "elevation of the flow surface (NaN without fluid)")];
 
 /// Gridded envelopes on (distance), rewritten at every frame: (name, long_name, units).
 const GRID_ENVELOPES: [(&str, &str, &str); 4] = [
@@ -141,7 +146,8 @@ impl FrameWriter {
     }
 
     fn define(path: &Path, sim: &Simulation, products: &ProfileProducts, meta: &OutputMeta, n: usize) -> Result<netcdf::FileMut> {
-        let mut file = netcdf::create_with(path, netcdf::Options::_64BIT_DATA).with_context(|| format!("cannot create {}", path.display()))?;
+        let mut file =
+            netcdf::create_with(path, netcdf::Options::_64BIT_DATA).with_context(|| format!("cannot create {}", path.display()))?;
         file.add_attribute("Conventions", "CF-1.8")?;
         file.add_attribute("title", format!("runout ISPH simulation: {}", sim.scene.name).as_str())?;
         file.add_attribute("institution", "runout")?;
@@ -313,7 +319,11 @@ impl FrameWriter {
         assert_eq!(p.len(), self.n);
         let along = products.current();
         let mut put = |name: &str, data: &[f64]| -> Result<()> {
-            self.file.variable_mut(name).with_context(|| format!("no variable {name}"))?.put_values(data, (t, ..)).with_context(|| format!("writing {name}"))?;
+            self.file
+                .variable_mut(name)
+                .with_context(|| format!("no variable {name}"))?
+                .put_values(data, (t, ..))
+                .with_context(|| format!("writing {name}"))?;
             Ok(())
         };
         for (name, data) in [("x", &p.x), ("z", &p.z), ("u", &p.u), ("w", &p.w), ("pressure", &p.pressure), ("density", &p.density)] {
@@ -352,7 +362,12 @@ impl FrameWriter {
                 None => bail!("no variable {name}"),
             }
         }
-        for (name, data) in [("max_flow_depth", &along.max_flow_depth), ("max_speed", &along.max_speed), ("max_pressure", &along.max_pressure), ("deposit_thickness", &along.deposit_thickness)] {
+        for (name, data) in [
+            ("max_flow_depth", &along.max_flow_depth),
+            ("max_speed", &along.max_speed),
+            ("max_pressure", &along.max_pressure),
+            ("deposit_thickness", &along.deposit_thickness),
+        ] {
             self.file.variable_mut(name).with_context(|| format!("no variable {name}"))?.put_values(data.as_slice(), ..)?;
         }
         // The frame's time goes in last, after the rest is synced: it marks the frame complete.
@@ -535,10 +550,17 @@ pub fn read_restart(path: &Path, sim: &Simulation, scene_text: &str, grid: &[f64
     let f = netcdf::open(path).with_context(|| format!("cannot open {} to restart from", path.display()))?;
     match f.attribute("scene_name").map(|a| a.value()) {
         Some(Ok(netcdf::AttributeValue::Str(name))) if name == scene_name => {}
-        Some(Ok(netcdf::AttributeValue::Str(name))) => bail!("{} is an output of scene `{name}`, not `{scene_name}`: cannot restart from it", path.display()),
+        Some(Ok(netcdf::AttributeValue::Str(name))) => {
+            bail!("{} is an output of scene `{name}`, not `{scene_name}`: cannot restart from it", path.display())
+        }
         _ => bail!("{} has no scene_name attribute: not a runout output to restart from", path.display()),
     }
-    let refuse = |what: String| -> anyhow::Error { anyhow::anyhow!("cannot restart from {}: {what}; the run it holds cannot be continued with this scene (start a new run instead)", path.display()) };
+    let refuse = |what: String| -> anyhow::Error {
+        anyhow::anyhow!(
+            "cannot restart from {}: {what}; the run it holds cannot be continued with this scene (start a new run instead)",
+            path.display()
+        )
+    };
     let warnings = match text_attribute(&f, "scene") {
         Some(recorded) => compare_scenes(&recorded, scene_text).map_err(refuse)?,
         None => bail!("{} does not record its scene: not a runout output to restart from", path.display()),
@@ -547,28 +569,51 @@ pub fn read_restart(path: &Path, sim: &Simulation, scene_text: &str, grid: &[f64
     let kinds: Vec<u8> = f.variable("kind").and_then(|k| k.get_values::<u8, _>(..).ok()).unwrap_or_default();
     let n_fluid_file = kinds.iter().filter(|&&k| k == 0).count();
     if n_fluid_file != n_fluid || n_file != sim.particles.len() {
-        return Err(refuse(format!("it holds {n_fluid_file} fluid and {} wall particles, the scene lays out {n_fluid} and {}", n_file - n_fluid_file, sim.particles.n_wall())));
+        return Err(refuse(format!(
+            "it holds {n_fluid_file} fluid and {} wall particles, the scene lays out {n_fluid} and {}",
+            n_file - n_fluid_file,
+            sim.particles.n_wall()
+        )));
     }
-    let get = |name: &str| -> Result<Vec<f64>> { Ok(f.variable(name).with_context(|| format!("{} has no `{name}`: not a runout output", path.display()))?.get_values::<f64, _>(..)?) };
+    let get = |name: &str| -> Result<Vec<f64>> {
+        Ok(f.variable(name)
+            .with_context(|| format!("{} has no `{name}`: not a runout output", path.display()))?
+            .get_values::<f64, _>(..)?)
+    };
     let frames = complete_frames(&f);
     let Some(k) = frames.checked_sub(1) else { bail!("{} holds no complete frame to restart from", path.display()) };
     // Walls never move: the file's wall particles must be the scene's.
-    let (x0, z0): (Vec<f64>, Vec<f64>) = (f.variable("x").context("no `x`")?.get_values::<f64, _>((0, ..))?, f.variable("z").context("no `z`")?.get_values::<f64, _>((0, ..))?);
+    let (x0, z0): (Vec<f64>, Vec<f64>) = (
+        f.variable("x").context("no `x`")?.get_values::<f64, _>((0, ..))?,
+        f.variable("z").context("no `z`")?.get_values::<f64, _>((0, ..))?,
+    );
     let p = &sim.particles;
     let tol = 1e-9 * sim.scene.resolution.dx.max(1e-300) * 1e3;
     if let Some(i) = (n_fluid..p.len()).find(|&i| (x0[i] - p.x[i]).abs() > tol || (z0[i] - p.z[i]).abs() > tol) {
-        return Err(refuse(format!("wall particle {i} lies at ({}, {}) in the file and at ({}, {}) in the scene: the walls or the terrain moved", x0[i], z0[i], p.x[i], p.z[i])));
+        return Err(refuse(format!(
+            "wall particle {i} lies at ({}, {}) in the file and at ({}, {}) in the scene: the walls or the terrain moved",
+            x0[i], z0[i], p.x[i], p.z[i]
+        )));
     }
     let distance = get("distance")?;
     if distance.len() != grid.len() || distance.iter().zip(grid).any(|(a, b)| (a - b).abs() > tol) {
-        return Err(refuse(format!("its products' grid has {} bins from {:?} to {:?} m, the scene's {} from {:?} to {:?} m", distance.len(), distance.first(), distance.last(), grid.len(), grid.first(), grid.last())));
+        return Err(refuse(format!(
+            "its products' grid has {} bins from {:?} to {:?} m, the scene's {} from {:?} to {:?} m",
+            distance.len(),
+            distance.first(),
+            distance.last(),
+            grid.len(),
+            grid.first(),
+            grid.last()
+        )));
     }
     let time = get("time")?;
     let frame = |name: &str| -> Result<Vec<f64>> {
         let v: Vec<f64> = f.variable(name).with_context(|| format!("no `{name}`"))?.get_values::<f64, _>((k, ..))?;
         Ok(v[..n_fluid.min(v.len())].to_vec())
     };
-    let (front, energy, steps, a_max, toe) = (get("front")?, get("kinetic_energy")?, get("steps")?, get("max_acceleration")?, get("deposit_toe")?);
+    let (front, energy, steps, a_max, toe) =
+        (get("front")?, get("kinetic_energy")?, get("steps")?, get("max_acceleration")?, get("deposit_toe")?);
     // Outputs written before the bulk kinetic energy was recorded fall back to the total.
     let bulk = if f.variable("kinetic_energy_bulk").is_some() { get("kinetic_energy_bulk")? } else { energy.clone() };
     let state = SavedState {
@@ -582,7 +627,8 @@ pub fn read_restart(path: &Path, sim: &Simulation, scene_text: &str, grid: &[f64
         pressure: frame("pressure")?,
         density: frame("density")?,
     };
-    if let Some(bad) = [&state.x, &state.z, &state.u, &state.w].iter().find_map(|v| v.iter().position(|x| !x.is_finite() || x.abs() > 1e30)) {
+    if let Some(bad) = [&state.x, &state.z, &state.u, &state.w].iter().find_map(|v| v.iter().position(|x| !x.is_finite() || x.abs() > 1e30))
+    {
         bail!("{}: frame {k} (t = {} s) has no valid value for fluid particle {bad}: the file is damaged", path.display(), time[k]);
     }
     let series = |v: &[f64]| time[..frames].iter().zip(v).map(|(&t, &x)| [t, x]).collect::<Vec<_>>();
@@ -604,12 +650,15 @@ pub fn read_restart(path: &Path, sim: &Simulation, scene_text: &str, grid: &[f64
 const RESTART_FREE: [&str; 6] = ["name", "description", "time.end", "time.stop_at_rest", "output.interval", "reference"];
 
 /// Scene keys that fix the layout: a restart that changes one is refused.
-const RESTART_LAYOUT: [&str; 9] = ["resolution", "fluid_block", "box", "wall", "release", "terrain", "periodic", "georeference", "output.grid_spacing"];
+const RESTART_LAYOUT: [&str; 9] =
+    ["resolution", "fluid_block", "box", "wall", "release", "terrain", "periodic", "georeference", "output.grid_spacing"];
 
 /// The differences between the scene a file records and the one given for its restart:
 /// an error naming the first layout key that differs, else a warning per changed key.
 pub fn compare_scenes(recorded: &str, given: &str) -> std::result::Result<Vec<String>, String> {
-    let parse = |t: &str| -> std::result::Result<toml::Table, String> { toml::from_str(t).map_err(|e| format!("the recorded scene does not parse: {}", e.message())) };
+    let parse = |t: &str| -> std::result::Result<toml::Table, String> {
+        toml::from_str(t).map_err(|e| format!("the recorded scene does not parse: {}", e.message()))
+    };
     let (a, b) = (parse(recorded)?, parse(given)?);
     let (mut fa, mut fb) = (Vec::new(), Vec::new());
     flatten("", &toml::Value::Table(a), &mut fa);

@@ -69,13 +69,16 @@ impl Run {
             Some((x, z))
         };
         let (terrain, pre_failure) = (profile("terrain"), profile("pre_failure"));
-        let (x0, z0) = (file.variable("x").unwrap().get_values::<f64, _>((0, ..))?, file.variable("z").unwrap().get_values::<f64, _>((0, ..))?);
+        let (x0, z0) =
+            (file.variable("x").unwrap().get_values::<f64, _>((0, ..))?, file.variable("z").unwrap().get_values::<f64, _>((0, ..))?);
         let walls = (0..kind.len()).filter(|&i| kind[i] != 0).map(|i| (x0[i], z0[i])).unzip();
         Ok(Run { title, dx, times, fluid, walls, terrain, pre_failure, file })
     }
 
     fn frame(&self, k: usize) -> Result<Frame> {
-        let get = |name: &str| -> Result<Vec<f64>> { Ok(self.file.variable(name).with_context(|| format!("no `{name}`"))?.get_values::<f64, _>((k, ..))?) };
+        let get = |name: &str| -> Result<Vec<f64>> {
+            Ok(self.file.variable(name).with_context(|| format!("no `{name}`"))?.get_values::<f64, _>((k, ..))?)
+        };
         let (x, z, u, w) = (get("x")?, get("z")?, get("u")?, get("w")?);
         let pick = |v: &[f64]| self.fluid.iter().map(|&i| v[i]).collect::<Vec<f64>>();
         let speed = self.fluid.iter().map(|&i| (u[i] * u[i] + w[i] * w[i]).sqrt()).collect();
@@ -178,10 +181,18 @@ fn draw_snapshots(run: &Run, frames: &[Frame], path: &Path) -> Result<(), Box<dy
         let px_per_m = (WIDTH - colourbar - 90) as f64 / (x1 - x0);
         let radius = ((0.5 * run.dx * px_per_m).round() as i32).clamp(1, 6);
         draw_ground(&mut chart, run, z0)?;
-        chart.draw_series(frame.x.iter().zip(&frame.z).zip(&frame.speed).map(|((&x, &z), &v)| Circle::new((x, z), radius, colour(v).filled())))?;
+        chart.draw_series(
+            frame.x.iter().zip(&frame.z).zip(&frame.speed).map(|((&x, &z), &v)| Circle::new((x, z), radius, colour(v).filled())),
+        )?;
     }
     // Colour bar.
-    let mut cb = ChartBuilder::on(&bar).margin_top(30).margin_bottom(30).margin_right(50).y_label_area_size(0).right_y_label_area_size(40).build_cartesian_2d(0.0..1.0, 0.0..vmax)?;
+    let mut cb = ChartBuilder::on(&bar)
+        .margin_top(30)
+        .margin_bottom(30)
+        .margin_right(50)
+        .y_label_area_size(0)
+        .right_y_label_area_size(40)
+        .build_cartesian_2d(0.0..1.0, 0.0..vmax)?;
     cb.configure_mesh().disable_x_mesh().disable_x_axis().disable_y_mesh().y_desc("speed (m/s)").label_style(("sans-serif", 12)).draw()?;
     let steps = 100;
     cb.draw_series((0..steps).map(|k| {
@@ -193,7 +204,11 @@ fn draw_snapshots(run: &Run, frames: &[Frame], path: &Path) -> Result<(), Box<dy
 }
 
 /// The terrain as a filled profile, or the wall particles where there is none.
-fn draw_ground<DB: DrawingBackend>(chart: &mut ChartContext<DB, Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>>, run: &Run, z_floor: f64) -> Result<(), Box<dyn std::error::Error>>
+fn draw_ground<DB: DrawingBackend>(
+    chart: &mut ChartContext<DB, Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>>,
+    run: &Run,
+    z_floor: f64,
+) -> Result<(), Box<dyn std::error::Error>>
 where
     DB::ErrorType: 'static,
 {
@@ -277,10 +292,18 @@ fn draw_deposit(run: &Run, first: &Frame, last: &Frame, path: &Path) -> Result<(
     for (k, seg) in segments.into_iter().enumerate() {
         let series = chart.draw_series(LineSeries::new(seg, red.stroke_width(2)))?;
         if k == 0 {
-            series.label(format!("simulated deposit surface, t = {:.1} s", last.time)).legend(move |(a, b)| PathElement::new(vec![(a, b), (a + 20, b)], red.stroke_width(2)));
+            series
+                .label(format!("simulated deposit surface, t = {:.1} s", last.time))
+                .legend(move |(a, b)| PathElement::new(vec![(a, b), (a + 20, b)], red.stroke_width(2)));
         }
     }
-    chart.configure_series_labels().position(SeriesLabelPosition::UpperRight).background_style(WHITE.mix(0.85)).border_style(BLACK).label_font(("sans-serif", 14)).draw()?;
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .draw()?;
     root.present()?;
     Ok(())
 }

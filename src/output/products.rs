@@ -71,7 +71,17 @@ impl ProfileProducts {
             x0: lo,
             dx,
             spacing: p.spacing,
-            out: AlongProfile { x, bed_z, max_flow_depth: zeros.clone(), max_speed: zeros.clone(), max_pressure: zeros.clone(), final_surface_z: vec![f64::NAN; n], deposit_thickness: zeros, initial_toe_x: f64::NAN, deposit_toe_x: f64::NAN },
+            out: AlongProfile {
+                x,
+                bed_z,
+                max_flow_depth: zeros.clone(),
+                max_speed: zeros.clone(),
+                max_pressure: zeros.clone(),
+                final_surface_z: vec![f64::NAN; n],
+                deposit_thickness: zeros,
+                initial_toe_x: f64::NAN,
+                deposit_toe_x: f64::NAN,
+            },
         }
     }
 
@@ -103,7 +113,11 @@ impl ProfileProducts {
             self.out.final_surface_z[k] = if surface[k].is_finite() { surface[k] } else { f64::NAN };
             self.out.deposit_thickness[k] = depth;
         }
-        let toe = (0..n).rev().find(|&k| self.out.deposit_thickness[k] >= TOE_DEPTH * self.spacing - 1e-9).map(|k| self.out.x[k] + 0.5 * self.dx).unwrap_or(f64::NAN);
+        let toe = (0..n)
+            .rev()
+            .find(|&k| self.out.deposit_thickness[k] >= TOE_DEPTH * self.spacing - 1e-9)
+            .map(|k| self.out.x[k] + 0.5 * self.dx)
+            .unwrap_or(f64::NAN);
         if self.out.initial_toe_x.is_nan() {
             self.out.initial_toe_x = toe;
         }
@@ -117,7 +131,11 @@ impl ProfileProducts {
 
     /// Carries the envelopes of an earlier part of the run (a restart) forward.
     pub fn restore(&mut self, max_flow_depth: &[f64], max_speed: &[f64], max_pressure: &[f64], initial_toe_x: f64) {
-        for (dst, src) in [(&mut self.out.max_flow_depth, max_flow_depth), (&mut self.out.max_speed, max_speed), (&mut self.out.max_pressure, max_pressure)] {
+        for (dst, src) in [
+            (&mut self.out.max_flow_depth, max_flow_depth),
+            (&mut self.out.max_speed, max_speed),
+            (&mut self.out.max_pressure, max_pressure),
+        ] {
             for (d, s) in dst.iter_mut().zip(src) {
                 *d = d.max(*s);
             }

@@ -1,7 +1,7 @@
 //! The run summary (JSON) that scripts and tests read.
 
-use crate::simulation::Timings;
 use super::products::AlongProfile;
+use crate::simulation::Timings;
 use serde::Serialize;
 
 /// A flow counts as stopped once its kinetic energy is below this share of its peak.

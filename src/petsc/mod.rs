@@ -101,14 +101,8 @@ pub fn initialize(options: &[String]) -> Result<()> {
     let mut argv_ptr = argv.as_mut_ptr();
     // SAFETY: argc/argv are valid and stay alive in RUNTIME until process exit.
     unsafe {
-        check(
-            ffi::PetscInitialize(&mut argc, &mut argv_ptr, ptr::null(), ptr::null()),
-            "PetscInitialize",
-        )?;
-        check(
-            ffi::PetscPushErrorHandler(Some(ffi::PetscReturnErrorHandler), ptr::null_mut()),
-            "PetscPushErrorHandler",
-        )?;
+        check(ffi::PetscInitialize(&mut argc, &mut argv_ptr, ptr::null(), ptr::null()), "PetscInitialize")?;
+        check(ffi::PetscPushErrorHandler(Some(ffi::PetscReturnErrorHandler), ptr::null_mut()), "PetscPushErrorHandler")?;
     }
     // PETSc's signal handler turns SIGPIPE (a closed `| head`) into MPI_Abort; a closed
     // terminal must not stop a simulation, so the signal goes back to being ignored and
@@ -233,10 +227,7 @@ impl Mat {
         let mut raw: ffi::Mat = ptr::null_mut();
         // SAFETY: the arrays have the lengths asserted above; PETSc copies them.
         unsafe {
-            check(
-                ffi::MatCreateSeqAIJ(comm_self(), n as i32, n as i32, 0, nnz.as_ptr(), &mut raw),
-                "MatCreateSeqAIJ",
-            )?;
+            check(ffi::MatCreateSeqAIJ(comm_self(), n as i32, n as i32, 0, nnz.as_ptr(), &mut raw), "MatCreateSeqAIJ")?;
             let m = Mat { raw, n };
             check(
                 ffi::MatSeqAIJSetPreallocationCSR(m.raw, row_ptr.as_ptr(), cols.as_ptr(), vals.as_ptr()),
@@ -255,10 +246,7 @@ impl Mat {
         let mut nsp: ffi::MatNullSpace = ptr::null_mut();
         // SAFETY: valid matrix; the null space is reference-counted by PETSc.
         unsafe {
-            check(
-                ffi::MatNullSpaceCreate(comm_self(), ffi::PetscBool::PETSC_TRUE, 0, ptr::null(), &mut nsp),
-                "MatNullSpaceCreate",
-            )?;
+            check(ffi::MatNullSpaceCreate(comm_self(), ffi::PetscBool::PETSC_TRUE, 0, ptr::null(), &mut nsp), "MatNullSpaceCreate")?;
             let r = check(ffi::MatSetNullSpace(self.raw, nsp), "MatSetNullSpace");
             ffi::MatNullSpaceDestroy(&mut nsp);
             r
@@ -519,7 +507,13 @@ impl Ksp {
                 check(ffi::PCHYPRESetType(pc, ht.as_ptr()), "PCHYPRESetType")?;
             }
             check(
-                ffi::KSPSetTolerances(ksp.raw, defaults.rtol, defaults.atol, defaults.dtol.unwrap_or(ffi::PETSC_DEFAULT as f64), defaults.max_it),
+                ffi::KSPSetTolerances(
+                    ksp.raw,
+                    defaults.rtol,
+                    defaults.atol,
+                    defaults.dtol.unwrap_or(ffi::PETSC_DEFAULT as f64),
+                    defaults.max_it,
+                ),
                 "KSPSetTolerances",
             )?;
             check(ffi::KSPSetInitialGuessNonzero(ksp.raw, ffi::PetscBool::PETSC_TRUE), "KSPSetInitialGuessNonzero")?;

@@ -35,7 +35,10 @@ const SPLASH_RATIO: f64 = 0.5;
 pub enum SurfaceRow {
     Interior,
     /// P = 0 at depth `delta` (m) along the outward unit normal `normal`.
-    Robin { delta: f64, normal: (f64, f64) },
+    Robin {
+        delta: f64,
+        normal: (f64, f64),
+    },
     /// P = 0 on the particle: eliminated from the PPE.
     Dirichlet,
 }

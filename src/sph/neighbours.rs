@@ -204,10 +204,8 @@ mod tests {
         let nl = NeighbourList::build(&x, &z, r);
         let mut pairs = 0;
         for i in 0..n {
-            let brute: Vec<u32> = (0..n)
-                .filter(|&j| j != i && (x[i] - x[j]).powi(2) + (z[i] - z[j]).powi(2) < r * r)
-                .map(|j| j as u32)
-                .collect();
+            let brute: Vec<u32> =
+                (0..n).filter(|&j| j != i && (x[i] - x[j]).powi(2) + (z[i] - z[j]).powi(2) < r * r).map(|j| j as u32).collect();
             assert_eq!(nl.of(i), brute.as_slice(), "particle {i}");
             pairs += brute.len();
         }

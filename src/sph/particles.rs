@@ -129,7 +129,11 @@ impl Particles {
             let mut sites = Vec::new();
             fill_rect(&outer, dx, &mut sites);
             for (x, z) in sites {
-                if (has(Side::Left) && x < b.min[0]) || (has(Side::Right) && x > b.max[0]) || (has(Side::Bottom) && z < b.min[1]) || (has(Side::Top) && z > b.max[1]) {
+                if (has(Side::Left) && x < b.min[0])
+                    || (has(Side::Right) && x > b.max[0])
+                    || (has(Side::Bottom) && z < b.min[1])
+                    || (has(Side::Top) && z > b.max[1])
+                {
                     // The nearest point of the interior is the wall surface.
                     let (sx, sz) = (x.clamp(b.min[0], b.max[0]), z.clamp(b.min[1], b.max[1]));
                     let d = ((sx - x).powi(2) + (sz - z).powi(2)).sqrt();
@@ -151,7 +155,12 @@ impl Particles {
             fill_rect(r, dx, &mut sites);
             for (x, z) in sites {
                 // The nearest edge of the rectangle is the wall surface.
-                let edges = [(x - r.min[0], (r.min[0], z, -1.0, 0.0)), (r.max[0] - x, (r.max[0], z, 1.0, 0.0)), (z - r.min[1], (x, r.min[1], 0.0, -1.0)), (r.max[1] - z, (x, r.max[1], 0.0, 1.0))];
+                let edges = [
+                    (x - r.min[0], (r.min[0], z, -1.0, 0.0)),
+                    (r.max[0] - x, (r.max[0], z, 1.0, 0.0)),
+                    (z - r.min[1], (x, r.min[1], 0.0, -1.0)),
+                    (r.max[1] - z, (x, r.max[1], 0.0, 1.0)),
+                ];
                 let (_, s) = edges.iter().cloned().fold((f64::INFINITY, edges[0].1), |best, e| if e.0 < best.0 { e } else { best });
                 wall.push((x, z));
                 surface.push(s);

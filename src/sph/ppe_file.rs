@@ -55,7 +55,14 @@ impl PpeDump {
             file.write_vec(&Vector::from_slice(&sys.rhs).map_err(|e| fail(&e))?).map_err(|e| fail(&e))?;
             file.write_vec(&Vector::from_slice(guess).map_err(|e| fail(&e))?).map_err(|e| fail(&e))?;
         }
-        let info = PpeFileInfo { scene: scene.to_string(), step, time_s: time, unknowns: sys.n(), nonzeros: sys.vals.len(), singular: sys.singular };
+        let info = PpeFileInfo {
+            scene: scene.to_string(),
+            step,
+            time_s: time,
+            unknowns: sys.n(),
+            nonzeros: sys.vals.len(),
+            singular: sys.singular,
+        };
         let json = serde_json::to_string_pretty(&info).map_err(|e| fail(&e))?;
         std::fs::write(path.with_extension("json"), json + "\n").map_err(|e| fail(&e))?;
         self.written.push(path);
@@ -68,7 +75,8 @@ impl SavedPpe {
     pub fn load(path: &Path) -> Result<SavedPpe, String> {
         let fail = |e: &dyn std::fmt::Display| format!("cannot read the PPE system {}: {e}", path.display());
         let side = path.with_extension("json");
-        let text = crate::output::files::read_input(&side, "saved-system sidecar", crate::scene::MAX_INPUT_BYTES).map_err(|e| format!("{e} (the JSON beside a saved PPE system)"))?;
+        let text = crate::output::files::read_input(&side, "saved-system sidecar", crate::scene::MAX_INPUT_BYTES)
+            .map_err(|e| format!("{e} (the JSON beside a saved PPE system)"))?;
         let info: PpeFileInfo = serde_json::from_str(&text).map_err(|e| format!("{}: {e}", side.display()))?;
         if !path.is_file() {
             return Err(fail(&"not a file"));
@@ -78,7 +86,13 @@ impl SavedPpe {
         let rhs = file.read_vec().and_then(|v| v.to_vec()).map_err(|e| fail(&e))?;
         let guess = file.read_vec().and_then(|v| v.to_vec()).map_err(|e| fail(&e))?;
         if matrix.size() != info.unknowns || rhs.len() != info.unknowns || guess.len() != info.unknowns {
-            return Err(fail(&format!("sizes {} / {} / {} do not match the sidecar's {} unknowns", matrix.size(), rhs.len(), guess.len(), info.unknowns)));
+            return Err(fail(&format!(
+                "sizes {} / {} / {} do not match the sidecar's {} unknowns",
+                matrix.size(),
+                rhs.len(),
+                guess.len(),
+                info.unknowns
+            )));
         }
         Ok(SavedPpe { info, matrix, rhs, guess })
     }

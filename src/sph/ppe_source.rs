@@ -38,7 +38,16 @@ impl SourceTerm {
     /// `gravity` is needed because the walls' hydrostatic mirror in the PPE already
     /// carries gravity: the divergence sees the walls moving with the fluid's dt g, which
     /// removes gravity's part of u* at the walls (see `simulation`).
-    pub fn compute(&self, p: &Particles, nl: &NeighbourList, k: &CubicSpline, density: &DensityField, rho0: f64, gravity: [f64; 2], dt: f64) -> Vec<f64> {
+    pub fn compute(
+        &self,
+        p: &Particles,
+        nl: &NeighbourList,
+        k: &CubicSpline,
+        density: &DensityField,
+        rho0: f64,
+        gravity: [f64; 2],
+        dt: f64,
+    ) -> Vec<f64> {
         let wall_velocity = (dt * gravity[0], dt * gravity[1]);
         let inv_dt2 = 1.0 / (dt * dt);
         let density_term = |i: usize| (rho0 - density.raw[i]) / rho0 * inv_dt2;

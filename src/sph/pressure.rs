@@ -13,8 +13,8 @@
 //! condition dP/dn = rho g.n), so its term moves to the right-hand side. A domain with no
 //! surface particle is pure Neumann and singular: it gets the constant null space.
 
-use super::density::DensityField;
 use super::csr::Csr;
+use super::density::DensityField;
 use super::free_surface::SurfaceRow;
 use super::gradient::Moment;
 use super::kernel::CubicSpline;
@@ -217,7 +217,9 @@ impl PressureSolver {
             None => format!("-pc_type {pc}"),
         };
         match self.ksp.tolerances() {
-            Ok((rtol, atol, _, max_it)) => format!("-ksp_type {} {pc} -ksp_rtol {rtol:e} -ksp_atol {atol:e} -ksp_max_it {max_it}", self.ksp_type()),
+            Ok((rtol, atol, _, max_it)) => {
+                format!("-ksp_type {} {pc} -ksp_rtol {rtol:e} -ksp_atol {atol:e} -ksp_max_it {max_it}", self.ksp_type())
+            }
             Err(_) => format!("-ksp_type {} {pc}", self.ksp_type()),
         }
     }
@@ -379,7 +381,19 @@ mod tests {
             }
         }
         let n = x.len();
-        let p = Particles { u: vec![0.0; n], w: vec![0.0; n], pressure: vec![0.0; n], density: vec![rho0; n], x, z, n_fluid: nf, mass: rho0 / k.lattice_sum(dx), period: None, spacing: dx, wall_surface: (0..n - nf).map(|_| (0.0, 0.0, 0.0, 1.0)).collect() };
+        let p = Particles {
+            u: vec![0.0; n],
+            w: vec![0.0; n],
+            pressure: vec![0.0; n],
+            density: vec![rho0; n],
+            x,
+            z,
+            n_fluid: nf,
+            mass: rho0 / k.lattice_sum(dx),
+            period: None,
+            spacing: dx,
+            wall_surface: (0..n - nf).map(|_| (0.0, 0.0, 0.0, 1.0)).collect(),
+        };
         let nl = NeighbourList::build(&p.x, &p.z, k.support());
         let d = DensityField::compute(&p, &nl, &k, rho0, 0.99);
         (p, nl, k, d)

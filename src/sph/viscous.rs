@@ -73,7 +73,15 @@ fn coupling(p: &Particles, k: &CubicSpline, eta: &impl Fn(usize) -> f64, rho0: f
 /// Explicit viscous acceleration in the Morris et al. (1997) form with the no-slip wall
 /// velocity (added to ax, az); `eta(i)` is fluid particle i's viscosity: eta' for a
 /// rheology, a constant for a Newtonian fluid.
-pub fn explicit_acceleration(p: &Particles, nl: &NeighbourList, k: &CubicSpline, eta: impl Fn(usize) -> f64 + Sync, rho0: f64, ax: &mut [f64], az: &mut [f64]) {
+pub fn explicit_acceleration(
+    p: &Particles,
+    nl: &NeighbourList,
+    k: &CubicSpline,
+    eta: impl Fn(usize) -> f64 + Sync,
+    rho0: f64,
+    ax: &mut [f64],
+    az: &mut [f64],
+) {
     let nf = p.n_fluid;
     ax.par_iter_mut().zip(az.par_iter_mut()).enumerate().for_each(|(i, (ax, az))| {
         let (mut sx, mut sz) = (0.0, 0.0);
@@ -134,9 +142,18 @@ impl ImplicitViscosity {
 
     /// Replaces (u, w) of the fluid by the backward-Euler solution of
     /// (m/dt) u* - sum_j K_ij (u*_i - u*_j) = (m/dt) u, warm-started from u.
-    pub fn solve(&mut self, p: &mut Particles, nl: &NeighbourList, k: &CubicSpline, eta: &[f64], rho0: f64, dt: f64) -> crate::petsc::Result<ViscousStats> {
+    pub fn solve(
+        &mut self,
+        p: &mut Particles,
+        nl: &NeighbourList,
+        k: &CubicSpline,
+        eta: &[f64],
+        rho0: f64,
+        dt: f64,
+    ) -> crate::petsc::Result<ViscousStats> {
         let nf = p.n_fluid;
-        let counts: Vec<i32> = (0..nf).into_par_iter().map(|i| 1 + nl.of(i).iter().filter(|&&j| (j as usize) < nf).count() as i32).collect();
+        let counts: Vec<i32> =
+            (0..nf).into_par_iter().map(|i| 1 + nl.of(i).iter().filter(|&&j| (j as usize) < nf).count() as i32).collect();
         let mut csr = Csr::with_counts(&counts);
         // sum over walls of beta |K_iw| / m times the wall velocity, per component
         let mut wall_rhs = vec![(0.0f64, 0.0f64); nf];
@@ -144,41 +161,43 @@ impl ImplicitViscosity {
         let mut wall_diag = vec![(0.0f64, 0.0f64); nf];
         {
             let pr: &Particles = p;
-            csr.rows_mut().into_par_iter().zip(wall_rhs.par_iter_mut()).zip(wall_diag.par_iter_mut()).enumerate().for_each(|(i, (((rc, rv), wr), wd))| {
-                // Rows are divided by m: (1/dt) u_i + sum_j |K_ij|/m (u_i - u_j).
-                let mut diag = 1.0 / dt;
-                let mut pos = 0;
-                let mut diag_pos = usize::MAX;
-                for &j in nl.of(i) {
-                    let j = j as usize;
-                    let c = -coupling(pr, k, &|i: usize| eta[i], rho0, i, j);
-                    // A wall's extrapolated velocity u_w = U - (beta - 1)(u_i - U): the
-                    // u_i part joins the diagonal, the wall's own U the right-hand side.
-                    if j < nf {
-                        diag += c;
-                    } else {
-                        let (bx, bz) = pr.no_slip_factor(i, j);
-                        wd.0 += c * bx;
-                        wd.1 += c * bz;
-                        wr.0 += c * bx * pr.u[j];
-                        wr.1 += c * bz * pr.w[j];
-                    }
-                    if j < nf {
-                        if diag_pos == usize::MAX && j > i {
-                            diag_pos = pos;
+            csr.rows_mut().into_par_iter().zip(wall_rhs.par_iter_mut()).zip(wall_diag.par_iter_mut()).enumerate().for_each(
+                |(i, (((rc, rv), wr), wd))| {
+                    // Rows are divided by m: (1/dt) u_i + sum_j |K_ij|/m (u_i - u_j).
+                    let mut diag = 1.0 / dt;
+                    let mut pos = 0;
+                    let mut diag_pos = usize::MAX;
+                    for &j in nl.of(i) {
+                        let j = j as usize;
+                        let c = -coupling(pr, k, &|i: usize| eta[i], rho0, i, j);
+                        // A wall's extrapolated velocity u_w = U - (beta - 1)(u_i - U): the
+                        // u_i part joins the diagonal, the wall's own U the right-hand side.
+                        if j < nf {
+                            diag += c;
+                        } else {
+                            let (bx, bz) = pr.no_slip_factor(i, j);
+                            wd.0 += c * bx;
+                            wd.1 += c * bz;
+                            wr.0 += c * bx * pr.u[j];
+                            wr.1 += c * bz * pr.w[j];
+                        }
+                        if j < nf {
+                            if diag_pos == usize::MAX && j > i {
+                                diag_pos = pos;
+                                pos += 1;
+                            }
+                            rc[pos] = j as i32;
+                            rv[pos] = -c;
                             pos += 1;
                         }
-                        rc[pos] = j as i32;
-                        rv[pos] = -c;
-                        pos += 1;
                     }
-                }
-                if diag_pos == usize::MAX {
-                    diag_pos = pos;
-                }
-                rc[diag_pos] = i as i32;
-                rv[diag_pos] = diag;
-            });
+                    if diag_pos == usize::MAX {
+                        diag_pos = pos;
+                    }
+                    rc[diag_pos] = i as i32;
+                    rv[diag_pos] = diag;
+                },
+            );
         }
         // The components differ only in the walls' diagonal share: one PETSc matrix
         // for u, then its diagonal moved to w's (our CSR freed once PETSc has its copy).
