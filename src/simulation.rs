@@ -160,7 +160,7 @@ impl Simulation {
         let scheme = scene.viscous.scheme.unwrap_or(if model.is_newtonian() { ViscousScheme::Explicit } else { ViscousScheme::Implicit });
         let mut explicit_limit = None;
         let rheology = match (model, scheme) {
-            (Rheology::Newtonian { viscosity }, _) if viscosity == 0.0 => None,
+            (Rheology::Newtonian { viscosity: 0.0 }, _) => None,
             // A constant viscosity needs no per-particle state.
             (Rheology::Newtonian { viscosity }, ViscousScheme::Explicit) => {
                 forces.push(Box::new(NewtonianViscosity { mu: viscosity, rho0 }));

@@ -17,6 +17,10 @@ pub struct Profile {
     pub z: Vec<f64>,
 }
 
+/// A wall site fitted to the terrain: its position (x, z), and its surface point and the
+/// unit normal towards the fluid (px, pz, nx, nz).
+pub type WallSite = ((f64, f64), (f64, f64, f64, f64));
+
 impl Profile {
     /// Checks the points: at least two, finite, x strictly increasing. `origin` names
     /// where they came from in the error.
@@ -102,7 +106,7 @@ impl Profile {
     /// kick particles sliding along the bed.) Normals are averaged at the vertices and
     /// blended into each segment's own normal within 2 dx of its ends, so layers turn
     /// smoothly round the bends.
-    pub fn wall_sites(&self, dx: f64, depth: f64) -> Vec<((f64, f64), (f64, f64, f64, f64))> {
+    pub fn wall_sites(&self, dx: f64, depth: f64) -> Vec<WallSite> {
         let n_pts = self.x.len();
         let seg_normal = |k: usize| {
             let (ex, ez) = (self.x[k + 1] - self.x[k], self.z[k + 1] - self.z[k]);

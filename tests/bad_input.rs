@@ -54,7 +54,7 @@ fn refuses(args: &[&str], needles: &[&str]) -> String {
     err
 }
 
-fn run_scene(p: &PathBuf) -> Vec<String> {
+fn run_scene(p: &std::path::Path) -> Vec<String> {
     vec!["run".into(), p.to_str().unwrap().into(), "-q".into()]
 }
 

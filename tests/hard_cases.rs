@@ -62,7 +62,7 @@ fn dam_break_overturning_on_the_far_wall() {
     let _petsc = common::init();
     let scene = common::load("dam_break.toml");
     let mut sim = Simulation::new(scene).unwrap();
-    let (ratio, vmax) = run_checked(&mut sim, 0.8, 0.02, &|x, z| z < 0.0 || ((x < 0.0 || x > 0.6) && z < 0.3));
+    let (ratio, vmax) = run_checked(&mut sim, 0.8, 0.02, &|x, z| z < 0.0 || (!(0.0..=0.6).contains(&x) && z < 0.3));
     println!("overturning dam break to 0.8 s: KE - PE released <= {:.2} % of the PE available, max speed {vmax:.2} m/s", 100.0 * ratio);
 }
 
@@ -129,7 +129,7 @@ fn coarse_and_narrow_kernels_stay_stable() {
             .replace("max = [0.1, 0.1]", if dx > 0.01 { "max = [0.2, 0.2]" } else { "max = [0.1, 0.1]" });
         let mut sim = Simulation::new(Scene::from_str(&text, "variant.toml").unwrap()).unwrap();
         let n = sim.particles.n_fluid;
-        let (ratio, vmax) = run_checked(&mut sim, 0.25, 0.05, &|x, z| z < 0.0 || ((x < 0.0 || x > 0.6) && z < 0.3));
+        let (ratio, vmax) = run_checked(&mut sim, 0.25, 0.05, &|x, z| z < 0.0 || (!(0.0..=0.6).contains(&x) && z < 0.3));
         println!(
             "dam break dx = {dx}, h/dx = {hf}: {n} fluid particles, KE - PE released <= {:.2} % of the PE available, max speed {vmax:.2}",
             100.0 * ratio
@@ -149,7 +149,7 @@ fn density_from_air_to_rock_scales_out() {
             .replace("density = 1000.0", &format!("density = {rho:.1}"))
             .replace("viscosity = 1.0e-3", &format!("viscosity = {:e}", 1e-6 * rho));
         let mut sim = Simulation::new(Scene::from_str(&text, "rho.toml").unwrap()).unwrap();
-        let (ratio, _) = run_checked(&mut sim, 0.15, 0.05, &|x, z| z < 0.0 || ((x < 0.0 || x > 0.6) && z < 0.3));
+        let (ratio, _) = run_checked(&mut sim, 0.15, 0.05, &|x, z| z < 0.0 || (!(0.0..=0.6).contains(&x) && z < 0.3));
         println!("rho = {rho}: front {:.5} m at 0.15 s, KE - PE released <= {:.2} %", sim.front(), 100.0 * ratio);
         fronts.push(sim.front());
     }

@@ -86,6 +86,8 @@ impl DeficiencyTable {
 }
 
 /// Classifies every fluid particle from its raw density (`raw`, kg/m^3).
+// The step's state passed piecewise; it becomes one stage context with the named stages (issue 13).
+#[allow(clippy::too_many_arguments)]
 pub fn classify(
     p: &Particles,
     nl: &NeighbourList,

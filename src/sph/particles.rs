@@ -182,7 +182,7 @@ impl Particles {
         let n_fluid = fluid.len();
         let n = n_fluid + wall.len();
         let (x, z): (Vec<f64>, Vec<f64>) = fluid.into_iter().chain(wall).unzip();
-        let (u, w): (Vec<f64>, Vec<f64>) = std::iter::repeat((0.0, 0.0)).take(n_fluid).chain(velocity).unzip();
+        let (u, w): (Vec<f64>, Vec<f64>) = std::iter::repeat_n((0.0, 0.0), n_fluid).chain(velocity).unzip();
         Particles {
             x,
             z,

@@ -49,11 +49,26 @@ impl PpeDump {
         let path = self.dir.join(format!("ppe_step{step:06}.petsc"));
         let fail = |e: &dyn std::fmt::Display| format!("cannot save the PPE system of step {step} to {}: {e}", path.display());
         let mat = Mat::from_csr(sys.n(), &sys.row_ptr, &sys.cols, &sys.vals).map_err(|e| fail(&e))?;
-        {
-            let mut file = BinaryFile::create(&path).map_err(|e| fail(&e))?;
-            file.write_mat(&mat).map_err(|e| fail(&e))?;
-            file.write_vec(&Vector::from_slice(&sys.rhs).map_err(|e| fail(&e))?).map_err(|e| fail(&e))?;
-            file.write_vec(&Vector::from_slice(guess).map_err(|e| fail(&e))?).map_err(|e| fail(&e))?;
+        // Written under a temporary name (PETSc adds `NAME.info` beside it) and renamed
+        // into place: a reader never meets half a system.
+        let tmp = crate::output::files::temp_beside(&path, "partial");
+        let info_of = |p: &Path| PathBuf::from(format!("{}.info", p.display()));
+        let written = (|| -> Result<(), String> {
+            {
+                let mut file = BinaryFile::create(&tmp).map_err(|e| fail(&e))?;
+                file.write_mat(&mat).map_err(|e| fail(&e))?;
+                file.write_vec(&Vector::from_slice(&sys.rhs).map_err(|e| fail(&e))?).map_err(|e| fail(&e))?;
+                file.write_vec(&Vector::from_slice(guess).map_err(|e| fail(&e))?).map_err(|e| fail(&e))?;
+            }
+            if info_of(&tmp).exists() {
+                std::fs::rename(info_of(&tmp), info_of(&path)).map_err(|e| fail(&e))?;
+            }
+            std::fs::rename(&tmp, &path).map_err(|e| fail(&e))
+        })();
+        if let Err(e) = written {
+            let _ = std::fs::remove_file(&tmp);
+            let _ = std::fs::remove_file(info_of(&tmp));
+            return Err(e);
         }
         let info = PpeFileInfo {
             scene: scene.to_string(),
@@ -64,7 +79,7 @@ impl PpeDump {
             singular: sys.singular,
         };
         let json = serde_json::to_string_pretty(&info).map_err(|e| fail(&e))?;
-        std::fs::write(path.with_extension("json"), json + "\n").map_err(|e| fail(&e))?;
+        crate::output::files::write_atomic(&path.with_extension("json"), (json + "\n").as_bytes()).map_err(|e| fail(&e))?;
         self.written.push(path);
         Ok(())
     }

@@ -45,6 +45,8 @@ impl PpeSystem {
         self.particle_of.len()
     }
 
+    // The step's state passed piecewise; it becomes one stage context with the named stages (issue 13).
+    #[allow(clippy::too_many_arguments)]
     pub fn assemble(
         p: &Particles,
         nl: &NeighbourList,
@@ -484,8 +486,8 @@ mod tests {
         }
         assert!(!sys.singular);
         // The top-row normals point up.
-        for i in 0..p.n_fluid {
-            if let SurfaceRow::Robin { normal, .. } = surface[i] {
+        for (i, row) in surface.iter().enumerate().take(p.n_fluid) {
+            if let SurfaceRow::Robin { normal, .. } = *row {
                 if p.z[i] > 0.14 && p.x[i] > 0.04 && p.x[i] < 0.11 {
                     assert!(normal.1 > 0.8, "normal {normal:?} at ({}, {})", p.x[i], p.z[i]);
                 }
