@@ -33,6 +33,7 @@ macro_rules! errln {
 }
 
 pub mod bench;
+pub mod check;
 pub mod output;
 pub mod petsc;
 pub mod reference;

@@ -1,6 +1,6 @@
 use anyhow::Result;
 use clap::{Parser, Subcommand};
-use runout::scene::{Scene, DEFAULT_SCENE};
+use runout::scene::Scene;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -111,19 +111,7 @@ enum Command {
     },
     /// Explain a scene: particle counts, active effects, the time step and what limits
     /// it, and a cost estimate from a few timed steps.
-    Check {
-        /// Scene file (TOML).
-        scene: PathBuf,
-        /// Steps to time for the cost estimate.
-        #[arg(long, default_value_t = 5)]
-        steps: u32,
-        /// Override a scene value, KEY=VALUE in TOML, as for `runout run`; repeatable.
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        set: Vec<String>,
-        /// PETSc options, after `--`.
-        #[arg(last = true, value_name = "PETSC_OPTIONS")]
-        petsc: Vec<String>,
-    },
+    Check(runout::check::CheckArgs),
     /// Draw PNG pictures of a run from its NetCDF output: snapshots of the flow over the
     /// terrain coloured by speed, and the final deposit against the pre- and
     /// post-failure profiles.
@@ -141,43 +129,7 @@ enum Command {
         force: bool,
     },
     /// Run a scene (the built-in small dam break when SCENE is omitted).
-    Run {
-        /// Scene file (TOML); see cases/ for examples.
-        scene: Option<PathBuf>,
-        /// NetCDF output with every frame (CF-1.8).
-        #[arg(long, value_name = "OUT.nc")]
-        out: Option<PathBuf>,
-        /// JSON summary: particle counts, front, run-out, PPE iterations, timings.
-        #[arg(long, value_name = "OUT.json")]
-        summary: Option<PathBuf>,
-        /// Overwrite an existing --out or --summary file.
-        #[arg(long)]
-        force: bool,
-        /// Override a scene value, KEY=VALUE in TOML (e.g. --set time.end=10 --set
-        /// fluid.rheology.cohesion=2000); repeatable.
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        set: Vec<String>,
-        /// Stop after this many steps.
-        #[arg(long, value_name = "N")]
-        max_steps: Option<u64>,
-        /// Continue from the last frame of this output: into it, or into --out when
-        /// that names another file (the frames so far are copied there first).
-        #[arg(long, value_name = "OUT.nc")]
-        restart: Option<PathBuf>,
-        /// Save the PPE system (matrix, rhs, guess: PETSc binary, with a JSON sidecar) of
-        /// the steps in --dump-steps into this folder, for `runout solvers --load`.
-        #[arg(long, value_name = "DIR")]
-        dump_ppe: Option<PathBuf>,
-        /// Steps whose PPE system --dump-ppe saves, e.g. 1,50,100.
-        #[arg(long, value_name = "LIST", value_delimiter = ',', default_value = "1", requires = "dump_ppe")]
-        dump_steps: Vec<u64>,
-        /// No progress bar and no result lines.
-        #[arg(long, short)]
-        quiet: bool,
-        /// PETSc options, after `--`.
-        #[arg(last = true, value_name = "PETSC_OPTIONS")]
-        petsc: Vec<String>,
-    },
+    Run(runout::run::RunArgs),
 }
 
 fn main() -> ExitCode {
@@ -304,157 +256,10 @@ fn real_main() -> Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
-        Command::Check { scene, steps, set, petsc } => {
-            let (s, _) = Scene::from_file_with(&scene, &set)?;
-            runout::petsc::initialize(&petsc)?;
-            let mut sim = runout::simulation::Simulation::new(s)?;
-            let p = &sim.particles;
-            runout::outln!("scene      {} ({})", sim.scene.name, scene.display());
-            runout::outln!(
-                "particles  {} fluid, {} wall (dx = {} m, h/dx = {})",
-                p.n_fluid,
-                p.n_wall(),
-                sim.scene.resolution.dx,
-                sim.scene.resolution.h_factor
-            );
-            runout::outln!("effects    {}", sim.effects().join(", "));
-            let (dt, limit) = sim.dt_estimate();
-            let end = sim.scene.time.end;
-            let n_steps = (end / dt).ceil();
-            runout::outln!("time step  {dt:.3e} s, limited by {} (about {n_steps:.0} steps to t = {end} s)", limit.as_str());
-            let started = std::time::Instant::now();
-            let mut done = 0;
-            while done < steps && sim.time < end {
-                sim.advance(end)?;
-                done += 1;
-            }
-            let per_step = started.elapsed().as_secs_f64() / done.max(1) as f64;
-            let t = &sim.timings;
-            runout::outln!(
-                "cost       {:.2} ms per step over {done} steps (neighbours {:.2}, density {:.2}, PPE {:.2}, viscous {:.2}, other {:.2}): about {:.0} s for the run",
-                1e3 * per_step,
-                1e3 * t.neighbours / done.max(1) as f64,
-                1e3 * t.density / done.max(1) as f64,
-                1e3 * (t.ppe_assemble + t.ppe_setup + t.ppe_solve) / done.max(1) as f64,
-                1e3 * t.viscous / done.max(1) as f64,
-                1e3 * t.other / done.max(1) as f64,
-                per_step * n_steps
-            );
-            drop(sim);
-            runout::petsc::finalize()?;
+        Command::Check(args) => {
+            runout::check::check(&args)?;
             Ok(ExitCode::SUCCESS)
         }
-        Command::Run { scene, out, summary, quiet, force, set, max_steps, restart, dump_ppe, dump_steps, petsc } => {
-            use runout::output::files::{real_path, same_file, OutputDir, OutputFile};
-            // Every output is claimed (checked, locked) before the scene is even read.
-            let restart_real = restart.as_ref().map(|r| real_path(r).map(|p| (r.clone(), p))).transpose()?;
-            let continues = |p: &std::path::Path| restart_real.as_ref().is_some_and(|(_, r)| real_path(p).is_ok_and(|q| same_file(&q, r)));
-            let out_claim = match (&out, &restart_real) {
-                (Some(o), _) => Some(OutputFile::claim(o, "--out", force, continues(o))?),
-                (None, Some((given, _))) => Some(OutputFile::claim(given, "--restart", true, true)?),
-                (None, None) => None,
-            };
-            let summary_claim = summary.as_ref().map(|s| OutputFile::claim_with(s, "--summary", force, false, true)).transpose()?;
-            if let (Some(s), Some((given, r))) = (&summary_claim, &restart_real) {
-                if same_file(&s.real, r) {
-                    anyhow::bail!("--summary {} and --restart {} name the same file", s.given.display(), given.display());
-                }
-            }
-            let dump_claim = dump_ppe.as_ref().map(|d| OutputDir::claim(d, "--dump-ppe", &[], &["ppe_step"], force)).transpose()?;
-            let (scene_obj, text, origin) = match &scene {
-                Some(path) => {
-                    let (s, text) = Scene::from_file_with(path, &set)?;
-                    (s, text, path.display().to_string())
-                }
-                None if !set.is_empty() => anyhow::bail!("--set needs a scene file"),
-                None => (Scene::default_scene(), DEFAULT_SCENE.to_string(), "built-in default scene".to_string()),
-            };
-            runout::petsc::initialize(&petsc)?;
-            let command = std::env::args().collect::<Vec<_>>().join(" ");
-            runout::run::catch_interrupts()?;
-            let dump_ppe = dump_ppe.map(|d| (d, dump_steps.into_iter().collect()));
-            let opts = runout::run::RunOptions {
-                out: out_claim.as_ref().map(|c| c.real.clone()),
-                quiet,
-                command,
-                scene_text: text,
-                restart: restart_real.map(|(_, r)| r),
-                max_steps,
-                dump_ppe,
-            };
-            let (mut sum, outcome) = runout::run::run(scene_obj, &opts)?;
-            sum.petsc_options.unused = runout::petsc::unused_options();
-            if let Some(claim) = &summary_claim {
-                let json = serde_json::to_string_pretty(&sum)?;
-                claim.write_all((json + "\n").as_bytes())?;
-            }
-            drop(dump_claim);
-            for o in &sum.petsc_options.unused {
-                runout::errln!("warning: PETSc option {o} was given but not used");
-            }
-            if !quiet {
-                runout::outln!("scene      {} ({origin})", sum.scene);
-                runout::outln!("particles  {} fluid, {} wall", sum.particles.fluid, sum.particles.wall);
-                runout::outln!("steps      {} to t = {:.4} s in {:.2} s wall", sum.steps, sum.sim_time_s, sum.wall_time_s);
-                runout::outln!(
-                    "PPE        {} + {}: {:.1} iterations mean, {} max",
-                    sum.petsc_options.ksp_type,
-                    sum.petsc_options.pc_type,
-                    sum.ppe.iterations_mean,
-                    sum.ppe.iterations_max
-                );
-                runout::outln!(
-                    "run-out    {:.4} m (front of the fluid at the last frame); deposit toe {:.4} m, moved {:.4} m",
-                    sum.runout_m,
-                    sum.deposit_toe_m,
-                    sum.toe_travel_m
-                );
-                if let Some(t) = sum.stopped_at_s {
-                    runout::outln!("at rest    from t = {t:.3} s (kinetic energy below 1e-3 of its peak)");
-                }
-                if sum.particles.lost > 0 {
-                    runout::outln!("lost       {} fluid particles left the domain", sum.particles.lost);
-                }
-                let t = &sum.timings;
-                let mut stages = vec![
-                    format!("neighbours {:.2}", t.neighbours),
-                    format!("density {:.2}", t.density),
-                    format!("PPE assemble {:.2}", t.ppe_assemble),
-                    format!("PPE setup {:.2}", t.ppe_setup),
-                    format!("PPE solve {:.2}", t.ppe_solve),
-                ];
-                if t.viscous > 0.0 {
-                    stages.push(format!("viscous {:.2}", t.viscous));
-                }
-                if t.shifting > 0.0 {
-                    stages.push(format!("shifting {:.2}", t.shifting));
-                }
-                if t.output > 0.0 {
-                    stages.push(format!("output {:.2}", t.output));
-                }
-                stages.push(format!(
-                    "other {:.2} (of which {})",
-                    t.other,
-                    t.forces.iter().map(|(k, v)| format!("{k} {v:.2}")).collect::<Vec<_>>().join(", ")
-                ));
-                runout::outln!("time (s)   {}", stages.join(", "));
-                if let Some(o) = &out_claim {
-                    runout::outln!("output     {}", o.given.display());
-                }
-            }
-            drop(opts);
-            runout::petsc::finalize()?;
-            match outcome {
-                runout::run::Outcome::Completed => Ok(ExitCode::SUCCESS),
-                runout::run::Outcome::Failed(e) => {
-                    runout::errln!("error: {e}");
-                    Ok(ExitCode::FAILURE)
-                }
-                runout::run::Outcome::Interrupted => {
-                    runout::errln!("error: {}", sum.error.as_deref().unwrap_or("interrupted"));
-                    Ok(ExitCode::from(130))
-                }
-            }
-        }
+        Command::Run(args) => runout::run::command(args),
     }
 }

@@ -4,8 +4,8 @@
 use crate::output::netcdf::{read_restart, rewrite, Format, FrameDiagnostics, FrameWriter, OutputMeta};
 use crate::output::products::ProfileProducts;
 use crate::output::summary::{stop_time, ParticleCounts, PetscOptions, PpeSummary, Summary, ViscousSummary};
-use crate::scene::Scene;
-use crate::simulation::{SimError, Simulation};
+use crate::scene::{Scene, DEFAULT_SCENE};
+use crate::simulation::{SimError, Simulation, StepReport};
 use crate::sph::ppe_file::PpeDump;
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -19,6 +19,168 @@ pub static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 /// Installs the Ctrl-C / SIGTERM handler (once per process).
 pub fn catch_interrupts() -> Result<()> {
     ctrlc::set_handler(|| INTERRUPTED.store(true, Ordering::SeqCst)).context("cannot install the SIGINT/SIGTERM handler")
+}
+
+/// `runout run`'s command line.
+#[derive(Debug, clap::Args)]
+pub struct RunArgs {
+    /// Scene file (TOML); see cases/ for examples.
+    pub scene: Option<PathBuf>,
+    /// NetCDF output with every frame (CF-1.8).
+    #[arg(long, value_name = "OUT.nc")]
+    pub out: Option<PathBuf>,
+    /// JSON summary: particle counts, front, run-out, PPE iterations, timings.
+    #[arg(long, value_name = "OUT.json")]
+    pub summary: Option<PathBuf>,
+    /// Overwrite an existing --out or --summary file.
+    #[arg(long)]
+    pub force: bool,
+    /// Override a scene value, KEY=VALUE in TOML (e.g. --set time.end=10 --set
+    /// fluid.rheology.cohesion=2000); repeatable.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Stop after this many steps.
+    #[arg(long, value_name = "N")]
+    pub max_steps: Option<u64>,
+    /// Continue from the last frame of this output: into it, or into --out when
+    /// that names another file (the frames so far are copied there first).
+    #[arg(long, value_name = "OUT.nc")]
+    pub restart: Option<PathBuf>,
+    /// Save the PPE system (matrix, rhs, guess: PETSc binary, with a JSON sidecar) of
+    /// the steps in --dump-steps into this folder, for `runout solvers --load`.
+    #[arg(long, value_name = "DIR")]
+    pub dump_ppe: Option<PathBuf>,
+    /// Steps whose PPE system --dump-ppe saves, e.g. 1,50,100.
+    #[arg(long, value_name = "LIST", value_delimiter = ',', default_value = "1", requires = "dump_ppe")]
+    pub dump_steps: Vec<u64>,
+    /// No progress bar and no result lines.
+    #[arg(long, short)]
+    pub quiet: bool,
+    /// PETSc options, after `--`.
+    #[arg(last = true, value_name = "PETSC_OPTIONS")]
+    pub petsc: Vec<String>,
+}
+
+/// `runout run`: claims the outputs, reads the scene, runs it, writes the summary and
+/// prints the report; the exit code is the simulation's (130 when interrupted).
+pub fn command(args: RunArgs) -> Result<std::process::ExitCode> {
+    use std::process::ExitCode;
+    let RunArgs { scene, out, summary, quiet, force, set, max_steps, restart, dump_ppe, dump_steps, petsc } = args;
+    use crate::output::files::{real_path, same_file, OutputDir, OutputFile};
+    // Every output is claimed (checked, locked) before the scene is even read.
+    let restart_real = restart.as_ref().map(|r| real_path(r).map(|p| (r.clone(), p))).transpose()?;
+    let continues = |p: &std::path::Path| restart_real.as_ref().is_some_and(|(_, r)| real_path(p).is_ok_and(|q| same_file(&q, r)));
+    let out_claim = match (&out, &restart_real) {
+        (Some(o), _) => Some(OutputFile::claim(o, "--out", force, continues(o))?),
+        (None, Some((given, _))) => Some(OutputFile::claim(given, "--restart", true, true)?),
+        (None, None) => None,
+    };
+    let summary_claim = summary.as_ref().map(|s| OutputFile::claim_with(s, "--summary", force, false, true)).transpose()?;
+    if let (Some(s), Some((given, r))) = (&summary_claim, &restart_real) {
+        if same_file(&s.real, r) {
+            anyhow::bail!("--summary {} and --restart {} name the same file", s.given.display(), given.display());
+        }
+    }
+    let dump_claim = dump_ppe.as_ref().map(|d| OutputDir::claim(d, "--dump-ppe", &[], &["ppe_step"], force)).transpose()?;
+    let (scene_obj, text, origin) = match &scene {
+        Some(path) => {
+            let (s, text) = Scene::from_file_with(path, &set)?;
+            (s, text, path.display().to_string())
+        }
+        None if !set.is_empty() => anyhow::bail!("--set needs a scene file"),
+        None => (Scene::default_scene(), DEFAULT_SCENE.to_string(), "built-in default scene".to_string()),
+    };
+    crate::petsc::initialize(&petsc)?;
+    let command = std::env::args().collect::<Vec<_>>().join(" ");
+    crate::run::catch_interrupts()?;
+    let dump_ppe = dump_ppe.map(|d| (d, dump_steps.into_iter().collect()));
+    let opts = crate::run::RunOptions {
+        out: out_claim.as_ref().map(|c| c.real.clone()),
+        quiet,
+        command,
+        scene_text: text,
+        restart: restart_real.map(|(_, r)| r),
+        max_steps,
+        dump_ppe,
+    };
+    let (mut sum, outcome) = crate::run::run(scene_obj, &opts)?;
+    sum.petsc_options.unused = crate::petsc::unused_options();
+    if let Some(claim) = &summary_claim {
+        let json = serde_json::to_string_pretty(&sum)?;
+        claim.write_all((json + "\n").as_bytes())?;
+    }
+    drop(dump_claim);
+    for o in &sum.petsc_options.unused {
+        crate::errln!("warning: PETSc option {o} was given but not used");
+    }
+    if !quiet {
+        print_report(&sum, &origin, out_claim.as_ref().map(|c| c.given.as_path()));
+    }
+    drop(opts);
+    crate::petsc::finalize()?;
+    match outcome {
+        crate::run::Outcome::Completed => Ok(ExitCode::SUCCESS),
+        crate::run::Outcome::Failed(e) => {
+            crate::errln!("error: {e}");
+            Ok(ExitCode::FAILURE)
+        }
+        crate::run::Outcome::Interrupted => {
+            crate::errln!("error: {}", sum.error.as_deref().unwrap_or("interrupted"));
+            Ok(ExitCode::from(130))
+        }
+    }
+}
+
+/// The run's closing lines: counts, steps, PPE, run-out, rest, losses, stage times.
+fn print_report(sum: &Summary, origin: &str, out: Option<&std::path::Path>) {
+    crate::outln!("scene      {} ({origin})", sum.scene);
+    crate::outln!("particles  {} fluid, {} wall", sum.particles.fluid, sum.particles.wall);
+    crate::outln!("steps      {} to t = {:.4} s in {:.2} s wall", sum.steps, sum.sim_time_s, sum.wall_time_s);
+    crate::outln!(
+        "PPE        {} + {}: {:.1} iterations mean, {} max",
+        sum.petsc_options.ksp_type,
+        sum.petsc_options.pc_type,
+        sum.ppe.iterations_mean,
+        sum.ppe.iterations_max
+    );
+    crate::outln!(
+        "run-out    {:.4} m (front of the fluid at the last frame); deposit toe {:.4} m, moved {:.4} m",
+        sum.runout_m,
+        sum.deposit_toe_m,
+        sum.toe_travel_m
+    );
+    if let Some(t) = sum.stopped_at_s {
+        crate::outln!("at rest    from t = {t:.3} s (kinetic energy below 1e-3 of its peak)");
+    }
+    if sum.particles.lost > 0 {
+        crate::outln!("lost       {} fluid particles left the domain", sum.particles.lost);
+    }
+    let t = &sum.timings;
+    let mut stages = vec![
+        format!("neighbours {:.2}", t.neighbours),
+        format!("density {:.2}", t.density),
+        format!("PPE assemble {:.2}", t.ppe_assemble),
+        format!("PPE setup {:.2}", t.ppe_setup),
+        format!("PPE solve {:.2}", t.ppe_solve),
+    ];
+    if t.viscous > 0.0 {
+        stages.push(format!("viscous {:.2}", t.viscous));
+    }
+    if t.shifting > 0.0 {
+        stages.push(format!("shifting {:.2}", t.shifting));
+    }
+    if t.output > 0.0 {
+        stages.push(format!("output {:.2}", t.output));
+    }
+    stages.push(format!(
+        "other {:.2} (of which {})",
+        t.other,
+        t.forces.iter().map(|(k, v)| format!("{k} {v:.2}")).collect::<Vec<_>>().join(", ")
+    ));
+    crate::outln!("time (s)   {}", stages.join(", "));
+    if let Some(o) = out {
+        crate::outln!("output     {}", o.display());
+    }
 }
 
 pub struct RunOptions {
@@ -126,12 +288,8 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Outcome)> {
         );
         b
     };
-    let (mut it_max, mut unk_sum, mut res_max) = (0u32, 0u64, 0.0f64);
-    let mut reused_sum = 0u64;
-    let (mut visc_sum, mut visc_max) = (0u64, 0u32);
-    let (mut dt_min, mut dt_max) = (f64::INFINITY, 0.0f64);
-    // Since the previous frame: steps, PPE and viscous iterations, worst residual, wall time.
-    let (mut f_steps, mut f_its, mut f_visc, mut f_res, mut f_wall, mut f_vres) = (0u64, 0u64, 0u64, 0.0f64, 0.0f64, 0.0f64);
+    // The step reports over the run, and since the previous frame.
+    let (mut totals, mut since_frame) = (StepTotals::default(), StepTotals::default());
     let mut next_out = interval;
     while next_out <= sim.time + 1e-9 * interval {
         next_out += interval;
@@ -156,20 +314,9 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Outcome)> {
                 break;
             }
         };
-        f_wall += t_step.elapsed().as_secs_f64();
-        f_steps += 1;
-        f_its += rep.ppe_iterations as u64;
-        f_visc += rep.viscous_iterations as u64;
-        f_res = f_res.max(rep.ppe_residual);
-        f_vres = f_vres.max(rep.viscous_residual);
-        it_max = it_max.max(rep.ppe_iterations);
-        unk_sum += rep.ppe_unknowns as u64;
-        reused_sum += rep.reused_preconditioner as u64;
-        res_max = res_max.max(rep.ppe_residual);
-        visc_sum += rep.viscous_iterations as u64;
-        visc_max = visc_max.max(rep.viscous_iterations);
-        dt_min = dt_min.min(rep.dt);
-        dt_max = dt_max.max(rep.dt);
+        let wall_s = t_step.elapsed().as_secs_f64();
+        totals.add(&rep, wall_s);
+        since_frame.add(&rep, wall_s);
         // Envelopes every step: peaks between frames count.
         products.frame(&sim);
         if sim.time >= target - 1e-6 * rep.dt {
@@ -177,21 +324,12 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Outcome)> {
             energy.push([sim.time, sim.kinetic_energy()]);
             bulk.push([sim.time, sim.kinetic_energy_bulk()]);
             if let Some(w) = writer.as_mut() {
-                let n = f_steps.max(1) as f64;
-                let diag = FrameDiagnostics {
-                    steps: f_steps,
-                    ppe_iterations_mean: f_its as f64 / n,
-                    ppe_residual_max: f_res,
-                    viscous_iterations_mean: f_visc as f64 / n,
-                    viscous_residual_max: f_vres,
-                    step_wall_time_s: f_wall / n,
-                    dt_s: rep.dt,
-                };
+                let diag = since_frame.frame_diagnostics(rep.dt);
                 let tw = Instant::now();
                 w.write_frame(&sim, &products, &diag).context("writing NetCDF frame")?;
                 sim.timings.output += tw.elapsed().as_secs_f64();
             }
-            (f_steps, f_its, f_visc, f_res, f_wall, f_vres) = (0, 0, 0, 0.0, 0.0, 0.0);
+            since_frame = StepTotals::default();
             while next_out <= sim.time + 1e-6 * rep.dt {
                 next_out += interval;
             }
@@ -232,8 +370,8 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Outcome)> {
         steps: sim.step,
         sim_time_s: sim.time,
         wall_time_s: started.elapsed().as_secs_f64(),
-        dt_min_s: if dt_min.is_finite() { dt_min } else { 0.0 },
-        dt_max_s: dt_max,
+        dt_min_s: if totals.dt_min.is_finite() { totals.dt_min } else { 0.0 },
+        dt_max_s: totals.dt_max,
         runout_m: front.last().map(|f| f[1]).unwrap_or(0.0),
         travel_m: front.last().map(|f| f[1] - front[0][1]).unwrap_or(0.0),
         deposit_toe_m: along.deposit_toe_x,
@@ -244,17 +382,17 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Outcome)> {
         along_x: along,
         ppe: PpeSummary {
             iterations_mean: sim.ppe_iterations_total as f64 / steps as f64,
-            iterations_max: it_max,
+            iterations_max: totals.ppe_iterations_max,
             converged_all: !matches!(outcome, Outcome::Failed(_)),
-            unknowns_mean: unk_sum as f64 / steps as f64,
-            residual_max: res_max,
-            reused_preconditioner_steps: reused_sum,
+            unknowns_mean: totals.ppe_unknowns as f64 / steps as f64,
+            residual_max: totals.ppe_residual_max,
+            reused_preconditioner_steps: totals.reused_preconditioner,
         },
         peak_memory_mb: peak_memory_mb(),
         ppe_saved: sim.dump.as_ref().map(|d| d.written.iter().map(|p| p.display().to_string()).collect()).unwrap_or_default(),
         viscous: sim.viscous_solver().map(|(ksp_type, pc_type)| ViscousSummary {
-            iterations_mean: visc_sum as f64 / steps as f64,
-            iterations_max: visc_max,
+            iterations_mean: totals.viscous_iterations as f64 / steps as f64,
+            iterations_max: totals.viscous_iterations_max,
             ksp_type,
             pc_type,
         }),
@@ -266,6 +404,74 @@ pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Outcome)> {
         error,
     };
     Ok((summary, outcome))
+}
+
+/// Running totals of step reports: over a run, or since the previous frame.
+#[derive(Debug, Clone, Copy)]
+struct StepTotals {
+    steps: u64,
+    wall_s: f64,
+    ppe_iterations: u64,
+    ppe_iterations_max: u32,
+    ppe_unknowns: u64,
+    ppe_residual_max: f64,
+    reused_preconditioner: u64,
+    viscous_iterations: u64,
+    viscous_iterations_max: u32,
+    viscous_residual_max: f64,
+    dt_min: f64,
+    dt_max: f64,
+}
+
+impl Default for StepTotals {
+    fn default() -> Self {
+        StepTotals {
+            steps: 0,
+            wall_s: 0.0,
+            ppe_iterations: 0,
+            ppe_iterations_max: 0,
+            ppe_unknowns: 0,
+            ppe_residual_max: 0.0,
+            reused_preconditioner: 0,
+            viscous_iterations: 0,
+            viscous_iterations_max: 0,
+            viscous_residual_max: 0.0,
+            dt_min: f64::INFINITY,
+            dt_max: 0.0,
+        }
+    }
+}
+
+impl StepTotals {
+    fn add(&mut self, rep: &StepReport, wall_s: f64) {
+        self.steps += 1;
+        self.wall_s += wall_s;
+        self.ppe_iterations += rep.ppe_iterations as u64;
+        self.ppe_iterations_max = self.ppe_iterations_max.max(rep.ppe_iterations);
+        self.ppe_unknowns += rep.ppe_unknowns as u64;
+        self.ppe_residual_max = self.ppe_residual_max.max(rep.ppe_residual);
+        self.reused_preconditioner += rep.reused_preconditioner as u64;
+        self.viscous_iterations += rep.viscous_iterations as u64;
+        self.viscous_iterations_max = self.viscous_iterations_max.max(rep.viscous_iterations);
+        self.viscous_residual_max = self.viscous_residual_max.max(rep.viscous_residual);
+        self.dt_min = self.dt_min.min(rep.dt);
+        self.dt_max = self.dt_max.max(rep.dt);
+    }
+
+    /// The diagnostics of a frame from the totals since the previous one; `dt` is the
+    /// last step's.
+    fn frame_diagnostics(&self, dt: f64) -> FrameDiagnostics {
+        let n = self.steps.max(1) as f64;
+        FrameDiagnostics {
+            steps: self.steps,
+            ppe_iterations_mean: self.ppe_iterations as f64 / n,
+            ppe_residual_max: self.ppe_residual_max,
+            viscous_iterations_mean: self.viscous_iterations as f64 / n,
+            viscous_residual_max: self.viscous_residual_max,
+            step_wall_time_s: self.wall_s / n,
+            dt_s: dt,
+        }
+    }
 }
 
 /// The process's peak resident memory (VmHWM), MB; None off Linux.

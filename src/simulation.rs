@@ -8,8 +8,12 @@
 //! 5. wall pressures mirrored from the fluid
 //! 6. corrector: u^{n+1} = u* - dt grad P / rho (corrected or symmetric gradient),
 //!    x^{n+1} = x^n + dt (u^n + u^{n+1}) / 2
+//! 7. post-step effects: particle shifting, outflow
+//!
+//! `Simulation::advance` is that list as calls, one method per stage; `stage` books each
+//! one's wall time (less the stages nested in it) to `Timings`.
 
-use crate::petsc::PetscError;
+use crate::petsc::{PetscError, SolveStats};
 use crate::rheology::Rheology;
 use crate::scene::{GradientKind, Scene, ViscousScheme};
 use crate::sph::density::DensityField;
@@ -35,10 +39,9 @@ pub enum SimError {
     Setup(String),
     #[error(transparent)]
     Petsc(#[from] PetscError),
-    #[error("pressure solve did not converge at step {step}, t = {time:.6} s: {reason} (reason {code}) after {iterations} iterations, residual norm {residual:.3e}")]
-    PressureDiverged { step: u64, time: f64, reason: String, code: i32, iterations: u32, residual: f64 },
-    #[error("viscous solve did not converge at step {step}, t = {time:.6} s: {reason} (reason {code}) after {iterations} iterations")]
-    ViscousDiverged { step: u64, time: f64, reason: String, code: i32, iterations: u32 },
+    /// A pressure or viscous solve that did not converge (see `SimError::check_solve`).
+    #[error("{solve} solve did not converge at step {step}, t = {time:.6} s: {reason} (reason {code}) after {iterations} iterations, residual norm {residual:.3e}")]
+    Diverged { solve: &'static str, step: u64, time: f64, reason: String, code: i32, iterations: u32, residual: f64 },
     #[error("the run blew up at step {step}, t = {time:.6} s: non-finite velocity of fluid particle {particle}")]
     NonFinite { step: u64, time: f64, particle: usize },
 }
@@ -134,6 +137,8 @@ pub struct Simulation {
     outflow: Option<Outflow>,
     a_max: f64,
     cfl_warned: bool,
+    /// Seconds booked by stages nested in the one running (see `stage`).
+    nested_s: f64,
 }
 
 impl Simulation {
@@ -223,6 +228,7 @@ impl Simulation {
             outflow,
             a_max: g,
             cfl_warned: false,
+            nested_s: 0.0,
         })
     }
 
@@ -374,8 +380,48 @@ impl Simulation {
 
     /// Advances one step, no further than `t_stop`.
     pub fn advance(&mut self, t_stop: f64) -> Result<StepReport, SimError> {
-        let t0 = Instant::now();
-        let viscous_before = self.timings.viscous;
+        let (dt, limit) = self.stage(Stage::Other, |s| s.choose_dt(t_stop));
+        let (start, viscous) = self.stage(Stage::Other, |s| s.predict(dt))?;
+        self.stage(Stage::Neighbours, |s| s.find_neighbours());
+        let density = self.stage(Stage::Density, |s| s.density());
+        let (sys, guess) = self.stage(Stage::PpeAssemble, |s| s.assemble_ppe(&density, dt));
+        let ppe = self.stage(Stage::PpeSolve, |s| s.solve_ppe(sys, &guess, dt))?;
+        let a_max = self.stage(Stage::Other, |s| s.correct(&start, dt))?;
+        if self.shifting.is_some() {
+            self.stage(Stage::Shifting, |s| s.shift(&density, dt));
+        }
+        self.remove_outflow(dt);
+        self.a_max = a_max;
+        self.time += dt;
+        self.step += 1;
+        Ok(StepReport {
+            dt,
+            limit,
+            ppe_iterations: ppe.iterations,
+            ppe_unknowns: ppe.unknowns,
+            ppe_residual: ppe.residual,
+            surface_particles: density.surface.iter().filter(|&&s| s).count(),
+            viscous_iterations: viscous.0,
+            viscous_residual: viscous.1,
+            reused_preconditioner: ppe.reused,
+        })
+    }
+
+    /// Runs one stage of the step and books its wall time, less that of the stages
+    /// nested in it, to `stage`.
+    fn stage<T>(&mut self, stage: Stage, run: impl FnOnce(&mut Self) -> T) -> T {
+        let outer = std::mem::take(&mut self.nested_s);
+        let started = Instant::now();
+        let out = run(self);
+        let elapsed = started.elapsed().as_secs_f64();
+        self.timings.book(stage, elapsed - self.nested_s);
+        self.nested_s = outer + elapsed;
+        out
+    }
+
+    /// The step size and what limits it; a fixed dt past the CFL limit is warned about
+    /// once, and an adaptive step lands on `t_stop` without a sliver of a step.
+    fn choose_dt(&mut self, t_stop: f64) -> (f64, Limit) {
         let u_max = self.u_max();
         let (mut dt, mut limit) = self.stepper.choose(u_max, self.a_max);
         if self.stepper.fixed.is_some() {
@@ -390,20 +436,25 @@ impl Simulation {
                 self.cfl_warned = true;
             }
         } else if t_stop > self.time && self.time + 2.0 * dt > t_stop {
-            // Land on t_stop without a sliver of a step: the PPE's density term scales
-            // with 1/dt^2, so a tiny step would kick the particles. Within two steps of
-            // t_stop, split what is left into equal steps of at least dt/2.
+            // The PPE's density term scales with 1/dt^2, so a tiny step would kick the
+            // particles. Within two steps of t_stop, split what is left into equal steps
+            // of at least dt/2.
             let left = t_stop - self.time;
             let n = (left / dt).ceil().max(1.0);
             dt = left / n;
             limit = Limit::Output;
         }
-        let rho0 = self.rho0;
-        let gravity = self.scene.gravity;
-        let nf = self.particles.n_fluid;
+        (dt, limit)
+    }
 
-        // 1. predictor. Forces use the neighbour list of the previous step's x*: pairs
-        // that entered the support since then contribute with W ~ 0 at its edge.
+    /// Stage 1, the predictor: u* = u^n + dt (g + forces + viscous) and
+    /// x* = x^n + dt (u* - dt g). Returns the state at the start of the step and the
+    /// implicit viscous solve's iterations and residual.
+    fn predict(&mut self, dt: f64) -> Result<(StepStart, (u32, f64)), SimError> {
+        let rho0 = self.rho0;
+        let nf = self.particles.n_fluid;
+        // Forces use the neighbour list of the previous step's x*: pairs that entered
+        // the support since then contribute with W ~ 0 at its edge.
         let mut ax = vec![0.0; nf];
         let mut az = vec![0.0; nf];
         {
@@ -414,167 +465,221 @@ impl Simulation {
                 *self.timings.forces.entry(f.name()).or_insert(0.0) += tf.elapsed().as_secs_f64();
             }
         }
-        let (mut viscous_iterations, mut viscous_residual) = (0, 0.0);
-        if let Some(rs) = self.rheology.as_mut() {
-            let tv = Instant::now();
-            let p = &self.particles;
-            rs.shear = viscous::shear_rates(p, &self.neighbours, &self.kernel, rho0);
-            rs.eta = viscous::equivalent_viscosity(&rs.model, &rs.shear, &p.pressure[..nf]);
-            if rs.implicit.is_none() {
-                let eta = &rs.eta;
-                viscous::explicit_acceleration(p, &self.neighbours, &self.kernel, |i| eta[i], rho0, &mut ax, &mut az);
-            }
-            self.timings.viscous += tv.elapsed().as_secs_f64();
+        if self.rheology.is_some() {
+            self.stage(Stage::Viscous, |s| {
+                let rs = s.rheology.as_mut().expect("checked above");
+                let p = &s.particles;
+                rs.shear = viscous::shear_rates(p, &s.neighbours, &s.kernel, rho0);
+                rs.eta = viscous::equivalent_viscosity(&rs.model, &rs.shear, &p.pressure[..nf]);
+                if rs.implicit.is_none() {
+                    let eta = &rs.eta;
+                    viscous::explicit_acceleration(p, &s.neighbours, &s.kernel, |i| eta[i], rho0, &mut ax, &mut az);
+                }
+            });
         }
         // The force criterion must see the predictor's acceleration (gravity), not only
         // the net one: at rest the net acceleration vanishes but x* still moves dt^2 g.
         let a_pred = ax.iter().zip(&az).map(|(a, b)| (a * a + b * b).sqrt()).fold(0.0, f64::max);
         let p = &mut self.particles;
-        let x_n = p.x[..nf].to_vec();
-        let z_n = p.z[..nf].to_vec();
-        let u_n = p.u[..nf].to_vec();
-        let w_n = p.w[..nf].to_vec();
-        // x* leaves out gravity's dt^2 g: the PPE's wall mirror already carries the
-        // hydrostatic part, and a source that also saw the fluid sink into the walls
-        // would count gravity twice (the fluid would lift off the floor).
-        let (gx, gz) = (gravity[0], gravity[1]);
+        let start = StepStart { x: p.x[..nf].to_vec(), z: p.z[..nf].to_vec(), u: p.u[..nf].to_vec(), w: p.w[..nf].to_vec(), a_pred };
         for i in 0..nf {
             p.u[i] += dt * ax[i];
             p.w[i] += dt * az[i];
         }
-        if let Some(RheologyState { implicit: Some(solver), eta, .. }) = self.rheology.as_mut() {
-            let tv = Instant::now();
-            let stats = solver.solve(p, &self.neighbours, &self.kernel, eta, rho0, dt)?;
-            for s in [&stats.u, &stats.w] {
-                if !s.converged() {
-                    return Err(SimError::ViscousDiverged {
-                        step: self.step + 1,
-                        time: self.time + dt,
-                        reason: s.reason_text.clone(),
-                        code: s.reason,
-                        iterations: s.iterations,
-                    });
-                }
-            }
-            viscous_iterations = stats.iterations;
-            viscous_residual = stats.u.residual_norm.max(stats.w.residual_norm);
-            self.timings.viscous += tv.elapsed().as_secs_f64();
+        let mut viscous = (0, 0.0);
+        if matches!(self.rheology, Some(RheologyState { implicit: Some(_), .. })) {
+            viscous = self.stage(Stage::Viscous, |s| s.implicit_viscous_step(dt))?;
         }
+        // x* leaves out gravity's dt^2 g: the PPE's wall mirror already carries the
+        // hydrostatic part, and a source that also saw the fluid sink into the walls
+        // would count gravity twice (the fluid would lift off the floor).
+        let (gx, gz) = (self.scene.gravity[0], self.scene.gravity[1]);
+        let p = &mut self.particles;
         for i in 0..nf {
             p.x[i] += dt * (p.u[i] - dt * gx);
             p.z[i] += dt * (p.w[i] - dt * gz);
         }
-        let t1 = Instant::now();
-        // The viscous stage is timed on its own inside the predictor.
-        self.timings.other += (t1 - t0).as_secs_f64() - (self.timings.viscous - viscous_before);
+        Ok((start, viscous))
+    }
 
-        // 2. neighbours at x*
+    /// The implicit viscous step (backward Euler, eta' lagged) on u*: (iterations,
+    /// residual).
+    fn implicit_viscous_step(&mut self, dt: f64) -> Result<(u32, f64), SimError> {
+        let Some(RheologyState { implicit: Some(solver), eta, .. }) = self.rheology.as_mut() else { return Ok((0, 0.0)) };
+        let stats = solver.solve(&mut self.particles, &self.neighbours, &self.kernel, eta, self.rho0, dt)?;
+        for s in [&stats.u, &stats.w] {
+            SimError::check_solve("viscous", s, self.step + 1, self.time + dt)?;
+        }
+        Ok((stats.iterations, stats.u.residual_norm.max(stats.w.residual_norm)))
+    }
+
+    /// Stage 2: neighbours at x*.
+    fn find_neighbours(&mut self) {
+        let p = &mut self.particles;
         p.wrap();
         self.neighbours = NeighbourList::build_periodic(&p.x, &p.z, self.kernel.support(), p.period);
-        let t2 = Instant::now();
-        self.timings.neighbours += (t2 - t1).as_secs_f64();
+    }
 
-        // 3. density at x*
-        let density = DensityField::compute(p, &self.neighbours, &self.kernel, rho0, self.scene.free_surface.threshold);
-        p.density[..nf].copy_from_slice(&density.normalised);
-        let t3 = Instant::now();
-        self.timings.density += (t3 - t2).as_secs_f64();
+    /// Stage 3: density at x*, raw (surface test, PPE source) and normalised.
+    fn density(&mut self) -> DensityField {
+        let nf = self.particles.n_fluid;
+        let density = DensityField::compute(&self.particles, &self.neighbours, &self.kernel, self.rho0, self.scene.free_surface.threshold);
+        self.particles.density[..nf].copy_from_slice(&density.normalised);
+        density
+    }
 
-        // 4. pressure Poisson equation
+    /// Stage 4a: the PPE system and its warm start (the previous pressures).
+    fn assemble_ppe(&mut self, density: &DensityField, dt: f64) -> (PpeSystem, Vec<f64>) {
+        let (p, rho0, gravity) = (&self.particles, self.rho0, self.scene.gravity);
         let fs = &self.scene.free_surface;
         let surface =
             free_surface::classify(p, &self.neighbours, &self.kernel, &density.raw, rho0, fs.threshold, fs.condition, &self.deficiency);
-        let source = self.source.compute(p, &self.neighbours, &self.kernel, &density, rho0, gravity, dt);
-        let mut sys = PpeSystem::assemble(p, &self.neighbours, &self.kernel, &density, &surface, &source, rho0, gravity);
+        let source = self.source.compute(p, &self.neighbours, &self.kernel, density, rho0, gravity, dt);
+        let sys = PpeSystem::assemble(p, &self.neighbours, &self.kernel, density, &surface, &source, rho0, gravity);
         let guess: Vec<f64> = sys.particle_of.iter().map(|&i| p.pressure[i as usize]).collect();
-        let t4 = Instant::now();
-        let setup_before = self.timings.ppe_setup;
-        self.timings.ppe_assemble += (t4 - t3).as_secs_f64();
-        let (mut ppe_iterations, mut ppe_residual, mut reused) = (0, 0.0, false);
-        p.pressure[..nf].iter_mut().for_each(|v| *v = 0.0);
+        (sys, guess)
+    }
+
+    /// Stage 4b: the PPE solve (saved first when --dump-ppe names this step); the fluid takes
+    /// its pressures. The preconditioner's setup is booked to `ppe_setup`.
+    fn solve_ppe(&mut self, mut sys: PpeSystem, guess: &[f64], dt: f64) -> Result<PpeReport, SimError> {
+        let nf = self.particles.n_fluid;
+        self.particles.pressure[..nf].iter_mut().for_each(|v| *v = 0.0);
         if let Some(dump) = self.dump.as_mut() {
             if dump.steps.contains(&(self.step + 1)) {
-                dump.write(&sys, &guess, self.step + 1, self.time + dt, &self.scene.name).map_err(SimError::Setup)?;
+                dump.write(&sys, guess, self.step + 1, self.time + dt, &self.scene.name).map_err(SimError::Setup)?;
             }
         }
-        if sys.n() > 0 {
-            let sol = self.pressure.solve(&mut sys, &guess)?;
-            let stats = &sol.stats;
-            if !stats.converged() {
-                return Err(SimError::PressureDiverged {
-                    step: self.step + 1,
-                    time: self.time + dt,
-                    reason: stats.reason_text.clone(),
-                    code: stats.reason,
-                    iterations: stats.iterations,
-                    residual: stats.residual_norm,
-                });
-            }
-            for (k, &i) in sys.particle_of.iter().enumerate() {
-                p.pressure[i as usize] = sol.pressure[k];
-            }
-            ppe_iterations = stats.iterations;
-            self.ppe_iterations_total += stats.iterations as u64;
-            ppe_residual = sol.residual;
-            reused = sol.reused_preconditioner;
-            self.timings.ppe_setup += sol.setup_s;
+        let mut report = PpeReport { unknowns: sys.n(), ..PpeReport::default() };
+        if sys.n() == 0 {
+            return Ok(report);
         }
-        let t5 = Instant::now();
-        self.timings.ppe_solve += (t5 - t4).as_secs_f64() - (self.timings.ppe_setup - setup_before);
+        let sol = self.pressure.solve(&mut sys, guess)?;
+        self.timings.ppe_setup += sol.setup_s;
+        self.nested_s += sol.setup_s;
+        SimError::check_solve("pressure", &sol.stats, self.step + 1, self.time + dt)?;
+        for (k, &i) in sys.particle_of.iter().enumerate() {
+            self.particles.pressure[i as usize] = sol.pressure[k];
+        }
+        self.ppe_iterations_total += sol.stats.iterations as u64;
+        report.iterations = sol.stats.iterations;
+        report.residual = sol.residual;
+        report.reused = sol.reused_preconditioner;
+        Ok(report)
+    }
 
-        // 5. wall pressures, 6. corrector
-        walls::extrapolate_pressure(p, &self.neighbours, &self.kernel, gravity);
+    /// Stages 5 and 6: wall pressures, then the corrector u^{n+1} = u* - dt grad P / rho
+    /// and x^{n+1} = x^n + dt (u^n + u^{n+1}) / 2. Returns the largest acceleration.
+    fn correct(&mut self, start: &StepStart, dt: f64) -> Result<f64, SimError> {
+        let (rho0, nf) = (self.rho0, self.particles.n_fluid);
+        let p = &mut self.particles;
+        walls::extrapolate_pressure(p, &self.neighbours, &self.kernel, self.scene.gravity);
         let (px, pz) = match self.scene.pressure.gradient {
             GradientKind::Symmetric => pressure_acceleration(p, &self.neighbours, &self.kernel, rho0),
             GradientKind::Corrected => pressure_acceleration_corrected(p, &self.neighbours, &self.kernel, rho0),
         };
-        let mut a_max: f64 = a_pred;
+        let mut a_max: f64 = start.a_pred;
         for i in 0..nf {
             p.u[i] += dt * px[i];
             p.w[i] += dt * pz[i];
             if !(p.u[i].is_finite() && p.w[i].is_finite()) {
                 return Err(SimError::NonFinite { step: self.step + 1, time: self.time + dt, particle: i });
             }
-            p.x[i] = x_n[i] + 0.5 * dt * (u_n[i] + p.u[i]);
-            p.z[i] = z_n[i] + 0.5 * dt * (w_n[i] + p.w[i]);
-            let (dax, daz) = ((p.u[i] - u_n[i]) / dt, (p.w[i] - w_n[i]) / dt);
+            p.x[i] = start.x[i] + 0.5 * dt * (start.u[i] + p.u[i]);
+            p.z[i] = start.z[i] + 0.5 * dt * (start.w[i] + p.w[i]);
+            let (dax, daz) = ((p.u[i] - start.u[i]) / dt, (p.w[i] - start.w[i]) / dt);
             a_max = a_max.max((dax * dax + daz * daz).sqrt());
         }
         p.wrap();
-        self.timings.other += t5.elapsed().as_secs_f64();
+        Ok(a_max)
+    }
+
+    /// Post-step: particle shifting.
+    fn shift(&mut self, density: &DensityField, dt: f64) {
         if let Some(sh) = &self.shifting {
-            let t6 = Instant::now();
-            sh.apply(p, &self.neighbours, &self.kernel, rho0, &density.surface, dt);
-            self.timings.shifting += t6.elapsed().as_secs_f64();
+            sh.apply(&mut self.particles, &self.neighbours, &self.kernel, self.rho0, &density.surface, dt);
         }
-        if let Some(out) = self.outflow.as_mut() {
-            let newly = out.apply(p);
-            if newly > 0 {
-                let (ex, ez) = out.last_exit.unwrap_or((f64::NAN, f64::NAN));
-                let msg = format!(
-                    "{newly} fluid particle(s) left the domain the walls span at t = {:.4} s (the last at x = {ex:.3}, z = {ez:.3} m) and were frozen there ({} in all)",
-                    self.time + dt,
-                    out.lost()
-                );
-                if self.warnings.len() < 20 {
-                    crate::errln!("warning: {msg}");
-                    self.warnings.push(msg);
-                }
+    }
+
+    /// Post-step: particles that left the domain are frozen, with a warning.
+    fn remove_outflow(&mut self, dt: f64) {
+        let Some(out) = self.outflow.as_mut() else { return };
+        let newly = out.apply(&mut self.particles);
+        if newly > 0 {
+            let (ex, ez) = out.last_exit.unwrap_or((f64::NAN, f64::NAN));
+            let msg = format!(
+                "{newly} fluid particle(s) left the domain the walls span at t = {:.4} s (the last at x = {ex:.3}, z = {ez:.3} m) and were frozen there ({} in all)",
+                self.time + dt,
+                out.lost()
+            );
+            if self.warnings.len() < 20 {
+                crate::errln!("warning: {msg}");
+                self.warnings.push(msg);
             }
         }
-        self.a_max = a_max;
-        self.time += dt;
-        self.step += 1;
-        Ok(StepReport {
-            dt,
-            limit,
-            ppe_iterations,
-            ppe_unknowns: sys.n(),
-            ppe_residual,
-            surface_particles: density.surface.iter().filter(|&&s| s).count(),
-            viscous_iterations,
-            viscous_residual,
-            reused_preconditioner: reused,
+    }
+}
+
+/// The state at the start of a step that the corrector needs.
+struct StepStart {
+    x: Vec<f64>,
+    z: Vec<f64>,
+    u: Vec<f64>,
+    w: Vec<f64>,
+    /// The predictor's largest acceleration (gravity included).
+    a_pred: f64,
+}
+
+/// What the pressure solve of a step did.
+#[derive(Debug, Default)]
+struct PpeReport {
+    unknowns: usize,
+    iterations: u32,
+    residual: f64,
+    reused: bool,
+}
+
+/// The stages a step's wall time is booked to (`Timings`).
+#[derive(Debug, Clone, Copy)]
+enum Stage {
+    Neighbours,
+    Density,
+    PpeAssemble,
+    PpeSolve,
+    Viscous,
+    Shifting,
+    Other,
+}
+
+impl Timings {
+    fn book(&mut self, stage: Stage, seconds: f64) {
+        let slot = match stage {
+            Stage::Neighbours => &mut self.neighbours,
+            Stage::Density => &mut self.density,
+            Stage::PpeAssemble => &mut self.ppe_assemble,
+            Stage::PpeSolve => &mut self.ppe_solve,
+            Stage::Viscous => &mut self.viscous,
+            Stage::Shifting => &mut self.shifting,
+            Stage::Other => &mut self.other,
+        };
+        *slot += seconds;
+    }
+}
+
+impl SimError {
+    /// The one place a solve that did not converge becomes an error.
+    fn check_solve(solve: &'static str, stats: &SolveStats, step: u64, time: f64) -> Result<(), SimError> {
+        if stats.converged() {
+            return Ok(());
+        }
+        Err(SimError::Diverged {
+            solve,
+            step,
+            time,
+            reason: stats.reason_text.clone(),
+            code: stats.reason,
+            iterations: stats.iterations,
+            residual: stats.residual_norm,
         })
     }
 }

@@ -1,0 +1,63 @@
+//! `runout check SCENE`: what a scene is (particle counts, effects, the time step and
+//! what limits it) and what it costs, from a few timed steps.
+
+use crate::scene::Scene;
+use anyhow::Result;
+use std::path::PathBuf;
+
+#[derive(Debug, clap::Args)]
+pub struct CheckArgs {
+    /// Scene file (TOML).
+    pub scene: PathBuf,
+    /// Steps to time for the cost estimate.
+    #[arg(long, default_value_t = 5)]
+    pub steps: u32,
+    /// Override a scene value, KEY=VALUE in TOML, as for `runout run`; repeatable.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// PETSc options, after `--`.
+    #[arg(last = true, value_name = "PETSC_OPTIONS")]
+    pub petsc: Vec<String>,
+}
+
+/// Prints the scene's explanation and cost estimate.
+pub fn check(args: &CheckArgs) -> Result<()> {
+    let (s, _) = Scene::from_file_with(&args.scene, &args.set)?;
+    crate::petsc::initialize(&args.petsc)?;
+    let mut sim = crate::simulation::Simulation::new(s)?;
+    let p = &sim.particles;
+    crate::outln!("scene      {} ({})", sim.scene.name, args.scene.display());
+    crate::outln!(
+        "particles  {} fluid, {} wall (dx = {} m, h/dx = {})",
+        p.n_fluid,
+        p.n_wall(),
+        sim.scene.resolution.dx,
+        sim.scene.resolution.h_factor
+    );
+    crate::outln!("effects    {}", sim.effects().join(", "));
+    let (dt, limit) = sim.dt_estimate();
+    let end = sim.scene.time.end;
+    let n_steps = (end / dt).ceil();
+    crate::outln!("time step  {dt:.3e} s, limited by {} (about {n_steps:.0} steps to t = {end} s)", limit.as_str());
+    let started = std::time::Instant::now();
+    let mut done = 0;
+    while done < args.steps && sim.time < end {
+        sim.advance(end)?;
+        done += 1;
+    }
+    let per_step = started.elapsed().as_secs_f64() / done.max(1) as f64;
+    let t = &sim.timings;
+    crate::outln!(
+        "cost       {:.2} ms per step over {done} steps (neighbours {:.2}, density {:.2}, PPE {:.2}, viscous {:.2}, other {:.2}): about {:.0} s for the run",
+        1e3 * per_step,
+        1e3 * t.neighbours / done.max(1) as f64,
+        1e3 * t.density / done.max(1) as f64,
+        1e3 * (t.ppe_assemble + t.ppe_setup + t.ppe_solve) / done.max(1) as f64,
+        1e3 * t.viscous / done.max(1) as f64,
+        1e3 * t.other / done.max(1) as f64,
+        per_step * n_steps
+    );
+    drop(sim);
+    crate::petsc::finalize()?;
+    Ok(())
+}
