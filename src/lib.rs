@@ -34,6 +34,7 @@ macro_rules! errln {
 
 pub mod bench;
 pub mod check;
+pub mod layout;
 pub mod output;
 pub mod petsc;
 pub mod reference;

@@ -36,7 +36,7 @@ pub fn bingham_poiseuille(z: f64, g: f64, tau_y: f64, eta: f64, l: f64) -> f64 {
 
 /// (x, y) rows of a CSV with '#' comments and one header line.
 pub fn read_xy_csv(path: &Path) -> Result<Vec<(f64, f64)>, String> {
-    let text = crate::output::files::read_input(path, "reference data", crate::scene::MAX_INPUT_BYTES)?;
+    let text = crate::output::files::read_input(path, "reference data", crate::output::files::MAX_INPUT_BYTES)?;
     let mut rows = Vec::new();
     for (k, line) in text.lines().enumerate().filter(|(_, l)| !l.starts_with('#') && !l.trim().is_empty()).skip(1) {
         let mut it = line.split(',').map(|v| v.trim().parse::<f64>());

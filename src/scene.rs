@@ -5,6 +5,7 @@
 use crate::rheology::Rheology;
 use crate::sph::free_surface::SurfaceCondition;
 use crate::sph::ppe_source::SourceKind;
+pub use crate::sph::shifting::ShiftModel;
 use crate::terrain::{release_between, release_sites, Profile};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -108,8 +109,7 @@ impl SceneError {
     }
 }
 
-/// Largest scene file or CSV read (bytes): larger is not a scene but a mistake.
-pub const MAX_INPUT_BYTES: u64 = 64 << 20;
+pub use crate::output::files::MAX_INPUT_BYTES;
 
 /// Deserialises exactly two numbers `[x, z]` (this is a 2D scene: a third is an error,
 /// not ignored).
@@ -333,6 +333,22 @@ fn default_max_it() -> u32 {
     1000
 }
 
+impl Solver {
+    /// The PPE solver's defaults from `[solver]` (PETSc options override them).
+    pub fn ppe_ksp_defaults(&self) -> crate::petsc::KspDefaults {
+        crate::petsc::KspDefaults {
+            ksp_type: self.ksp_type.clone(),
+            pc_type: self.pc_type.clone(),
+            hypre_type: (self.pc_type == "hypre").then(|| self.hypre_type.clone()),
+            rtol: self.rtol,
+            atol: self.atol,
+            dtol: None,
+            max_it: self.max_it as i32,
+            options: vec![("pc_hypre_boomeramg_strong_threshold".into(), crate::sph::pressure::PPE_AMG_STRONG_THRESHOLD.into())],
+        }
+    }
+}
+
 impl Default for Solver {
     fn default() -> Self {
         Solver {
@@ -554,14 +570,6 @@ pub struct ShiftingSpec {
     /// A in the diffusion coefficient D (default: the model's).
     #[serde(default)]
     pub coefficient: Option<f64>,
-}
-
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum ShiftModel {
-    Lind,
-    #[default]
-    Skillen,
 }
 
 impl ShiftingSpec {

@@ -25,7 +25,7 @@ use crate::sph::outflow::Outflow;
 use crate::sph::particles::Particles;
 use crate::sph::ppe_file::PpeDump;
 use crate::sph::ppe_source::SourceTerm;
-use crate::sph::pressure::{ppe_ksp_defaults, pressure_acceleration, pressure_acceleration_corrected, PpeSystem, PressureSolver};
+use crate::sph::pressure::{pressure_acceleration, pressure_acceleration_corrected, PpeSystem, PressureSolver};
 use crate::sph::shifting::Shifting;
 use crate::sph::timestep::{Limit, TimeStepper};
 use crate::sph::viscous::{self, ImplicitViscosity};
@@ -148,7 +148,7 @@ impl Simulation {
         let kernel = CubicSpline::new(scene.h());
         let rho0 = scene.fluid.density;
         let mass = rho0 / kernel.lattice_sum(dx);
-        let particles = Particles::from_scene(&scene, mass);
+        let particles = crate::layout::particles(&scene, mass);
         if particles.n_fluid == 0 {
             return Err(SimError::Setup("the scene has no fluid particles".into()));
         }
@@ -193,7 +193,7 @@ impl Simulation {
             h,
         };
         stepper.check_fixed(g).map_err(SimError::Setup)?;
-        let pressure = PressureSolver::new(&ppe_ksp_defaults(&scene.solver), scene.solver.rebuild_preconditioner_every)?;
+        let pressure = PressureSolver::new(&scene.solver.ppe_ksp_defaults(), scene.solver.rebuild_preconditioner_every)?;
         let source = SourceTerm { kind: scene.pressure.source, relaxation: scene.pressure.relaxation };
         let neighbours = NeighbourList::build_periodic(&particles.x, &particles.z, kernel.support(), particles.period);
         let outflow = Outflow::new(&particles, 2.0 * kernel.h);

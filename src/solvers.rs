@@ -131,7 +131,7 @@ pub fn compare_saved(files: &[std::path::PathBuf], tries: &[String]) -> Result<V
     let mut systems = files.iter().map(|f| SavedPpe::load(f).map_err(anyhow::Error::msg)).collect::<Result<Vec<_>>>()?;
     let largest = systems.iter().map(|s| s.info.unknowns).max().unwrap_or(0);
     let sets = option_sets(tries, largest as f64);
-    let defaults = crate::sph::pressure::ppe_ksp_defaults(&crate::scene::Solver::default());
+    let defaults = crate::scene::Solver::default().ppe_ksp_defaults();
     let mut rows = Vec::new();
     for (k, set) in sets.iter().enumerate() {
         let prefix = format!("try{k}_");

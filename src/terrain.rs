@@ -47,7 +47,7 @@ impl Profile {
     /// Reads a two-column CSV (x, z); errors name the file and the line.
     pub fn from_csv(path: &Path) -> Result<Profile, String> {
         let name = path.display().to_string();
-        let text = crate::output::files::read_input(path, "profile CSV", crate::scene::MAX_INPUT_BYTES)?;
+        let text = crate::output::files::read_input(path, "profile CSV", crate::output::files::MAX_INPUT_BYTES)?;
         let mut points = Vec::new();
         let mut header_allowed = true;
         for (n, line) in text.lines().enumerate() {

@@ -395,6 +395,9 @@ pub fn shorten(text: &str, max: usize) -> String {
     }
 }
 
+/// Largest scene file or CSV read (bytes): larger is not a scene but a mistake.
+pub const MAX_INPUT_BYTES: u64 = 64 << 20;
+
 /// Reads a small input file: refused when it is not a regular file (a device or a fifo
 /// would read without end) or is larger than `max_bytes`.
 pub fn read_input(path: &Path, what: &str, max_bytes: u64) -> std::result::Result<String, String> {

@@ -90,7 +90,7 @@ impl SavedPpe {
     pub fn load(path: &Path) -> Result<SavedPpe, String> {
         let fail = |e: &dyn std::fmt::Display| format!("cannot read the PPE system {}: {e}", path.display());
         let side = path.with_extension("json");
-        let text = crate::output::files::read_input(&side, "saved-system sidecar", crate::scene::MAX_INPUT_BYTES)
+        let text = crate::output::files::read_input(&side, "saved-system sidecar", crate::output::files::MAX_INPUT_BYTES)
             .map_err(|e| format!("{e} (the JSON beside a saved PPE system)"))?;
         let info: PpeFileInfo = serde_json::from_str(&text).map_err(|e| format!("{}: {e}", side.display()))?;
         if !path.is_file() {

@@ -21,7 +21,6 @@ use super::kernel::CubicSpline;
 use super::neighbours::NeighbourList;
 use super::particles::Particles;
 use crate::petsc::{Ksp, KspDefaults, Mat, SolveStats, Vector};
-use crate::scene::Solver;
 use rayon::prelude::*;
 use std::time::Instant;
 
@@ -168,20 +167,6 @@ pub struct PpeSolution {
 /// and 0.5 halves the setup time and lowers the iterations (measured on saved
 /// 10^5-particle dam-break systems: 6.3 -> 5.0 iterations, setup 320 -> 157 ms).
 pub const PPE_AMG_STRONG_THRESHOLD: &str = "0.5";
-
-/// The PPE solver's defaults from a scene's `[solver]` (PETSc options override them).
-pub fn ppe_ksp_defaults(s: &Solver) -> KspDefaults {
-    KspDefaults {
-        ksp_type: s.ksp_type.clone(),
-        pc_type: s.pc_type.clone(),
-        hypre_type: (s.pc_type == "hypre").then(|| s.hypre_type.clone()),
-        rtol: s.rtol,
-        atol: s.atol,
-        dtol: None,
-        max_it: s.max_it as i32,
-        options: vec![("pc_hypre_boomeramg_strong_threshold".into(), PPE_AMG_STRONG_THRESHOLD.into())],
-    }
-}
 
 /// The PETSc side of the pressure solve: one KSP for the whole run.
 pub struct PressureSolver {

@@ -14,7 +14,6 @@ use super::gradient::Moment;
 use super::kernel::CubicSpline;
 use super::neighbours::NeighbourList;
 use super::particles::Particles;
-use crate::scene::ShiftModel;
 use rayon::prelude::*;
 
 /// Largest shift in one step, as a fraction of h.
@@ -24,6 +23,17 @@ const MAX_SHIFT: f64 = 0.1;
 const NEAR_SURFACE: f64 = 0.999;
 /// Lind et al.'s anti-clustering term: grad W (1 + R (W/W(dx))^4), R = 0.2.
 const ANTI_CLUSTER: f64 = 0.2;
+
+/// How the shift's diffusion coefficient D is set.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ShiftModel {
+    /// D = A h^2 (Lind et al. 2012).
+    Lind,
+    /// D = A h |u| dt (Skillen et al. 2013).
+    #[default]
+    Skillen,
+}
 
 #[derive(Debug, Clone, Copy)]
 pub struct Shifting {
