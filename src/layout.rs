@@ -2,7 +2,7 @@
 //! particles, above both so that neither imports the other.
 
 use crate::scene::{Rect, Scene, Side};
-use crate::sph::particles::Particles;
+use crate::sph::core::particles::Particles;
 
 /// Lays out the scene on a square lattice of spacing dx. Fluid blocks are filled at
 /// cell centres; each box gets ceil(2h/dx) wall layers outside its interior so a fluid

@@ -6,7 +6,7 @@ use crate::output::products::ProfileProducts;
 use crate::output::summary::{stop_time, ParticleCounts, PetscOptions, PpeSummary, Summary, ViscousSummary};
 use crate::scene::{Scene, DEFAULT_SCENE};
 use crate::simulation::{SimError, Simulation, StepReport};
-use crate::sph::ppe_file::PpeDump;
+use crate::sph::pressure::ppe_file::PpeDump;
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;

@@ -3,9 +3,9 @@
 //! `Scene::validate` names the key and the allowed range of every bad value.
 
 use crate::rheology::Rheology;
-use crate::sph::free_surface::SurfaceCondition;
-use crate::sph::ppe_source::SourceKind;
-pub use crate::sph::shifting::ShiftModel;
+pub use crate::sph::effects::shifting::ShiftModel;
+use crate::sph::pressure::shao_lo::free_surface::SurfaceCondition;
+use crate::sph::pressure::shao_lo::source::SourceKind;
 use crate::terrain::{release_between, release_sites, Profile};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -344,7 +344,10 @@ impl Solver {
             atol: self.atol,
             dtol: None,
             max_it: self.max_it as i32,
-            options: vec![("pc_hypre_boomeramg_strong_threshold".into(), crate::sph::pressure::PPE_AMG_STRONG_THRESHOLD.into())],
+            options: vec![(
+                "pc_hypre_boomeramg_strong_threshold".into(),
+                crate::sph::pressure::shao_lo::ppe::PPE_AMG_STRONG_THRESHOLD.into(),
+            )],
         }
     }
 }

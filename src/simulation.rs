@@ -16,20 +16,21 @@
 use crate::petsc::{PetscError, SolveStats};
 use crate::rheology::Rheology;
 use crate::scene::{GradientKind, Scene, ViscousScheme};
-use crate::sph::density::DensityField;
-use crate::sph::forces::{Force, ForceContext, Gravity, NewtonianViscosity, WallRepulsion};
-use crate::sph::free_surface::{self, DeficiencyTable};
-use crate::sph::kernel::CubicSpline;
-use crate::sph::neighbours::NeighbourList;
-use crate::sph::outflow::Outflow;
-use crate::sph::particles::Particles;
-use crate::sph::ppe_file::PpeDump;
-use crate::sph::ppe_source::SourceTerm;
-use crate::sph::pressure::{pressure_acceleration, pressure_acceleration_corrected, PpeSystem, PressureSolver};
-use crate::sph::shifting::Shifting;
-use crate::sph::timestep::{Limit, TimeStepper};
-use crate::sph::viscous::{self, ImplicitViscosity};
-use crate::sph::walls;
+use crate::sph::core::density::DensityField;
+use crate::sph::core::kernel::CubicSpline;
+use crate::sph::core::neighbours::NeighbourList;
+use crate::sph::core::particles::Particles;
+use crate::sph::core::timestep::{Limit, TimeStepper};
+use crate::sph::effects::outflow::Outflow;
+use crate::sph::effects::rheology_step::RheologyStep;
+use crate::sph::effects::shifting::Shifting;
+use crate::sph::effects::viscous::ImplicitViscosity;
+use crate::sph::effects::{Effect, Force, ForceContext, Gravity, NewtonianViscosity, PostStep, PostStepContext, WallRepulsion};
+use crate::sph::pressure::ppe_file::PpeDump;
+use crate::sph::pressure::shao_lo::free_surface::{self, DeficiencyTable};
+use crate::sph::pressure::shao_lo::ppe::{pressure_acceleration, pressure_acceleration_corrected, PpeSystem, PressureSolver};
+use crate::sph::pressure::shao_lo::source::SourceTerm;
+use crate::sph::pressure::shao_lo::walls;
 use rayon::prelude::*;
 use std::time::Instant;
 
@@ -101,16 +102,6 @@ pub struct StepReport {
     pub reused_preconditioner: bool,
 }
 
-/// Per-particle rheology, kept when eta' varies or the viscous step is implicit.
-struct RheologyState {
-    model: Rheology,
-    implicit: Option<ImplicitViscosity>,
-    /// Equivalent viscosity of each fluid particle, Pa s (lagged: from u^n, P^n).
-    eta: Vec<f64>,
-    /// Shear rate of each fluid particle, 1/s.
-    shear: Vec<f64>,
-}
-
 pub struct Simulation {
     pub scene: Scene,
     pub particles: Particles,
@@ -132,7 +123,7 @@ pub struct Simulation {
     stepper: TimeStepper,
     source: SourceTerm,
     deficiency: DeficiencyTable,
-    rheology: Option<RheologyState>,
+    rheology: Option<RheologyStep>,
     shifting: Option<Shifting>,
     outflow: Option<Outflow>,
     a_max: f64,
@@ -179,8 +170,7 @@ impl Simulation {
                         None
                     }
                 };
-                let nf = particles.n_fluid;
-                Some(RheologyState { model, implicit, eta: vec![model.eta_max(); nf], shear: vec![0.0; nf] })
+                Some(RheologyStep::new(model, implicit, particles.n_fluid))
             }
         };
         let explicit_limit = forces.iter().filter_map(|f| f.dt_limit(h, rho0)).chain(explicit_limit).reduce(f64::min);
@@ -247,10 +237,8 @@ impl Simulation {
 
     /// Every effect this scene runs, in pipeline order (what `runout check` lists).
     pub fn effects(&self) -> Vec<String> {
-        let mut e: Vec<String> = self.force_names().iter().map(|s| s.to_string()).collect();
-        if let Some(rs) = &self.rheology {
-            e.push(format!("rheology ({})", rs.model.name()));
-        }
+        let mut e: Vec<String> = self.forces.iter().map(|f| f.describe()).collect();
+        e.extend(self.rheology.iter().map(|r| r.describe()));
         e.push(
             format!("pressure projection (source {:?}, gradient {:?})", self.scene.pressure.source, self.scene.pressure.gradient)
                 .to_lowercase(),
@@ -259,9 +247,7 @@ impl Simulation {
             format!("free surface ({:?}, threshold {})", self.scene.free_surface.condition, self.scene.free_surface.threshold)
                 .to_lowercase(),
         );
-        if let Some(sh) = &self.shifting {
-            e.push(format!("particle shifting ({:?}, A = {})", sh.model, sh.coefficient).to_lowercase());
-        }
+        e.extend(self.post_step_effects().map(|p| p.describe()));
         if self.particles.period.is_some() {
             e.push("periodic x".into());
         }
@@ -278,12 +264,17 @@ impl Simulation {
         self.stepper.choose(2.0 * (self.g * height).sqrt(), self.g)
     }
 
+    /// The names of the predictor's effects (the forces and the rheology's viscous step),
+    /// as the summary's `forces` lists them.
     pub fn force_names(&self) -> Vec<&'static str> {
-        let mut names: Vec<&'static str> = self.forces.iter().map(|f| f.name()).collect();
-        if let Some(rs) = &self.rheology {
-            names.push(if rs.implicit.is_some() { "viscosity_implicit" } else { "viscosity_explicit" });
-        }
-        names
+        self.forces.iter().map(|f| f.name()).chain(self.rheology.iter().map(|r| r.name())).collect()
+    }
+
+    /// The post-step effects the scene runs, in order.
+    fn post_step_effects(&self) -> impl Iterator<Item = &dyn Effect> {
+        let shifting = self.shifting.as_ref().map(|s| s as &dyn Effect);
+        let outflow = self.outflow.as_ref().map(|o| o as &dyn Effect);
+        shifting.into_iter().chain(outflow)
     }
 
     /// The material's rheology model name.
@@ -350,7 +341,7 @@ impl Simulation {
         self.a_max = state.a_max;
         self.neighbours = NeighbourList::build_periodic(&p.x, &p.z, self.kernel.support(), p.period);
         if let Some(out) = self.outflow.as_mut() {
-            out.apply(p);
+            out.freeze(p);
         }
         Ok(())
     }
@@ -390,7 +381,7 @@ impl Simulation {
         if self.shifting.is_some() {
             self.stage(Stage::Shifting, |s| s.shift(&density, dt));
         }
-        self.remove_outflow(dt);
+        self.remove_outflow(&density, dt);
         self.a_max = a_max;
         self.time += dt;
         self.step += 1;
@@ -468,13 +459,7 @@ impl Simulation {
         if self.rheology.is_some() {
             self.stage(Stage::Viscous, |s| {
                 let rs = s.rheology.as_mut().expect("checked above");
-                let p = &s.particles;
-                rs.shear = viscous::shear_rates(p, &s.neighbours, &s.kernel, rho0);
-                rs.eta = viscous::equivalent_viscosity(&rs.model, &rs.shear, &p.pressure[..nf]);
-                if rs.implicit.is_none() {
-                    let eta = &rs.eta;
-                    viscous::explicit_acceleration(p, &s.neighbours, &s.kernel, |i| eta[i], rho0, &mut ax, &mut az);
-                }
+                rs.update(&s.particles, &s.neighbours, &s.kernel, rho0, &mut ax, &mut az);
             });
         }
         // The force criterion must see the predictor's acceleration (gravity), not only
@@ -487,7 +472,7 @@ impl Simulation {
             p.w[i] += dt * az[i];
         }
         let mut viscous = (0, 0.0);
-        if matches!(self.rheology, Some(RheologyState { implicit: Some(_), .. })) {
+        if self.rheology.as_ref().is_some_and(|r| r.implicit.is_some()) {
             viscous = self.stage(Stage::Viscous, |s| s.implicit_viscous_step(dt))?;
         }
         // x* leaves out gravity's dt^2 g: the PPE's wall mirror already carries the
@@ -505,8 +490,9 @@ impl Simulation {
     /// The implicit viscous step (backward Euler, eta' lagged) on u*: (iterations,
     /// residual).
     fn implicit_viscous_step(&mut self, dt: f64) -> Result<(u32, f64), SimError> {
-        let Some(RheologyState { implicit: Some(solver), eta, .. }) = self.rheology.as_mut() else { return Ok((0, 0.0)) };
-        let stats = solver.solve(&mut self.particles, &self.neighbours, &self.kernel, eta, self.rho0, dt)?;
+        let Some(rs) = self.rheology.as_mut() else { return Ok((0, 0.0)) };
+        let Some(stats) = rs.solve(&mut self.particles, &self.neighbours, &self.kernel, self.rho0, dt) else { return Ok((0, 0.0)) };
+        let stats = stats?;
         for s in [&stats.u, &stats.w] {
             SimError::check_solve("viscous", s, self.step + 1, self.time + dt)?;
         }
@@ -596,22 +582,35 @@ impl Simulation {
 
     /// Post-step: particle shifting.
     fn shift(&mut self, density: &DensityField, dt: f64) {
-        if let Some(sh) = &self.shifting {
-            sh.apply(&mut self.particles, &self.neighbours, &self.kernel, self.rho0, &density.surface, dt);
+        let time = self.time + dt;
+        if let Some(sh) = self.shifting.as_mut() {
+            let mut ctx = PostStepContext {
+                particles: &mut self.particles,
+                neighbours: &self.neighbours,
+                kernel: &self.kernel,
+                rho0: self.rho0,
+                surface: &density.surface,
+                dt,
+                time,
+            };
+            sh.apply(&mut ctx);
         }
     }
 
     /// Post-step: particles that left the domain are frozen, with a warning.
-    fn remove_outflow(&mut self, dt: f64) {
+    fn remove_outflow(&mut self, density: &DensityField, dt: f64) {
+        let time = self.time + dt;
         let Some(out) = self.outflow.as_mut() else { return };
-        let newly = out.apply(&mut self.particles);
-        if newly > 0 {
-            let (ex, ez) = out.last_exit.unwrap_or((f64::NAN, f64::NAN));
-            let msg = format!(
-                "{newly} fluid particle(s) left the domain the walls span at t = {:.4} s (the last at x = {ex:.3}, z = {ez:.3} m) and were frozen there ({} in all)",
-                self.time + dt,
-                out.lost()
-            );
+        let mut ctx = PostStepContext {
+            particles: &mut self.particles,
+            neighbours: &self.neighbours,
+            kernel: &self.kernel,
+            rho0: self.rho0,
+            surface: &density.surface,
+            dt,
+            time,
+        };
+        if let Some(msg) = out.apply(&mut ctx) {
             if self.warnings.len() < 20 {
                 crate::errln!("warning: {msg}");
                 self.warnings.push(msg);

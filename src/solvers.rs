@@ -126,8 +126,8 @@ fn prefixed(set: &str, prefix: &str) -> String {
 
 /// Solves each saved system with each option set in this process (PETSc initialised).
 pub fn compare_saved(files: &[std::path::PathBuf], tries: &[String]) -> Result<Vec<SolverRow>> {
-    use crate::sph::ppe_file::SavedPpe;
-    use crate::sph::pressure::PressureSolver;
+    use crate::sph::pressure::ppe_file::SavedPpe;
+    use crate::sph::pressure::shao_lo::ppe::PressureSolver;
     let mut systems = files.iter().map(|f| SavedPpe::load(f).map_err(anyhow::Error::msg)).collect::<Result<Vec<_>>>()?;
     let largest = systems.iter().map(|s| s.info.unknowns).max().unwrap_or(0);
     let sets = option_sets(tries, largest as f64);

@@ -1,17 +1,10 @@
-//! SPH building blocks: kernel, neighbours, particles and the physical effects.
-pub mod csr;
-pub mod density;
-pub mod forces;
-pub mod free_surface;
-pub mod gradient;
-pub mod kernel;
-pub mod neighbours;
-pub mod outflow;
-pub mod particles;
-pub mod ppe_file;
-pub mod ppe_source;
+//! SPH numerics, grouped by what they are:
+//! - `core`: kernel, neighbour lists, particles, kernel-gradient correction, density,
+//!   CSR arrays, time-step limits;
+//! - `pressure`: the pressure schemes (Shao & Lo's projection in `pressure::shao_lo`)
+//!   and saved PPE systems;
+//! - `effects`: everything else a scene may switch on: forces (gravity, Newtonian
+//!   viscosity, wall repulsion), the rheology's viscous step, particle shifting, outflow.
+pub mod core;
+pub mod effects;
 pub mod pressure;
-pub mod shifting;
-pub mod timestep;
-pub mod viscous;
-pub mod walls;

@@ -10,9 +10,9 @@
 //!   densities, so it carries no compression signal: the trap DESIGN.md warns about is
 //!   deeper than the surface test alone, since a PPE driven by it would enforce nothing.
 
-use super::kernel::CubicSpline;
-use super::neighbours::NeighbourList;
-use super::particles::Particles;
+use crate::sph::core::kernel::CubicSpline;
+use crate::sph::core::neighbours::NeighbourList;
+use crate::sph::core::particles::Particles;
 use rayon::prelude::*;
 
 /// Density of each fluid particle at the current positions.

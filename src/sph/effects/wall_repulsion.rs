@@ -1,65 +1,7 @@
-//! Non-pressure forces of the predictor, one small interface for all of them. A scene
-//! gets only the forces it calls for: an inviscid scene has no viscous pass at all.
+//! The Lennard-Jones wall repulsion ([walls] repulsion).
 
-use super::kernel::CubicSpline;
-use super::neighbours::NeighbourList;
-use super::particles::Particles;
+use super::{Effect, Force, ForceContext};
 use rayon::prelude::*;
-
-/// What a force sees: the particles at the start of the step and a neighbour list.
-pub struct ForceContext<'a> {
-    pub particles: &'a Particles,
-    pub neighbours: &'a NeighbourList,
-    pub kernel: &'a CubicSpline,
-    /// The step about to be taken, s.
-    pub dt: f64,
-    /// |g|, m/s^2.
-    pub gravity: f64,
-}
-
-pub trait Force: Send + Sync {
-    /// Name used in timings and logs.
-    fn name(&self) -> &'static str;
-    /// Adds this force's acceleration (m/s^2) of each fluid particle to (ax, az).
-    fn accumulate(&self, ctx: &ForceContext, ax: &mut [f64], az: &mut [f64]);
-    /// Largest stable explicit step for this force, if it limits one.
-    fn dt_limit(&self, _h: f64, _rho0: f64) -> Option<f64> {
-        None
-    }
-}
-
-pub struct Gravity(pub [f64; 2]);
-
-impl Force for Gravity {
-    fn name(&self) -> &'static str {
-        "gravity"
-    }
-    fn accumulate(&self, _ctx: &ForceContext, ax: &mut [f64], az: &mut [f64]) {
-        let [gx, gz] = self.0;
-        ax.par_iter_mut().for_each(|a| *a += gx);
-        az.par_iter_mut().for_each(|a| *a += gz);
-    }
-}
-
-/// Explicit Newtonian viscosity in the Morris et al. (1997) form
-///   a_i = sum_j m (mu_i + mu_j) / (rho_i rho_j) r_ij.grad_i W_ij / (r_ij^2 + (0.1h)^2) (u_i - u_j),
-/// with the Morris no-slip wall velocity. Stable for dt < 0.125 rho h^2 / mu.
-pub struct NewtonianViscosity {
-    pub mu: f64,
-    pub rho0: f64,
-}
-
-impl Force for NewtonianViscosity {
-    fn name(&self) -> &'static str {
-        "viscosity"
-    }
-    fn accumulate(&self, ctx: &ForceContext, ax: &mut [f64], az: &mut [f64]) {
-        super::viscous::explicit_acceleration(ctx.particles, ctx.neighbours, ctx.kernel, |_| self.mu, self.rho0, ax, az);
-    }
-    fn dt_limit(&self, h: f64, rho0: f64) -> Option<f64> {
-        Some(0.125 * rho0 * h * h / self.mu)
-    }
-}
 
 /// Short-range repulsion from wall particles (Monaghan 1994, the boundary Shao & Lo
 /// 2003 used): a Lennard-Jones force that acts only within r0 = dx of a wall particle,
@@ -74,10 +16,13 @@ pub struct WallRepulsion {
     pub strength: f64,
 }
 
-impl Force for WallRepulsion {
+impl Effect for WallRepulsion {
     fn name(&self) -> &'static str {
         "wall_repulsion"
     }
+}
+
+impl Force for WallRepulsion {
     fn accumulate(&self, ctx: &ForceContext, ax: &mut [f64], az: &mut [f64]) {
         let p = ctx.particles;
         let nf = p.n_fluid;

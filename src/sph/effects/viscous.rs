@@ -10,13 +10,13 @@
 //! from u^n and P^n, which keeps the system linear; with eta_max = 1e8 the explicit
 //! limit 0.125 rho h^2 / eta' is about 1e-10 s, which is why implicit is the default.
 
-use super::csr::Csr;
-use super::gradient::Moment;
-use super::kernel::CubicSpline;
-use super::neighbours::NeighbourList;
-use super::particles::Particles;
 use crate::petsc::{Ksp, KspDefaults, Mat, SolveStats, Vector};
 use crate::rheology::{shear_rate, Rheology};
+use crate::sph::core::csr::Csr;
+use crate::sph::core::gradient::Moment;
+use crate::sph::core::kernel::CubicSpline;
+use crate::sph::core::neighbours::NeighbourList;
+use crate::sph::core::particles::Particles;
 use rayon::prelude::*;
 
 /// Shear rate of every fluid particle from the kernel-gradient-corrected velocity

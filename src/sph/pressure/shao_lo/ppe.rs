@@ -13,14 +13,14 @@
 //! condition dP/dn = rho g.n), so its term moves to the right-hand side. A domain with no
 //! surface particle is pure Neumann and singular: it gets the constant null space.
 
-use super::csr::Csr;
-use super::density::DensityField;
-use super::free_surface::SurfaceRow;
-use super::gradient::Moment;
-use super::kernel::CubicSpline;
-use super::neighbours::NeighbourList;
-use super::particles::Particles;
 use crate::petsc::{Ksp, KspDefaults, Mat, SolveStats, Vector};
+use crate::sph::core::csr::Csr;
+use crate::sph::core::density::DensityField;
+use crate::sph::core::gradient::Moment;
+use crate::sph::core::kernel::CubicSpline;
+use crate::sph::core::neighbours::NeighbourList;
+use crate::sph::core::particles::Particles;
+use crate::sph::pressure::shao_lo::free_surface::SurfaceRow;
 use rayon::prelude::*;
 use std::time::Instant;
 
@@ -339,8 +339,8 @@ pub fn pressure_acceleration(p: &Particles, nl: &NeighbourList, k: &CubicSpline,
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sph::density::DensityField;
-    use crate::sph::free_surface::{self, DeficiencyTable, SurfaceCondition};
+    use crate::sph::core::density::DensityField;
+    use crate::sph::pressure::shao_lo::free_surface::{self, DeficiencyTable, SurfaceCondition};
 
     /// A jittered block of fluid on a wall floor.
     fn block() -> (Particles, NeighbourList, CubicSpline, DensityField) {

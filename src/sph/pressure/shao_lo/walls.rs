@@ -3,9 +3,9 @@
 //!   P_w = sum_f (P_f + rho_f g.(x_w - x_f)) W_wf / sum_f W_wf,
 //! the same mirror the PPE assumes at walls, so the two sides agree.
 
-use super::kernel::CubicSpline;
-use super::neighbours::NeighbourList;
-use super::particles::Particles;
+use crate::sph::core::kernel::CubicSpline;
+use crate::sph::core::neighbours::NeighbourList;
+use crate::sph::core::particles::Particles;
 use rayon::prelude::*;
 
 pub fn extrapolate_pressure(p: &mut Particles, nl: &NeighbourList, k: &CubicSpline, gravity: [f64; 2]) {

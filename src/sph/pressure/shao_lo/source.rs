@@ -11,10 +11,10 @@
 //!
 //! rho* is the raw summation density (see `density`).
 
-use super::density::DensityField;
-use super::kernel::CubicSpline;
-use super::neighbours::NeighbourList;
-use super::particles::Particles;
+use crate::sph::core::density::DensityField;
+use crate::sph::core::kernel::CubicSpline;
+use crate::sph::core::neighbours::NeighbourList;
+use crate::sph::core::particles::Particles;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 

@@ -14,9 +14,9 @@
 //! from the gradient of the number density. `dirichlet` (P = 0 on every surface particle,
 //! the paper) stays available; very sparse particles (splashes) always get P = 0.
 
-use super::kernel::CubicSpline;
-use super::neighbours::NeighbourList;
-use super::particles::Particles;
+use crate::sph::core::kernel::CubicSpline;
+use crate::sph::core::neighbours::NeighbourList;
+use crate::sph::core::particles::Particles;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 

@@ -5,7 +5,7 @@
 //! off the end of a profile falls without end, drags the time step down and keeps the
 //! kinetic energy from ever falling (so a run never comes to rest).
 
-use super::particles::Particles;
+use crate::sph::core::particles::Particles;
 
 #[derive(Debug, Clone)]
 pub struct Outflow {
@@ -36,7 +36,7 @@ impl Outflow {
 
     /// Freezes particles that have left and holds the frozen ones in place. Returns how
     /// many left in this call.
-    pub fn apply(&mut self, p: &mut Particles) -> usize {
+    pub fn freeze(&mut self, p: &mut Particles) -> usize {
         let mut newly = 0;
         for i in 0..p.n_fluid {
             if let Some((x, z)) = self.frozen[i] {
@@ -68,6 +68,27 @@ impl Outflow {
     }
 }
 
+impl super::Effect for Outflow {
+    fn name(&self) -> &'static str {
+        "outflow"
+    }
+}
+
+impl super::PostStep for Outflow {
+    fn apply(&mut self, ctx: &mut super::PostStepContext) -> Option<String> {
+        let newly = self.freeze(ctx.particles);
+        if newly == 0 {
+            return None;
+        }
+        let (ex, ez) = self.last_exit.unwrap_or((f64::NAN, f64::NAN));
+        Some(format!(
+            "{newly} fluid particle(s) left the domain the walls span at t = {:.4} s (the last at x = {ex:.3}, z = {ez:.3} m) and were frozen there ({} in all)",
+            ctx.time,
+            self.lost()
+        ))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -78,14 +99,14 @@ mod tests {
         let mut p = Particles::for_test(&[(0.5, 1.0), (5.0, 1.0)], &[(0.0, 0.0), (2.0, 0.0)]);
         p.u[1] = 3.0;
         let mut out = Outflow::new(&p, 1.0).unwrap();
-        assert_eq!(out.apply(&mut p), 1, "the particle at x = 5 is past x = 2 + 1");
+        assert_eq!(out.freeze(&mut p), 1, "the particle at x = 5 is past x = 2 + 1");
         assert!(out.is_lost(1) && !out.is_lost(0) && p.u[1] == 0.0);
         p.x[1] = 9.0;
         p.u[1] = 7.0;
-        assert_eq!(out.apply(&mut p), 0);
+        assert_eq!(out.freeze(&mut p), 0);
         assert_eq!((p.x[1], p.u[1]), (5.0, 0.0), "held where it left");
         p.z[0] = -1.5;
-        assert_eq!(out.apply(&mut p), 1, "below the lowest wall by more than the margin");
+        assert_eq!(out.freeze(&mut p), 1, "below the lowest wall by more than the margin");
         assert_eq!(out.lost(), 2);
     }
 }

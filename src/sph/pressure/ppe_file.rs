@@ -3,8 +3,8 @@
 //! `MatLoad`/`VecLoad` or petsc4py read them back), and a JSON sidecar saying what the
 //! system is (scene, step, time, size, and whether constants are in its null space).
 
-use super::pressure::PpeSystem;
 use crate::petsc::{BinaryFile, Mat, Vector};
+use crate::sph::pressure::shao_lo::ppe::PpeSystem;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};

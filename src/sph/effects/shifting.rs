@@ -10,10 +10,10 @@
 //! step with the kernel-gradient-corrected velocity gradient. A shift never exceeds
 //! `MAX_SHIFT` h.
 
-use super::gradient::Moment;
-use super::kernel::CubicSpline;
-use super::neighbours::NeighbourList;
-use super::particles::Particles;
+use crate::sph::core::gradient::Moment;
+use crate::sph::core::kernel::CubicSpline;
+use crate::sph::core::neighbours::NeighbourList;
+use crate::sph::core::particles::Particles;
 use rayon::prelude::*;
 
 /// Largest shift in one step, as a fraction of h.
@@ -42,10 +42,26 @@ pub struct Shifting {
     pub coefficient: f64,
 }
 
+impl super::Effect for Shifting {
+    fn name(&self) -> &'static str {
+        "shifting"
+    }
+    fn describe(&self) -> String {
+        format!("particle shifting ({:?}, A = {})", self.model, self.coefficient).to_lowercase()
+    }
+}
+
+impl super::PostStep for Shifting {
+    fn apply(&mut self, ctx: &mut super::PostStepContext) -> Option<String> {
+        self.shift(ctx.particles, ctx.neighbours, ctx.kernel, ctx.rho0, ctx.surface, ctx.dt);
+        None
+    }
+}
+
 impl Shifting {
     /// Shifts the fluid particles in place; `surface[i]` flags free-surface particles.
     /// Returns the largest shift in m.
-    pub fn apply(&self, p: &mut Particles, nl: &NeighbourList, k: &CubicSpline, rho0: f64, surface: &[bool], dt: f64) -> f64 {
+    pub fn shift(&self, p: &mut Particles, nl: &NeighbourList, k: &CubicSpline, rho0: f64, surface: &[bool], dt: f64) -> f64 {
         let nf = p.n_fluid;
         let h = k.h;
         let w_dx = k.w(p.spacing);

@@ -1,0 +1,71 @@
+//! The effects a scene may switch on, each in its own file behind a small trait: the
+//! predictor's forces (`Force`: gravity, Newtonian viscosity, wall repulsion), the
+//! rheology's viscous operators and implicit solve (`viscous`), and the post-step
+//! effects (particle shifting, outflow). A scene gets only the effects it calls for: an
+//! inviscid scene has no viscous pass at all.
+
+pub mod gravity;
+pub mod newtonian_viscosity;
+pub mod outflow;
+pub mod rheology_step;
+pub mod shifting;
+pub mod viscous;
+pub mod wall_repulsion;
+
+pub use gravity::Gravity;
+pub use newtonian_viscosity::NewtonianViscosity;
+pub use wall_repulsion::WallRepulsion;
+
+use crate::sph::core::kernel::CubicSpline;
+use crate::sph::core::neighbours::NeighbourList;
+use crate::sph::core::particles::Particles;
+
+/// What a force sees: the particles at the start of the step and a neighbour list.
+pub struct ForceContext<'a> {
+    pub particles: &'a Particles,
+    pub neighbours: &'a NeighbourList,
+    pub kernel: &'a CubicSpline,
+    /// The step about to be taken, s.
+    pub dt: f64,
+    /// |g|, m/s^2.
+    pub gravity: f64,
+}
+
+/// What every effect says of itself.
+pub trait Effect {
+    /// Name used in timings, logs and the summary's `forces`.
+    fn name(&self) -> &'static str;
+    /// One line for `runout check` and the output's `effects` attribute.
+    fn describe(&self) -> String {
+        self.name().to_string()
+    }
+}
+
+/// What a post-step effect sees: the particles after the corrector.
+pub struct PostStepContext<'a> {
+    pub particles: &'a mut Particles,
+    pub neighbours: &'a NeighbourList,
+    pub kernel: &'a CubicSpline,
+    pub rho0: f64,
+    /// Free-surface flags of the step's density stage.
+    pub surface: &'a [bool],
+    pub dt: f64,
+    /// The time the step ends at, s.
+    pub time: f64,
+}
+
+/// An effect applied after the corrector (particle shifting, outflow).
+pub trait PostStep: Effect {
+    /// Applies the effect; returns a warning to report, if any.
+    fn apply(&mut self, ctx: &mut PostStepContext) -> Option<String>;
+}
+
+/// A non-pressure force of the predictor.
+pub trait Force: Effect + Send + Sync {
+    /// Adds this force's acceleration (m/s^2) of each fluid particle to (ax, az).
+    fn accumulate(&self, ctx: &ForceContext, ax: &mut [f64], az: &mut [f64]);
+    /// Largest stable explicit step for this force, if it limits one.
+    fn dt_limit(&self, _h: f64, _rho0: f64) -> Option<f64> {
+        None
+    }
+}

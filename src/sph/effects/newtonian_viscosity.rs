@@ -1,0 +1,26 @@
+//! Explicit Newtonian viscosity (a constant mu), for scenes without a rheology model.
+
+use super::{Effect, Force, ForceContext};
+
+/// Explicit Newtonian viscosity in the Morris et al. (1997) form
+///   a_i = sum_j m (mu_i + mu_j) / (rho_i rho_j) r_ij.grad_i W_ij / (r_ij^2 + (0.1h)^2) (u_i - u_j),
+/// with the Morris no-slip wall velocity. Stable for dt < 0.125 rho h^2 / mu.
+pub struct NewtonianViscosity {
+    pub mu: f64,
+    pub rho0: f64,
+}
+
+impl Effect for NewtonianViscosity {
+    fn name(&self) -> &'static str {
+        "viscosity"
+    }
+}
+
+impl Force for NewtonianViscosity {
+    fn accumulate(&self, ctx: &ForceContext, ax: &mut [f64], az: &mut [f64]) {
+        super::viscous::explicit_acceleration(ctx.particles, ctx.neighbours, ctx.kernel, |_| self.mu, self.rho0, ax, az);
+    }
+    fn dt_limit(&self, h: f64, rho0: f64) -> Option<f64> {
+        Some(0.125 * rho0 * h * h / self.mu)
+    }
+}

@@ -1,0 +1,66 @@
+//! The rheology's viscous step: each step the shear rates and the equivalent viscosity
+//! eta' of every fluid particle (lagged: from u^n, P^n), then either the explicit
+//! Morris term added to the predictor's acceleration, or the implicit backward-Euler
+//! solve on u* (PETSc, options prefix `-visc_`).
+
+use super::viscous::{self, ImplicitViscosity, ViscousStats};
+use super::Effect;
+use crate::rheology::Rheology;
+use crate::sph::core::kernel::CubicSpline;
+use crate::sph::core::neighbours::NeighbourList;
+use crate::sph::core::particles::Particles;
+
+/// Per-particle rheology, kept when eta' varies or the viscous step is implicit.
+pub struct RheologyStep {
+    pub model: Rheology,
+    /// The implicit solver; None for the explicit scheme.
+    pub implicit: Option<ImplicitViscosity>,
+    /// Equivalent viscosity of each fluid particle, Pa s (lagged: from u^n, P^n).
+    pub eta: Vec<f64>,
+    /// Shear rate of each fluid particle, 1/s.
+    pub shear: Vec<f64>,
+}
+
+impl Effect for RheologyStep {
+    fn name(&self) -> &'static str {
+        if self.implicit.is_some() {
+            "viscosity_implicit"
+        } else {
+            "viscosity_explicit"
+        }
+    }
+    fn describe(&self) -> String {
+        format!("{}: rheology ({})", self.name(), self.model.name())
+    }
+}
+
+impl RheologyStep {
+    pub fn new(model: Rheology, implicit: Option<ImplicitViscosity>, n_fluid: usize) -> RheologyStep {
+        RheologyStep { model, implicit, eta: vec![model.eta_max(); n_fluid], shear: vec![0.0; n_fluid] }
+    }
+
+    /// Shear rates and eta' at the start of the step; with the explicit scheme, adds the
+    /// viscous acceleration to (ax, az).
+    pub fn update(&mut self, p: &Particles, nl: &NeighbourList, k: &CubicSpline, rho0: f64, ax: &mut [f64], az: &mut [f64]) {
+        let nf = p.n_fluid;
+        self.shear = viscous::shear_rates(p, nl, k, rho0);
+        self.eta = viscous::equivalent_viscosity(&self.model, &self.shear, &p.pressure[..nf]);
+        if self.implicit.is_none() {
+            let eta = &self.eta;
+            viscous::explicit_acceleration(p, nl, k, |i| eta[i], rho0, ax, az);
+        }
+    }
+
+    /// The implicit solve on u* (None with the explicit scheme).
+    pub fn solve(
+        &mut self,
+        p: &mut Particles,
+        nl: &NeighbourList,
+        k: &CubicSpline,
+        rho0: f64,
+        dt: f64,
+    ) -> Option<crate::petsc::Result<ViscousStats>> {
+        let solver = self.implicit.as_mut()?;
+        Some(solver.solve(p, nl, k, &self.eta, rho0, dt))
+    }
+}
