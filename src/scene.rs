@@ -369,6 +369,10 @@ impl Default for Solver {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Pressure {
+    /// The pressure scheme: "shao_lo" (the Shao & Lo 2003 projection, the paper's and
+    /// the only one yet).
+    #[serde(default)]
+    pub scheme: PressureSchemeKind,
     /// PPE source term: "density_invariant" (Shao & Lo, the paper), "divergence_free",
     /// or "mixed" (divergence-free plus a relaxed density-invariant term).
     #[serde(default = "default_source")]
@@ -383,12 +387,8 @@ pub struct Pressure {
     pub gradient: GradientKind,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum GradientKind {
-    Corrected,
-    Symmetric,
-}
+pub use crate::sph::pressure::shao_lo::GradientKind;
+pub use crate::sph::pressure::PressureSchemeKind;
 
 fn default_gradient() -> GradientKind {
     GradientKind::Corrected
@@ -403,7 +403,12 @@ fn default_relaxation() -> f64 {
 
 impl Default for Pressure {
     fn default() -> Self {
-        Pressure { source: default_source(), relaxation: default_relaxation(), gradient: default_gradient() }
+        Pressure {
+            scheme: PressureSchemeKind::default(),
+            source: default_source(),
+            relaxation: default_relaxation(),
+            gradient: default_gradient(),
+        }
     }
 }
 

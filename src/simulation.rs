@@ -13,9 +13,8 @@
 //! `Simulation::advance` is that list as calls, one method per stage; `stage` books each
 //! one's wall time (less the stages nested in it) to `Timings`.
 
-use crate::petsc::{PetscError, SolveStats};
 use crate::rheology::Rheology;
-use crate::scene::{GradientKind, Scene, ViscousScheme};
+use crate::scene::{Scene, ViscousScheme};
 use crate::sph::core::density::DensityField;
 use crate::sph::core::kernel::CubicSpline;
 use crate::sph::core::neighbours::NeighbourList;
@@ -27,25 +26,14 @@ use crate::sph::effects::shifting::Shifting;
 use crate::sph::effects::viscous::ImplicitViscosity;
 use crate::sph::effects::{Effect, Force, ForceContext, Gravity, NewtonianViscosity, PostStep, PostStepContext, WallRepulsion};
 use crate::sph::pressure::ppe_file::PpeDump;
-use crate::sph::pressure::shao_lo::free_surface::{self, DeficiencyTable};
-use crate::sph::pressure::shao_lo::ppe::{pressure_acceleration, pressure_acceleration_corrected, PpeSystem, PressureSolver};
+use crate::sph::pressure::shao_lo::free_surface::DeficiencyTable;
 use crate::sph::pressure::shao_lo::source::SourceTerm;
-use crate::sph::pressure::shao_lo::walls;
+use crate::sph::pressure::shao_lo::ShaoLo;
+use crate::sph::pressure::{PressureScheme, PressureSchemeKind, ProjectionReport, ProjectionStep, StepStart};
 use rayon::prelude::*;
 use std::time::Instant;
 
-#[derive(Debug, thiserror::Error)]
-pub enum SimError {
-    #[error("{0}")]
-    Setup(String),
-    #[error(transparent)]
-    Petsc(#[from] PetscError),
-    /// A pressure or viscous solve that did not converge (see `SimError::check_solve`).
-    #[error("{solve} solve did not converge at step {step}, t = {time:.6} s: {reason} (reason {code}) after {iterations} iterations, residual norm {residual:.3e}")]
-    Diverged { solve: &'static str, step: u64, time: f64, reason: String, code: i32, iterations: u32, residual: f64 },
-    #[error("the run blew up at step {step}, t = {time:.6} s: non-finite velocity of fluid particle {particle}")]
-    NonFinite { step: u64, time: f64, particle: usize },
-}
+pub use crate::sph::error::SimError;
 
 /// Seconds spent in each stage, summed over the run.
 #[derive(Debug, Clone, Default, serde::Serialize)]
@@ -119,10 +107,8 @@ pub struct Simulation {
     g: f64,
     forces: Vec<Box<dyn Force>>,
     neighbours: NeighbourList,
-    pressure: PressureSolver,
+    pressure: Box<dyn PressureScheme>,
     stepper: TimeStepper,
-    source: SourceTerm,
-    deficiency: DeficiencyTable,
     rheology: Option<RheologyStep>,
     shifting: Option<Shifting>,
     outflow: Option<Outflow>,
@@ -183,8 +169,17 @@ impl Simulation {
             h,
         };
         stepper.check_fixed(g).map_err(SimError::Setup)?;
-        let pressure = PressureSolver::new(&scene.solver.ppe_ksp_defaults(), scene.solver.rebuild_preconditioner_every)?;
-        let source = SourceTerm { kind: scene.pressure.source, relaxation: scene.pressure.relaxation };
+        let pressure: Box<dyn PressureScheme> = match scene.pressure.scheme {
+            PressureSchemeKind::ShaoLo => Box::new(ShaoLo::new(
+                &scene.solver.ppe_ksp_defaults(),
+                scene.solver.rebuild_preconditioner_every,
+                SourceTerm { kind: scene.pressure.source, relaxation: scene.pressure.relaxation },
+                scene.pressure.gradient,
+                scene.free_surface.threshold,
+                scene.free_surface.condition,
+                DeficiencyTable::new(&kernel, dx),
+            )?),
+        };
         let neighbours = NeighbourList::build_periodic(&particles.x, &particles.z, kernel.support(), particles.period);
         let outflow = Outflow::new(&particles, 2.0 * kernel.h);
         let mut warnings = Vec::new();
@@ -212,8 +207,6 @@ impl Simulation {
             neighbours,
             pressure,
             stepper,
-            source,
-            deficiency: DeficiencyTable::new(&kernel, dx),
             rheology,
             outflow,
             a_max: g,
@@ -239,14 +232,7 @@ impl Simulation {
     pub fn effects(&self) -> Vec<String> {
         let mut e: Vec<String> = self.forces.iter().map(|f| f.describe()).collect();
         e.extend(self.rheology.iter().map(|r| r.describe()));
-        e.push(
-            format!("pressure projection (source {:?}, gradient {:?})", self.scene.pressure.source, self.scene.pressure.gradient)
-                .to_lowercase(),
-        );
-        e.push(
-            format!("free surface ({:?}, threshold {})", self.scene.free_surface.condition, self.scene.free_surface.threshold)
-                .to_lowercase(),
-        );
+        e.push(self.pressure.describe());
         e.extend(self.post_step_effects().map(|p| p.describe()));
         if self.particles.period.is_some() {
             e.push("periodic x".into());
@@ -375,9 +361,8 @@ impl Simulation {
         let (start, viscous) = self.stage(Stage::Other, |s| s.predict(dt))?;
         self.stage(Stage::Neighbours, |s| s.find_neighbours());
         let density = self.stage(Stage::Density, |s| s.density());
-        let (sys, guess) = self.stage(Stage::PpeAssemble, |s| s.assemble_ppe(&density, dt));
-        let ppe = self.stage(Stage::PpeSolve, |s| s.solve_ppe(sys, &guess, dt))?;
-        let a_max = self.stage(Stage::Other, |s| s.correct(&start, dt))?;
+        let ppe = self.project(&start, &density, dt)?;
+        let a_max = ppe.a_max;
         if self.shifting.is_some() {
             self.stage(Stage::Shifting, |s| s.shift(&density, dt));
         }
@@ -514,70 +499,31 @@ impl Simulation {
         density
     }
 
-    /// Stage 4a: the PPE system and its warm start (the previous pressures).
-    fn assemble_ppe(&mut self, density: &DensityField, dt: f64) -> (PpeSystem, Vec<f64>) {
-        let (p, rho0, gravity) = (&self.particles, self.rho0, self.scene.gravity);
-        let fs = &self.scene.free_surface;
-        let surface =
-            free_surface::classify(p, &self.neighbours, &self.kernel, &density.raw, rho0, fs.threshold, fs.condition, &self.deficiency);
-        let source = self.source.compute(p, &self.neighbours, &self.kernel, density, rho0, gravity, dt);
-        let sys = PpeSystem::assemble(p, &self.neighbours, &self.kernel, density, &surface, &source, rho0, gravity);
-        let guess: Vec<f64> = sys.particle_of.iter().map(|&i| p.pressure[i as usize]).collect();
-        (sys, guess)
-    }
-
-    /// Stage 4b: the PPE solve (saved first when --dump-ppe names this step); the fluid takes
-    /// its pressures. The preconditioner's setup is booked to `ppe_setup`.
-    fn solve_ppe(&mut self, mut sys: PpeSystem, guess: &[f64], dt: f64) -> Result<PpeReport, SimError> {
-        let nf = self.particles.n_fluid;
-        self.particles.pressure[..nf].iter_mut().for_each(|v| *v = 0.0);
-        if let Some(dump) = self.dump.as_mut() {
-            if dump.steps.contains(&(self.step + 1)) {
-                dump.write(&sys, guess, self.step + 1, self.time + dt, &self.scene.name).map_err(SimError::Setup)?;
-            }
-        }
-        let mut report = PpeReport { unknowns: sys.n(), ..PpeReport::default() };
-        if sys.n() == 0 {
-            return Ok(report);
-        }
-        let sol = self.pressure.solve(&mut sys, guess)?;
-        self.timings.ppe_setup += sol.setup_s;
-        self.nested_s += sol.setup_s;
-        SimError::check_solve("pressure", &sol.stats, self.step + 1, self.time + dt)?;
-        for (k, &i) in sys.particle_of.iter().enumerate() {
-            self.particles.pressure[i as usize] = sol.pressure[k];
-        }
-        self.ppe_iterations_total += sol.stats.iterations as u64;
-        report.iterations = sol.stats.iterations;
-        report.residual = sol.residual;
-        report.reused = sol.reused_preconditioner;
-        Ok(report)
-    }
-
-    /// Stages 5 and 6: wall pressures, then the corrector u^{n+1} = u* - dt grad P / rho
-    /// and x^{n+1} = x^n + dt (u^n + u^{n+1}) / 2. Returns the largest acceleration.
-    fn correct(&mut self, start: &StepStart, dt: f64) -> Result<f64, SimError> {
-        let (rho0, nf) = (self.rho0, self.particles.n_fluid);
-        let p = &mut self.particles;
-        walls::extrapolate_pressure(p, &self.neighbours, &self.kernel, self.scene.gravity);
-        let (px, pz) = match self.scene.pressure.gradient {
-            GradientKind::Symmetric => pressure_acceleration(p, &self.neighbours, &self.kernel, rho0),
-            GradientKind::Corrected => pressure_acceleration_corrected(p, &self.neighbours, &self.kernel, rho0),
+    /// Stages 4-6: the pressure scheme's projection (for Shao & Lo: the PPE assembled
+    /// and solved, wall pressures, the corrector). Its own stage times are booked here.
+    fn project(&mut self, start: &StepStart, density: &DensityField, dt: f64) -> Result<ProjectionReport, SimError> {
+        let mut step = ProjectionStep {
+            particles: &mut self.particles,
+            neighbours: &self.neighbours,
+            kernel: &self.kernel,
+            density,
+            start,
+            rho0: self.rho0,
+            gravity: self.scene.gravity,
+            dt,
+            step: self.step + 1,
+            time: self.time,
+            dump: self.dump.as_mut(),
+            scene_name: &self.scene.name,
         };
-        let mut a_max: f64 = start.a_pred;
-        for i in 0..nf {
-            p.u[i] += dt * px[i];
-            p.w[i] += dt * pz[i];
-            if !(p.u[i].is_finite() && p.w[i].is_finite()) {
-                return Err(SimError::NonFinite { step: self.step + 1, time: self.time + dt, particle: i });
-            }
-            p.x[i] = start.x[i] + 0.5 * dt * (start.u[i] + p.u[i]);
-            p.z[i] = start.z[i] + 0.5 * dt * (start.w[i] + p.w[i]);
-            let (dax, daz) = ((p.u[i] - start.u[i]) / dt, (p.w[i] - start.w[i]) / dt);
-            a_max = a_max.max((dax * dax + daz * daz).sqrt());
-        }
-        p.wrap();
-        Ok(a_max)
+        let report = self.pressure.project(&mut step)?;
+        let t = &report.times;
+        self.timings.ppe_assemble += t.assemble_s;
+        self.timings.ppe_setup += t.setup_s;
+        self.timings.ppe_solve += t.solve_s;
+        self.timings.other += t.correct_s;
+        self.ppe_iterations_total += report.iterations as u64;
+        Ok(report)
     }
 
     /// Post-step: particle shifting.
@@ -619,32 +565,11 @@ impl Simulation {
     }
 }
 
-/// The state at the start of a step that the corrector needs.
-struct StepStart {
-    x: Vec<f64>,
-    z: Vec<f64>,
-    u: Vec<f64>,
-    w: Vec<f64>,
-    /// The predictor's largest acceleration (gravity included).
-    a_pred: f64,
-}
-
-/// What the pressure solve of a step did.
-#[derive(Debug, Default)]
-struct PpeReport {
-    unknowns: usize,
-    iterations: u32,
-    residual: f64,
-    reused: bool,
-}
-
 /// The stages a step's wall time is booked to (`Timings`).
 #[derive(Debug, Clone, Copy)]
 enum Stage {
     Neighbours,
     Density,
-    PpeAssemble,
-    PpeSolve,
     Viscous,
     Shifting,
     Other,
@@ -655,31 +580,11 @@ impl Timings {
         let slot = match stage {
             Stage::Neighbours => &mut self.neighbours,
             Stage::Density => &mut self.density,
-            Stage::PpeAssemble => &mut self.ppe_assemble,
-            Stage::PpeSolve => &mut self.ppe_solve,
             Stage::Viscous => &mut self.viscous,
             Stage::Shifting => &mut self.shifting,
             Stage::Other => &mut self.other,
         };
         *slot += seconds;
-    }
-}
-
-impl SimError {
-    /// The one place a solve that did not converge becomes an error.
-    fn check_solve(solve: &'static str, stats: &SolveStats, step: u64, time: f64) -> Result<(), SimError> {
-        if stats.converged() {
-            return Ok(());
-        }
-        Err(SimError::Diverged {
-            solve,
-            step,
-            time,
-            reason: stats.reason_text.clone(),
-            code: stats.reason,
-            iterations: stats.iterations,
-            residual: stats.residual_norm,
-        })
     }
 }
 

@@ -7,4 +7,5 @@
 //!   viscosity, wall repulsion), the rheology's viscous step, particle shifting, outflow.
 pub mod core;
 pub mod effects;
+pub mod error;
 pub mod pressure;

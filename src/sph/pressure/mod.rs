@@ -1,4 +1,86 @@
-//! Pressure schemes. One today: the Shao & Lo (2003) projection with its pressure
-//! Poisson equation (`shao_lo`); `ppe_file` saves its systems for offline solver studies.
+//! Pressure schemes: what takes a step from the predicted state (u*, x*, the density at
+//! x*) to its end (pressures, corrected velocities and positions). One today, the Shao
+//! & Lo (2003) projection with its pressure Poisson equation (`shao_lo`); a second
+//! drops in beside it as another folder implementing [`PressureScheme`], chosen by the
+//! scene's `pressure.scheme`. `ppe_file` saves PPE systems for offline solver studies.
 pub mod ppe_file;
 pub mod shao_lo;
+
+use crate::sph::core::density::DensityField;
+use crate::sph::core::kernel::CubicSpline;
+use crate::sph::core::neighbours::NeighbourList;
+use crate::sph::core::particles::Particles;
+use crate::sph::error::SimError;
+use ppe_file::PpeDump;
+
+/// The state at the start of a step that a scheme's corrector needs (fluid particles).
+pub struct StepStart {
+    pub x: Vec<f64>,
+    pub z: Vec<f64>,
+    pub u: Vec<f64>,
+    pub w: Vec<f64>,
+    /// The predictor's largest acceleration (gravity included).
+    pub a_pred: f64,
+}
+
+/// What a scheme sees of the step it completes.
+pub struct ProjectionStep<'a> {
+    /// At x*, with u*, the density at x* and the previous pressures.
+    pub particles: &'a mut Particles,
+    pub neighbours: &'a NeighbourList,
+    pub kernel: &'a CubicSpline,
+    pub density: &'a DensityField,
+    pub start: &'a StepStart,
+    pub rho0: f64,
+    pub gravity: [f64; 2],
+    pub dt: f64,
+    /// The number of the step being taken (1 for the first).
+    pub step: u64,
+    /// The time the step starts from, s.
+    pub time: f64,
+    /// Where `--dump-ppe` saves the systems of chosen steps.
+    pub dump: Option<&'a mut PpeDump>,
+    pub scene_name: &'a str,
+}
+
+/// Seconds a scheme spent in its parts, booked to `Timings` by the caller.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct SchemeTimes {
+    pub assemble_s: f64,
+    /// The linear solver's setup (the preconditioner's hierarchy).
+    pub setup_s: f64,
+    pub solve_s: f64,
+    pub correct_s: f64,
+}
+
+/// What a scheme's projection did.
+#[derive(Debug, Default)]
+pub struct ProjectionReport {
+    pub unknowns: usize,
+    pub iterations: u32,
+    pub residual: f64,
+    pub reused: bool,
+    /// The largest acceleration of the step (the next step's force limit).
+    pub a_max: f64,
+    pub times: SchemeTimes,
+}
+
+pub trait PressureScheme {
+    /// One line for `runout check` and the output's `effects` attribute.
+    fn describe(&self) -> String;
+    /// Completes the step from the predicted state.
+    fn project(&mut self, step: &mut ProjectionStep) -> Result<ProjectionReport, SimError>;
+    /// The linear solver's KSP and PC types, and its settings as PETSc options.
+    fn ksp_type(&self) -> String;
+    fn pc_type(&self) -> String;
+    fn settings(&self) -> String;
+}
+
+/// The schemes a scene can name in `[pressure] scheme`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PressureSchemeKind {
+    /// Shao & Lo (2003): a pressure Poisson equation per step, solved by PETSc.
+    #[default]
+    ShaoLo,
+}

@@ -1,7 +1,161 @@
 //! The Shao & Lo (2003) projection: the PPE (`ppe`: assembly, PETSc solve, pressure
 //! gradients), its source terms (`source`), the free-surface condition
-//! (`free_surface`) and the wall pressures (`walls`).
+//! (`free_surface`) and the wall pressures (`walls`). [`ShaoLo`] runs them as the
+//! [`PressureScheme`]: assemble the PPE at x*, solve it, mirror the pressures into the
+//! walls, then correct u^{n+1} = u* - dt grad P / rho and
+//! x^{n+1} = x^n + dt (u^n + u^{n+1}) / 2.
 pub mod free_surface;
 pub mod ppe;
 pub mod source;
 pub mod walls;
+
+use super::{PressureScheme, ProjectionReport, ProjectionStep, SchemeTimes};
+use crate::petsc::KspDefaults;
+use crate::sph::error::SimError;
+use free_surface::{DeficiencyTable, SurfaceCondition};
+use ppe::{pressure_acceleration, pressure_acceleration_corrected, PpeSystem, PressureSolver};
+use source::SourceTerm;
+use std::time::Instant;
+
+/// The corrector's pressure gradient.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GradientKind {
+    /// Difference form with the Bonet & Lok kernel-gradient correction (exact for linear
+    /// fields at the free surface and walls).
+    Corrected,
+    /// The paper's momentum-conserving symmetric form.
+    Symmetric,
+}
+
+/// The Shao & Lo projection and its PETSc solver.
+pub struct ShaoLo {
+    solver: PressureSolver,
+    source: SourceTerm,
+    gradient: GradientKind,
+    surface_threshold: f64,
+    surface_condition: SurfaceCondition,
+    deficiency: DeficiencyTable,
+}
+
+impl ShaoLo {
+    pub fn new(
+        ksp: &KspDefaults,
+        rebuild_every: u32,
+        source: SourceTerm,
+        gradient: GradientKind,
+        surface_threshold: f64,
+        surface_condition: SurfaceCondition,
+        deficiency: DeficiencyTable,
+    ) -> crate::petsc::Result<ShaoLo> {
+        Ok(ShaoLo { solver: PressureSolver::new(ksp, rebuild_every)?, source, gradient, surface_threshold, surface_condition, deficiency })
+    }
+
+    /// The PPE system at x* and its warm start (the previous pressures).
+    fn assemble(&self, s: &ProjectionStep) -> (PpeSystem, Vec<f64>) {
+        let (p, rho0, gravity) = (&*s.particles, s.rho0, s.gravity);
+        let surface = free_surface::classify(
+            p,
+            s.neighbours,
+            s.kernel,
+            &s.density.raw,
+            rho0,
+            self.surface_threshold,
+            self.surface_condition,
+            &self.deficiency,
+        );
+        let source = self.source.compute(p, s.neighbours, s.kernel, s.density, rho0, gravity, s.dt);
+        let sys = PpeSystem::assemble(p, s.neighbours, s.kernel, s.density, &surface, &source, rho0, gravity);
+        let guess: Vec<f64> = sys.particle_of.iter().map(|&i| p.pressure[i as usize]).collect();
+        (sys, guess)
+    }
+
+    /// The PPE solve (saved first when --dump-ppe names this step); the fluid takes its
+    /// pressures.
+    fn solve(&mut self, s: &mut ProjectionStep, mut sys: PpeSystem, guess: &[f64], report: &mut ProjectionReport) -> Result<(), SimError> {
+        let nf = s.particles.n_fluid;
+        s.particles.pressure[..nf].iter_mut().for_each(|v| *v = 0.0);
+        if let Some(dump) = s.dump.as_mut() {
+            if dump.steps.contains(&s.step) {
+                dump.write(&sys, guess, s.step, s.time + s.dt, s.scene_name).map_err(SimError::Setup)?;
+            }
+        }
+        report.unknowns = sys.n();
+        if sys.n() == 0 {
+            return Ok(());
+        }
+        let sol = self.solver.solve(&mut sys, guess)?;
+        report.times.setup_s = sol.setup_s;
+        SimError::check_solve("pressure", &sol.stats, s.step, s.time + s.dt)?;
+        for (k, &i) in sys.particle_of.iter().enumerate() {
+            s.particles.pressure[i as usize] = sol.pressure[k];
+        }
+        report.iterations = sol.stats.iterations;
+        report.residual = sol.residual;
+        report.reused = sol.reused_preconditioner;
+        Ok(())
+    }
+
+    /// Wall pressures, then the corrector; returns the largest acceleration.
+    fn correct(&self, s: &mut ProjectionStep) -> Result<f64, SimError> {
+        let (rho0, dt, start) = (s.rho0, s.dt, s.start);
+        let p = &mut *s.particles;
+        let nf = p.n_fluid;
+        walls::extrapolate_pressure(p, s.neighbours, s.kernel, s.gravity);
+        let (px, pz) = match self.gradient {
+            GradientKind::Symmetric => pressure_acceleration(p, s.neighbours, s.kernel, rho0),
+            GradientKind::Corrected => pressure_acceleration_corrected(p, s.neighbours, s.kernel, rho0),
+        };
+        let mut a_max: f64 = start.a_pred;
+        for i in 0..nf {
+            p.u[i] += dt * px[i];
+            p.w[i] += dt * pz[i];
+            if !(p.u[i].is_finite() && p.w[i].is_finite()) {
+                return Err(SimError::NonFinite { step: s.step, time: s.time + dt, particle: i });
+            }
+            p.x[i] = start.x[i] + 0.5 * dt * (start.u[i] + p.u[i]);
+            p.z[i] = start.z[i] + 0.5 * dt * (start.w[i] + p.w[i]);
+            let (dax, daz) = ((p.u[i] - start.u[i]) / dt, (p.w[i] - start.w[i]) / dt);
+            a_max = a_max.max((dax * dax + daz * daz).sqrt());
+        }
+        p.wrap();
+        Ok(a_max)
+    }
+}
+
+impl PressureScheme for ShaoLo {
+    fn describe(&self) -> String {
+        format!(
+            "pressure projection (source {:?}, gradient {:?}), free surface ({:?}, threshold {})",
+            self.source.kind, self.gradient, self.surface_condition, self.surface_threshold
+        )
+        .to_lowercase()
+    }
+
+    fn project(&mut self, step: &mut ProjectionStep) -> Result<ProjectionReport, SimError> {
+        let mut report = ProjectionReport::default();
+        let t0 = Instant::now();
+        let (sys, guess) = self.assemble(step);
+        let t1 = Instant::now();
+        self.solve(step, sys, &guess, &mut report)?;
+        let t2 = Instant::now();
+        report.a_max = self.correct(step)?;
+        report.times = SchemeTimes {
+            assemble_s: (t1 - t0).as_secs_f64(),
+            setup_s: report.times.setup_s,
+            solve_s: (t2 - t1).as_secs_f64() - report.times.setup_s,
+            correct_s: t2.elapsed().as_secs_f64(),
+        };
+        Ok(report)
+    }
+
+    fn ksp_type(&self) -> String {
+        self.solver.ksp_type()
+    }
+    fn pc_type(&self) -> String {
+        self.solver.pc_type()
+    }
+    fn settings(&self) -> String {
+        self.solver.settings()
+    }
+}
