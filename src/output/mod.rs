@@ -3,3 +3,4 @@ pub mod netcdf;
 pub mod plot;
 pub mod products;
 pub mod summary;
+pub mod variables;

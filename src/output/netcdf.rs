@@ -25,7 +25,7 @@
 //! All netcdf calls happen on the calling (main) thread.
 
 use crate::output::products::ProfileProducts;
-use crate::rheology::YIELD_SHEAR_RATE;
+use crate::output::variables::{of_shape, FrameSource, OutputVar, Shape, Values, VARIABLES};
 use crate::scene::GridMappingValue;
 use crate::simulation::{SavedState, Simulation};
 use anyhow::{bail, Context, Result};
@@ -55,56 +55,6 @@ pub struct FrameDiagnostics {
     pub step_wall_time_s: f64,
     pub dt_s: f64,
 }
-
-/// Per-particle variables: (name, long_name, units, standard_name).
-const PARTICLE_FIELDS: [(&str, &str, &str, Option<&str>); 6] = [
-    ("x", "horizontal position (distance along the profile)", "m", None),
-    ("z", "vertical position (elevation)", "m", Some("altitude")),
-    ("u", "horizontal velocity", "m s-1", None),
-    ("w", "vertical velocity", "m s-1", None),
-    ("pressure", "pressure (gauge, zero at the free surface)", "Pa", None),
-    ("density", "normalised summation density", "kg m-3", None),
-];
-
-/// Rheology variables, written when the scene tracks eta'.
-const RHEOLOGY_FIELDS: [(&str, &str, &str); 3] = [
-    ("viscosity_eff", "equivalent viscosity eta'", "Pa s"),
-    ("shear_rate", "shear rate sqrt(gammadot_ab gammadot_ab / 2)", "s-1"),
-    ("yielded", "1 where the shear rate exceeds the yield threshold, else 0", "1"),
-];
-
-/// Diagnostics on (time): (name, long_name, units).
-const DIAGNOSTICS: [(&str, &str, &str); 13] = [
-    ("front", "largest x of any fluid particle in the domain", "m"),
-    ("deposit_toe", "largest x where the fluid is at least 2 dx thick", "m"),
-    ("kinetic_energy", "kinetic energy of the fluid per metre of depth", "J m-1"),
-    ("kinetic_energy_bulk", "kinetic energy of all but the fastest 1 % of the fluid particles (the rest criterion)", "J m-1"),
-    ("steps", "time steps taken since the start", "1"),
-    ("ppe_iterations", "pressure solve iterations per step since the previous frame (mean)", "1"),
-    ("ppe_residual", "largest true relative residual of the pressure solves since the previous frame", "1"),
-    ("viscous_iterations", "implicit viscous solve iterations per step since the previous frame (mean)", "1"),
-    (
-        "viscous_residual",
-        "largest final residual norm of the implicit viscous solves since the previous frame (as PETSc reports it)",
-        "m s-1",
-    ),
-    ("step_wall_time", "wall time per step since the previous frame (mean)", "s"),
-    ("dt", "time step of the last step before the frame", "s"),
-    ("max_acceleration", "largest particle acceleration of the last step (the next step's force limit)", "m s-2"),
-    ("lost_particles", "fluid particles that have left the domain the walls span", "1"),
-];
-
-/// Gridded per-frame variables on (time, distance).
-const GRID_FRAME: [(&str, &str); 2] =
-    [("flow_depth", "flow depth above the bed"), ("surface_elevation", "elevation of the flow surface (NaN without fluid)")];
-
-/// Gridded envelopes on (distance), rewritten at every frame: (name, long_name, units).
-const GRID_ENVELOPES: [(&str, &str, &str); 4] = [
-    ("max_flow_depth", "largest flow depth over the run so far", "m"),
-    ("max_speed", "largest fluid speed over the run so far", "m s-1"),
-    ("max_pressure", "largest fluid pressure over the run so far (the load on the bed)", "Pa"),
-    ("deposit_thickness", "deposit thickness at the latest frame", "m"),
-];
 
 pub struct FrameWriter {
     file: netcdf::FileMut,
@@ -185,28 +135,12 @@ impl FrameWriter {
             put_text(&mut k, "flag_meanings", "fluid wall")?;
             put_text(&mut k, "units", "1")?;
         }
-        for (name, long, units, std) in PARTICLE_FIELDS {
-            let mut v = file.add_variable::<f64>(name, &["time", "particle"])?;
-            put_text(&mut v, "long_name", long)?;
-            put_text(&mut v, "units", units)?;
-            if let Some(s) = std {
-                put_text(&mut v, "standard_name", s)?;
-            }
-        }
-        if sim.rheology_fields().is_some() {
+        let rheology = sim.rheology_fields().is_some();
+        if rheology {
             file.add_attribute("rheology", sim.rheology_name())?;
-            for (name, long, units) in RHEOLOGY_FIELDS {
-                let mut v = file.add_variable::<f64>(name, &["time", "particle"])?;
-                put_text(&mut v, "long_name", long)?;
-                put_text(&mut v, "units", units)?;
-                v.put_attribute("_FillValue", f64::NAN)?;
-                put_text(&mut v, "comment", "lagged from the start of the step that produced the frame; NaN on wall particles")?;
-            }
         }
-        for (name, long, units) in DIAGNOSTICS {
-            let mut v = file.add_variable::<f64>(name, &["time"])?;
-            put_text(&mut v, "long_name", long)?;
-            put_text(&mut v, "units", units)?;
+        for var in of_shape(Shape::Particle).chain(of_shape(Shape::Frame)).filter(|v| rheology || !v.rheology) {
+            define(&mut file, var, None)?;
         }
         // Gridded products along the profile; values that do not change go in once
         // the definitions are done.
@@ -254,17 +188,8 @@ impl FrameWriter {
             annotate(&mut b)?;
             statics.push(("bed_elevation".to_string(), along.bed_z.clone()));
         }
-        for (name, long) in GRID_FRAME {
-            let mut v = file.add_variable::<f64>(name, &["time", "distance"])?;
-            put_text(&mut v, "long_name", long)?;
-            put_text(&mut v, "units", "m")?;
-            annotate(&mut v)?;
-        }
-        for (name, long, units) in GRID_ENVELOPES {
-            let mut v = file.add_variable::<f64>(name, &["distance"])?;
-            put_text(&mut v, "long_name", long)?;
-            put_text(&mut v, "units", units)?;
-            annotate(&mut v)?;
+        for var in of_shape(Shape::GridFrame).chain(of_shape(Shape::Grid)) {
+            define(&mut file, var, coords)?;
         }
         // The terrain and any pre-failure surface, so plots and GIS users need no scene.
         let mut profiles = Vec::new();
@@ -315,60 +240,23 @@ impl FrameWriter {
 
     pub fn write_frame(&mut self, sim: &Simulation, products: &ProfileProducts, diag: &FrameDiagnostics) -> Result<()> {
         let t = self.frames;
-        let p = &sim.particles;
-        assert_eq!(p.len(), self.n);
-        let along = products.current();
-        let mut put = |name: &str, data: &[f64]| -> Result<()> {
-            self.file
-                .variable_mut(name)
-                .with_context(|| format!("no variable {name}"))?
-                .put_values(data, (t, ..))
-                .with_context(|| format!("writing {name}"))?;
-            Ok(())
-        };
-        for (name, data) in [("x", &p.x), ("z", &p.z), ("u", &p.u), ("w", &p.w), ("pressure", &p.pressure), ("density", &p.density)] {
-            put(name, data)?;
-        }
-        if let Some((eta, shear)) = sim.rheology_fields() {
-            let pad = |v: Vec<f64>| -> Vec<f64> { v.into_iter().chain(std::iter::repeat(f64::NAN)).take(self.n).collect() };
-            let yielded: Vec<f64> = shear.iter().map(|&g| if g > YIELD_SHEAR_RATE { 1.0 } else { 0.0 }).collect();
-            put("viscosity_eff", &pad(eta.to_vec()))?;
-            put("shear_rate", &pad(shear.to_vec()))?;
-            put("yielded", &pad(yielded))?;
-        }
-        // The latest frame's depth and surface are the deposit so far.
-        put("flow_depth", &along.deposit_thickness)?;
-        put("surface_elevation", &along.final_surface_z)?;
-        let scalars = [
-            ("front", sim.front()),
-            ("deposit_toe", along.deposit_toe_x),
-            ("kinetic_energy", sim.kinetic_energy()),
-            ("kinetic_energy_bulk", sim.kinetic_energy_bulk()),
-            ("steps", sim.step as f64),
-            ("ppe_iterations", diag.ppe_iterations_mean),
-            ("ppe_residual", diag.ppe_residual_max),
-            ("viscous_iterations", diag.viscous_iterations_mean),
-            ("viscous_residual", diag.viscous_residual_max),
-            ("step_wall_time", diag.step_wall_time_s),
-            ("dt", diag.dt_s),
-            ("max_acceleration", sim.a_max()),
-            ("lost_particles", sim.lost_particles() as f64),
-        ];
-        for (name, value) in scalars {
-            match self.file.variable_mut(name) {
-                Some(mut v) => v.put_value(value, [t])?,
-                // A restart appending to an output written before this diagnostic existed.
-                None if self.appended => {}
-                None => bail!("no variable {name}"),
-            }
-        }
-        for (name, data) in [
-            ("max_flow_depth", &along.max_flow_depth),
-            ("max_speed", &along.max_speed),
-            ("max_pressure", &along.max_pressure),
-            ("deposit_thickness", &along.deposit_thickness),
-        ] {
-            self.file.variable_mut(name).with_context(|| format!("no variable {name}"))?.put_values(data.as_slice(), ..)?;
+        assert_eq!(sim.particles.len(), self.n);
+        let source = FrameSource { sim, along: products.current(), diag };
+        let rheology = sim.rheology_fields().is_some();
+        for var in VARIABLES.iter().filter(|v| rheology || !v.rheology) {
+            let Some(mut v) = self.file.variable_mut(var.name) else {
+                // A restart appending to an output written before this variable existed.
+                if self.appended {
+                    continue;
+                }
+                bail!("no variable {}", var.name);
+            };
+            let written = match ((var.value)(&source), var.shape) {
+                (Values::Array(data), Shape::Grid) => v.put_values(&data, ..),
+                (Values::Array(data), _) => v.put_values(&data, (t, ..)),
+                (Values::Scalar(x), _) => v.put_value(x, [t]),
+            };
+            written.with_context(|| format!("writing {}", var.name))?;
         }
         // The frame's time goes in last, after the rest is synced: it marks the frame complete.
         self.file.sync()?;
@@ -401,6 +289,26 @@ impl FrameWriter {
         }
         Ok(())
     }
+}
+
+/// Defines a frame variable from its table entry (`coords`: the grid's coordinates and
+/// grid mapping, when georeferenced).
+fn define(file: &mut netcdf::FileMut, var: &OutputVar, coords: Option<&str>) -> Result<()> {
+    let mut v = file.add_variable::<f64>(var.name, var.shape.dims())?;
+    put_text(&mut v, "long_name", var.long_name)?;
+    put_text(&mut v, "units", var.units)?;
+    if let Some(s) = var.standard_name {
+        put_text(&mut v, "standard_name", s)?;
+    }
+    if var.rheology {
+        v.put_attribute("_FillValue", f64::NAN)?;
+        put_text(&mut v, "comment", "lagged from the start of the step that produced the frame; NaN on wall particles")?;
+    }
+    if let (Some(c), Shape::GridFrame | Shape::Grid) = (coords, var.shape) {
+        put_text(&mut v, "coordinates", c)?;
+        put_text(&mut v, "grid_mapping", "crs")?;
+    }
+    Ok(())
 }
 
 /// How [`rewrite`] lays out its copy.
@@ -616,16 +524,20 @@ pub fn read_restart(path: &Path, sim: &Simulation, scene_text: &str, grid: &[f64
         (get("front")?, get("kinetic_energy")?, get("steps")?, get("max_acceleration")?, get("deposit_toe")?);
     // Outputs written before the bulk kinetic energy was recorded fall back to the total.
     let bulk = if f.variable("kinetic_energy_bulk").is_some() { get("kinetic_energy_bulk")? } else { energy.clone() };
+    // The particle state is what the variable table marks for a restart.
+    let mut particle: std::collections::HashMap<&str, Vec<f64>> =
+        of_shape(Shape::Particle).filter(|v| v.restart).map(|v| Ok((v.name, frame(v.name)?))).collect::<Result<_>>()?;
+    let mut take = |name: &str| particle.remove(name).with_context(|| format!("the variable table marks no restart field {name}"));
     let state = SavedState {
         time: time[k],
         step: steps[k] as u64,
         a_max: a_max[k],
-        x: frame("x")?,
-        z: frame("z")?,
-        u: frame("u")?,
-        w: frame("w")?,
-        pressure: frame("pressure")?,
-        density: frame("density")?,
+        x: take("x")?,
+        z: take("z")?,
+        u: take("u")?,
+        w: take("w")?,
+        pressure: take("pressure")?,
+        density: take("density")?,
     };
     if let Some(bad) = [&state.x, &state.z, &state.u, &state.w].iter().find_map(|v| v.iter().position(|x| !x.is_finite() || x.abs() > 1e30))
     {

@@ -1,0 +1,274 @@
+//! The output's frame variables, declared once: name, long name, units, standard name,
+//! shape and how each is read off the simulation. The NetCDF writer defines and writes
+//! them from this table, the restart reader takes its state from the entries marked
+//! `restart`, and the variable table in docs/OUTPUT.md is generated from it (a test
+//! fails when the committed table differs).
+
+use crate::output::netcdf::FrameDiagnostics;
+use crate::output::products::AlongProfile;
+use crate::rheology::YIELD_SHEAR_RATE;
+use crate::simulation::Simulation;
+use std::borrow::Cow;
+
+/// Where a variable lives.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Shape {
+    /// One value per particle per frame: (time, particle).
+    Particle,
+    /// One value per frame: (time).
+    Frame,
+    /// One value per grid bin per frame: (time, distance).
+    GridFrame,
+    /// One value per grid bin, rewritten at every frame: (distance).
+    Grid,
+}
+
+impl Shape {
+    pub fn dims(self) -> &'static [&'static str] {
+        match self {
+            Shape::Particle => &["time", "particle"],
+            Shape::Frame => &["time"],
+            Shape::GridFrame => &["time", "distance"],
+            Shape::Grid => &["distance"],
+        }
+    }
+}
+
+/// What a frame's values are read from.
+pub struct FrameSource<'a> {
+    pub sim: &'a Simulation,
+    pub along: &'a AlongProfile,
+    pub diag: &'a FrameDiagnostics,
+}
+
+/// A variable's values at one frame.
+pub enum Values<'a> {
+    Array(Cow<'a, [f64]>),
+    Scalar(f64),
+}
+
+/// One frame variable.
+pub struct OutputVar {
+    pub name: &'static str,
+    pub long_name: &'static str,
+    pub units: &'static str,
+    pub standard_name: Option<&'static str>,
+    pub shape: Shape,
+    /// Written only when the scene tracks the rheology (eta'); NaN on wall particles.
+    pub rheology: bool,
+    /// Read back by `--restart` (the state at the last complete frame).
+    pub restart: bool,
+    pub value: for<'a> fn(&FrameSource<'a>) -> Values<'a>,
+}
+
+const fn var(
+    name: &'static str,
+    long_name: &'static str,
+    units: &'static str,
+    shape: Shape,
+    value: for<'a> fn(&FrameSource<'a>) -> Values<'a>,
+) -> OutputVar {
+    OutputVar { name, long_name, units, standard_name: None, shape, rheology: false, restart: false, value }
+}
+
+fn array(v: &[f64]) -> Values<'_> {
+    Values::Array(Cow::Borrowed(v))
+}
+
+/// A fluid-only field padded with NaN over the wall particles.
+fn padded<'a>(s: &FrameSource<'a>, fluid: Vec<f64>) -> Values<'a> {
+    let n = s.sim.particles.len();
+    Values::Array(Cow::Owned(fluid.into_iter().chain(std::iter::repeat(f64::NAN)).take(n).collect()))
+}
+
+fn rheology(s: &FrameSource) -> (Vec<f64>, Vec<f64>) {
+    let (eta, shear) = s.sim.rheology_fields().expect("rheology variables are written only with a rheology");
+    (eta.to_vec(), shear.to_vec())
+}
+
+/// Every frame variable, in the order the file defines them. (`time` itself, the
+/// coordinate, is defined apart and written last: it marks a frame complete.)
+pub const VARIABLES: &[OutputVar] = &[
+    OutputVar {
+        restart: true,
+        ..var("x", "horizontal position (distance along the profile)", "m", Shape::Particle, |s| array(&s.sim.particles.x))
+    },
+    OutputVar {
+        restart: true,
+        standard_name: Some("altitude"),
+        ..var("z", "vertical position (elevation)", "m", Shape::Particle, |s| array(&s.sim.particles.z))
+    },
+    OutputVar { restart: true, ..var("u", "horizontal velocity", "m s-1", Shape::Particle, |s| array(&s.sim.particles.u)) },
+    OutputVar { restart: true, ..var("w", "vertical velocity", "m s-1", Shape::Particle, |s| array(&s.sim.particles.w)) },
+    OutputVar {
+        restart: true,
+        ..var("pressure", "pressure (gauge, zero at the free surface)", "Pa", Shape::Particle, |s| array(&s.sim.particles.pressure))
+    },
+    OutputVar {
+        restart: true,
+        ..var("density", "normalised summation density", "kg m-3", Shape::Particle, |s| array(&s.sim.particles.density))
+    },
+    OutputVar {
+        rheology: true,
+        ..var("viscosity_eff", "equivalent viscosity eta'", "Pa s", Shape::Particle, |s| padded(s, rheology(s).0))
+    },
+    OutputVar {
+        rheology: true,
+        ..var("shear_rate", "shear rate sqrt(gammadot_ab gammadot_ab / 2)", "s-1", Shape::Particle, |s| padded(s, rheology(s).1))
+    },
+    OutputVar {
+        rheology: true,
+        ..var("yielded", "1 where the shear rate exceeds the yield threshold, else 0", "1", Shape::Particle, |s| {
+            let yielded = rheology(s).1.iter().map(|&g| if g > YIELD_SHEAR_RATE { 1.0 } else { 0.0 }).collect();
+            padded(s, yielded)
+        })
+    },
+    OutputVar {
+        restart: true,
+        ..var("front", "largest x of any fluid particle in the domain", "m", Shape::Frame, |s| Values::Scalar(s.sim.front()))
+    },
+    OutputVar {
+        restart: true,
+        ..var("deposit_toe", "largest x where the fluid is at least 2 dx thick", "m", Shape::Frame, |s| {
+            Values::Scalar(s.along.deposit_toe_x)
+        })
+    },
+    OutputVar {
+        restart: true,
+        ..var("kinetic_energy", "kinetic energy of the fluid per metre of depth", "J m-1", Shape::Frame, |s| {
+            Values::Scalar(s.sim.kinetic_energy())
+        })
+    },
+    OutputVar {
+        restart: true,
+        ..var(
+            "kinetic_energy_bulk",
+            "kinetic energy of all but the fastest 1 % of the fluid particles (the rest criterion)",
+            "J m-1",
+            Shape::Frame,
+            |s| Values::Scalar(s.sim.kinetic_energy_bulk()),
+        )
+    },
+    OutputVar {
+        restart: true,
+        ..var("steps", "time steps taken since the start", "1", Shape::Frame, |s| Values::Scalar(s.sim.step as f64))
+    },
+    var("ppe_iterations", "pressure solve iterations per step since the previous frame (mean)", "1", Shape::Frame, |s| {
+        Values::Scalar(s.diag.ppe_iterations_mean)
+    }),
+    var("ppe_residual", "largest true relative residual of the pressure solves since the previous frame", "1", Shape::Frame, |s| {
+        Values::Scalar(s.diag.ppe_residual_max)
+    }),
+    var("viscous_iterations", "implicit viscous solve iterations per step since the previous frame (mean)", "1", Shape::Frame, |s| {
+        Values::Scalar(s.diag.viscous_iterations_mean)
+    }),
+    var(
+        "viscous_residual",
+        "largest final residual norm of the implicit viscous solves since the previous frame (as PETSc reports it)",
+        "m s-1",
+        Shape::Frame,
+        |s| Values::Scalar(s.diag.viscous_residual_max),
+    ),
+    var("step_wall_time", "wall time per step since the previous frame (mean)", "s", Shape::Frame, |s| {
+        Values::Scalar(s.diag.step_wall_time_s)
+    }),
+    var("dt", "time step of the last step before the frame", "s", Shape::Frame, |s| Values::Scalar(s.diag.dt_s)),
+    OutputVar {
+        restart: true,
+        ..var(
+            "max_acceleration",
+            "largest particle acceleration of the last step (the next step's force limit)",
+            "m s-2",
+            Shape::Frame,
+            |s| Values::Scalar(s.sim.a_max()),
+        )
+    },
+    var("lost_particles", "fluid particles that have left the domain the walls span", "1", Shape::Frame, |s| {
+        Values::Scalar(s.sim.lost_particles() as f64)
+    }),
+    // The latest frame's depth and surface are the deposit so far.
+    var("flow_depth", "flow depth above the bed", "m", Shape::GridFrame, |s| array(&s.along.deposit_thickness)),
+    var("surface_elevation", "elevation of the flow surface (NaN without fluid)", "m", Shape::GridFrame, |s| {
+        array(&s.along.final_surface_z)
+    }),
+    OutputVar {
+        restart: true,
+        ..var("max_flow_depth", "largest flow depth over the run so far", "m", Shape::Grid, |s| array(&s.along.max_flow_depth))
+    },
+    OutputVar {
+        restart: true,
+        ..var("max_speed", "largest fluid speed over the run so far", "m s-1", Shape::Grid, |s| array(&s.along.max_speed))
+    },
+    OutputVar {
+        restart: true,
+        ..var("max_pressure", "largest fluid pressure over the run so far (the load on the bed)", "Pa", Shape::Grid, |s| {
+            array(&s.along.max_pressure)
+        })
+    },
+    var("deposit_thickness", "deposit thickness at the latest frame", "m", Shape::Grid, |s| array(&s.along.deposit_thickness)),
+];
+
+/// The variables of a shape, in table order.
+pub fn of_shape(shape: Shape) -> impl Iterator<Item = &'static OutputVar> {
+    VARIABLES.iter().filter(move |v| v.shape == shape)
+}
+
+/// The entry for `name` (a name the table declares).
+pub fn named(name: &str) -> &'static OutputVar {
+    VARIABLES.iter().find(|v| v.name == name).unwrap_or_else(|| panic!("no output variable {name} in the table"))
+}
+
+/// The Markdown table of the frame variables, as docs/OUTPUT.md carries it.
+pub fn markdown_table() -> String {
+    let mut out = String::from("| variable | dimensions | units | meaning | read by `--restart` |\n|---|---|---|---|---|\n");
+    for v in VARIABLES {
+        let mut meaning = v.long_name.to_string();
+        if let Some(s) = v.standard_name {
+            meaning.push_str(&format!(" (standard_name {s})"));
+        }
+        if v.rheology {
+            meaning.push_str("; with a rheology only, NaN on wall particles");
+        }
+        out.push_str(&format!(
+            "| `{}` | ({}) | {} | {} | {} |\n",
+            v.name,
+            v.shape.dims().join(", "),
+            v.units,
+            meaning.replace('|', "\\|"),
+            if v.restart { "yes" } else { "" }
+        ));
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// docs/OUTPUT.md's table is this table: regenerate it with RUNOUT_BLESS=1.
+    #[test]
+    fn the_documented_variables_are_the_written_ones() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/OUTPUT.md");
+        let doc = std::fs::read_to_string(&path).unwrap();
+        let (begin, end) = ("<!-- variables: generated from src/output/variables.rs -->\n", "<!-- variables: end -->");
+        let a = doc.find(begin).expect("docs/OUTPUT.md has the generated-table markers") + begin.len();
+        let b = doc[a..].find(end).expect("the end marker") + a;
+        let table = markdown_table();
+        if std::env::var_os("RUNOUT_BLESS").is_some() {
+            std::fs::write(&path, format!("{}{table}{}", &doc[..a], &doc[b..])).unwrap();
+            return;
+        }
+        assert_eq!(
+            &doc[a..b],
+            table,
+            "docs/OUTPUT.md's variable table is stale: run `RUNOUT_BLESS=1 cargo test --release --lib the_documented`"
+        );
+    }
+
+    #[test]
+    fn names_are_unique() {
+        for (i, v) in VARIABLES.iter().enumerate() {
+            assert!(VARIABLES[..i].iter().all(|w| w.name != v.name), "{} twice", v.name);
+        }
+    }
+}
