@@ -249,3 +249,58 @@ pub fn targets(rows: &[BenchRow]) -> Vec<String> {
     }
     lines
 }
+
+/// `runout bench`'s command line.
+#[derive(Debug, clap::Args)]
+pub struct BenchArgs {
+    /// Fluid particle counts.
+    #[arg(long, value_delimiter = ',', default_value = "10000,100000,1000000")]
+    pub sizes: Vec<usize>,
+    /// Steps per run.
+    #[arg(long, default_value_t = 5)]
+    pub steps: u64,
+    /// Scenes: newtonian, bingham.
+    #[arg(long, value_delimiter = ',', default_value = "newtonian,bingham")]
+    pub scenes: Vec<String>,
+    /// Also run with the preconditioner kept for this many steps
+    /// (solver.rebuild_preconditioner_every), to see whether the reuse pays.
+    #[arg(long, value_name = "N")]
+    pub reuse: Option<u32>,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    /// PETSc options for every run, after `--`.
+    #[arg(last = true, value_name = "PETSC_OPTIONS")]
+    pub petsc: Vec<String>,
+}
+
+/// `runout bench`: runs the command; the exit code says whether it succeeded.
+pub fn command(args: BenchArgs) -> anyhow::Result<std::process::ExitCode> {
+    use std::process::ExitCode;
+    let BenchArgs { sizes, steps, scenes, reuse, json, petsc } = args;
+    crate::petsc::check_options(&petsc, "the command line after --").map_err(anyhow::Error::msg)?;
+    use crate::bench::BenchScene;
+    let scenes = scenes
+        .iter()
+        .map(|s| match s.as_str() {
+            "newtonian" => Ok(BenchScene::Newtonian),
+            "bingham" => Ok(BenchScene::Bingham),
+            other => anyhow::bail!("unknown bench scene {other:?}: newtonian or bingham"),
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let mut every = vec![1];
+    every.extend(reuse.filter(|&n| n > 1));
+    let rows = crate::bench::run(&sizes, &scenes, steps, &every, &petsc, !json)?;
+    if json {
+        crate::outln!("{}", serde_json::to_string_pretty(&rows)?);
+    } else {
+        crate::outln!(
+            "seconds per step by stage; pc: preconditioner rebuilt every N steps; B/part: peak memory over fluid + wall particles"
+        );
+        crate::out!("{}", crate::bench::table(&rows));
+        for line in crate::bench::targets(&rows) {
+            crate::outln!("{line}");
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -212,6 +212,53 @@ pub fn table(rows: &[SolverRow]) -> String {
     out
 }
 
+/// `runout solvers`'s command line.
+#[derive(Debug, clap::Args)]
+pub struct SolversArgs {
+    /// Scene file (TOML); or give --load.
+    #[arg(required_unless_present = "load")]
+    pub scene: Option<std::path::PathBuf>,
+    /// Solve PPE systems saved by `runout run --dump-ppe DIR` (DIR/ppe_step*.petsc)
+    /// instead of running a scene; repeatable.
+    #[arg(long, value_name = "FILE", conflicts_with = "scene")]
+    pub load: Vec<std::path::PathBuf>,
+    /// Steps per option set.
+    #[arg(long, default_value_t = 20)]
+    pub steps: u64,
+    /// An option set, e.g. --try "-ksp_type gmres -pc_type ilu"; repeatable. Default:
+    /// CG + BoomerAMG, CG + GAMG, GMRES + ILU, GMRES + Jacobi, BiCGStab + BoomerAMG and,
+    /// below 50,000 unknowns, a direct MUMPS solve.
+    #[arg(long = "try", value_name = "OPTIONS", allow_hyphen_values = true)]
+    pub tries: Vec<String>,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `runout solvers`: runs the command; the exit code says whether it succeeded.
+pub fn command(args: SolversArgs) -> anyhow::Result<std::process::ExitCode> {
+    use std::process::ExitCode;
+    let SolversArgs { scene, load, steps, tries, json } = args;
+    let rows = match scene {
+        Some(scene) => {
+            let s = Scene::from_file(&scene)?;
+            crate::solvers::compare(&scene, &s, steps, &tries)?
+        }
+        None => {
+            crate::petsc::initialize(&[])?;
+            let rows = crate::solvers::compare_saved(&load, &tries);
+            crate::petsc::finalize()?;
+            rows?
+        }
+    };
+    if json {
+        crate::outln!("{}", serde_json::to_string_pretty(&rows)?);
+    } else {
+        crate::out!("{}", crate::solvers::table(&rows));
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
 #[cfg(test)]
 mod tests {
     use super::prefixed;

@@ -194,3 +194,49 @@ fn draw(study: &Study, path: &Path) -> Result<(), Box<dyn std::error::Error>> {
     root.present()?;
     Ok(())
 }
+
+/// `runout study`'s command line.
+#[derive(Debug, clap::Args)]
+pub struct StudyArgs {
+    /// Scene file (TOML) with a [reference].
+    pub scene: PathBuf,
+    /// Particle spacings (m).
+    #[arg(long, value_delimiter = ',')]
+    pub dx: Vec<f64>,
+    /// PPE relative tolerances (solver.rtol).
+    #[arg(long, value_delimiter = ',')]
+    pub rtol: Vec<f64>,
+    /// Smoothing lengths h/dx.
+    #[arg(long = "h-factor", value_delimiter = ',')]
+    pub h_factor: Vec<f64>,
+    /// Folder for study.csv and study.png (default: study_<scene name>, made a safe
+    /// file name).
+    #[arg(long, value_name = "DIR")]
+    pub dir: Option<PathBuf>,
+    /// Overwrite study.csv and study.png when the folder holds them.
+    #[arg(long)]
+    pub force: bool,
+    /// PETSc options for every run, after `--`.
+    #[arg(last = true, value_name = "PETSC_OPTIONS")]
+    pub petsc: Vec<String>,
+}
+
+/// `runout study`: runs the command; the exit code says whether it succeeded.
+pub fn command(args: StudyArgs) -> anyhow::Result<std::process::ExitCode> {
+    use std::process::ExitCode;
+    let StudyArgs { scene, dx, rtol, h_factor, dir, force, petsc } = args;
+    // The folder is claimed before any run: a name from the scene is made safe.
+    let base = Scene::from_file(&scene)?;
+    crate::study::require_reference(&scene, &base)?;
+    let dir = dir.unwrap_or_else(|| PathBuf::from(format!("study_{}", crate::output::files::safe_file_name(&base.name))));
+    let claim = crate::output::files::OutputDir::claim(&dir, "study folder", &crate::study::FILES, &[], force)?;
+    crate::petsc::initialize(&petsc)?;
+    let study = crate::study::run(&scene, &dx, &rtol, &h_factor, true);
+    crate::petsc::finalize()?;
+    let study = study?;
+    crate::out!("{}", crate::study::table(&study));
+    for path in crate::study::write(&study, &claim.path)? {
+        crate::outln!("wrote {}", path.display());
+    }
+    Ok(ExitCode::SUCCESS)
+}

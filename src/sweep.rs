@@ -200,6 +200,42 @@ pub fn table(rows: &[SweepRow]) -> String {
     out
 }
 
+/// `runout sweep`'s command line.
+#[derive(Debug, clap::Args)]
+pub struct SweepArgs {
+    /// Scene file (TOML).
+    pub scene: PathBuf,
+    /// NAMES=xF,xF: scale the named parameters (viscosity, cohesion, friction,
+    /// yield_stress, density) together by each factor; repeat for more variations.
+    #[arg(long = "vary", value_name = "NAMES=xF,...", required = true)]
+    pub vary: Vec<String>,
+    /// Runs at a time (default: the number of cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Particle spacing (m) for every run instead of the scene's: a coarse sweep.
+    #[arg(long)]
+    pub dx: Option<f64>,
+    /// PETSc options for every run, after `--`.
+    #[arg(last = true, value_name = "PETSC_OPTIONS")]
+    pub petsc: Vec<String>,
+}
+
+/// `runout sweep`: runs the command; the exit code says whether it succeeded.
+pub fn command(args: SweepArgs) -> anyhow::Result<std::process::ExitCode> {
+    use std::process::ExitCode;
+    let SweepArgs { scene, vary, jobs, dx, petsc } = args;
+    crate::scene::Scene::from_file(&scene)?;
+    crate::petsc::check_options(&petsc, "the command line after --").map_err(anyhow::Error::msg)?;
+    let variations = vary.iter().map(|v| crate::sweep::Variation::parse(v)).collect::<Result<Vec<_>>>()?;
+    let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
+    let rows = crate::sweep::run(&scene, &variations, jobs, dx, &petsc)?;
+    crate::out!("{}", crate::sweep::table(&rows));
+    if rows.iter().any(|r| r.error.is_some()) {
+        return Ok(ExitCode::FAILURE);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -307,3 +307,38 @@ fn draw_deposit(run: &Run, first: &Frame, last: &Frame, path: &Path) -> Result<(
     root.present()?;
     Ok(())
 }
+
+/// `runout plot`'s command line.
+#[derive(Debug, clap::Args)]
+pub struct PlotArgs {
+    /// NetCDF output of `runout run --out`.
+    pub output: PathBuf,
+    /// Folder for snapshots.png and deposit.png (default: beside OUT.nc, named after it).
+    #[arg(long, value_name = "DIR")]
+    pub dir: Option<PathBuf>,
+    /// Snapshot panels, evenly spaced frames from the first to the last.
+    #[arg(long, default_value_t = 6)]
+    pub panels: usize,
+    /// Overwrite snapshots.png and deposit.png when the folder holds them.
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// `runout plot`: runs the command; the exit code says whether it succeeded.
+pub fn command(args: PlotArgs) -> anyhow::Result<std::process::ExitCode> {
+    use std::process::ExitCode;
+    let PlotArgs { output, dir, panels, force } = args;
+    match std::fs::metadata(&output) {
+        Ok(m) if m.is_file() => {}
+        Ok(_) => {
+            anyhow::bail!("cannot open {}: not a regular file; give the NetCDF output of `runout run --out`", output.display())
+        }
+        Err(e) => anyhow::bail!("cannot open {}: {}", output.display(), crate::output::files::io_text(&e)),
+    }
+    let dir = dir.unwrap_or_else(|| output.with_extension(""));
+    let claim = crate::output::files::OutputDir::claim(&dir, "plot folder", &crate::output::plot::FILES, &[], force)?;
+    for path in crate::output::plot::plot(&output, &claim.path, panels)? {
+        crate::outln!("wrote {}", path.display());
+    }
+    Ok(ExitCode::SUCCESS)
+}
