@@ -36,6 +36,7 @@ pub mod bench;
 pub mod check;
 pub mod layout;
 pub mod output;
+pub mod params;
 pub mod petsc;
 pub mod reference;
 pub mod rheology;

@@ -25,6 +25,20 @@ pub enum SceneError {
     Invalid { path: String, key: String, message: String, at: String },
 }
 
+/// A key's default, read from its declaration in `params.rs` (the one place it is
+/// written).
+fn default_of<T: serde::de::DeserializeOwned>(key: &str) -> T {
+    let p = crate::params::param(key);
+    let table: toml::Table =
+        toml::from_str(&format!("v = {}", p.default)).unwrap_or_else(|e| panic!("{key}: default {:?} is not TOML: {e}", p.default));
+    table["v"].clone().try_into().unwrap_or_else(|e| panic!("{key}: default {:?} does not fit: {e}", p.default))
+}
+
+/// The value at a dotted key path of a TOML tree (no arrays).
+fn lookup<'a>(tree: &'a toml::Value, key: &str) -> Option<&'a toml::Value> {
+    key.split('.').try_fold(tree, |node, k| node.get(k))
+}
+
 /// The 1-based line of byte offset `at` in `text`.
 fn line_of(text: &str, at: usize) -> usize {
     text[..at.min(text.len())].matches('\n').count() + 1
@@ -194,7 +208,7 @@ pub struct Scene {
 }
 
 fn default_gravity() -> [f64; 2] {
-    [0.0, -9.81]
+    default_of("gravity")
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -249,7 +263,7 @@ pub struct Resolution {
 }
 
 fn default_h_factor() -> f64 {
-    2.0
+    default_of("resolution.h_factor")
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -276,10 +290,10 @@ pub struct Time {
 }
 
 fn default_cfl() -> f64 {
-    0.1
+    default_of("time.cfl")
 }
 fn default_force() -> f64 {
-    0.25
+    default_of("time.force")
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -311,26 +325,26 @@ pub struct Solver {
 }
 
 fn default_rebuild() -> u32 {
-    1
+    default_of("solver.rebuild_preconditioner_every")
 }
 
 fn default_ksp() -> String {
-    "cg".into()
+    default_of("solver.ksp_type")
 }
 fn default_pc() -> String {
-    "hypre".into()
+    default_of("solver.pc_type")
 }
 fn default_hypre() -> String {
-    "boomeramg".into()
+    default_of("solver.hypre_type")
 }
 fn default_rtol() -> f64 {
-    1e-8
+    default_of("solver.rtol")
 }
 fn default_atol() -> f64 {
-    1e-50
+    default_of("solver.atol")
 }
 fn default_max_it() -> u32 {
-    1000
+    default_of("solver.max_it")
 }
 
 impl Solver {
@@ -391,14 +405,14 @@ pub use crate::sph::pressure::shao_lo::GradientKind;
 pub use crate::sph::pressure::PressureSchemeKind;
 
 fn default_gradient() -> GradientKind {
-    GradientKind::Corrected
+    default_of("pressure.gradient")
 }
 
 fn default_source() -> SourceKind {
-    SourceKind::Mixed
+    default_of("pressure.source")
 }
 fn default_relaxation() -> f64 {
-    0.05
+    default_of("pressure.relaxation")
 }
 
 impl Default for Pressure {
@@ -426,11 +440,11 @@ pub struct FreeSurface {
 }
 
 fn default_condition() -> SurfaceCondition {
-    SurfaceCondition::Robin
+    default_of("free_surface.condition")
 }
 
 fn default_threshold() -> f64 {
-    0.99
+    default_of("free_surface.threshold")
 }
 
 impl Default for FreeSurface {
@@ -451,7 +465,7 @@ pub struct Output {
 }
 
 fn default_interval() -> f64 {
-    0.05
+    default_of("output.interval")
 }
 
 impl Default for Output {
@@ -505,17 +519,17 @@ impl Release {
 pub struct WallsSpec {
     /// The short-range Lennard-Jones wall repulsion (an effect; on by default). Off, only
     /// the PPE's wall mirror keeps fluid out of the walls.
-    #[serde(default = "yes")]
+    #[serde(default = "default_repulsion")]
     pub repulsion: bool,
 }
 
-fn yes() -> bool {
-    true
+fn default_repulsion() -> bool {
+    default_of("walls.repulsion")
 }
 
 impl Default for WallsSpec {
     fn default() -> Self {
-        WallsSpec { repulsion: true }
+        WallsSpec { repulsion: default_repulsion() }
     }
 }
 
@@ -656,7 +670,7 @@ pub struct WallBox {
 }
 
 fn default_sides() -> Vec<Side> {
-    vec![Side::Left, Side::Right, Side::Bottom]
+    default_of("box[].sides")
 }
 
 impl Scene {
@@ -813,16 +827,21 @@ impl Scene {
                 }
             }
         }
-        let positive = |key: &str, v: f64| -> Result<(), SceneError> {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                bad(key, format!("must be a positive finite number, got {v}"))
-            }
+        // Every range declared in params.rs, on the scene as parsed.
+        let tree = match toml::Value::try_from(self) {
+            Ok(t) => t,
+            Err(e) => return bad("scene", format!("cannot be checked: {e}")),
         };
-        positive("fluid.density", self.fluid.density)?;
-        if !(self.fluid.viscosity.is_finite() && self.fluid.viscosity >= 0.0) {
-            return bad("fluid.viscosity", format!("must be >= 0 (Pa s), got {}", self.fluid.viscosity));
+        for p in crate::params::PARAMS {
+            let (Some(range), Some(v)) = (p.range, lookup(&tree, p.key)) else { continue };
+            let v = match v {
+                toml::Value::Float(x) => *x,
+                toml::Value::Integer(i) => *i as f64,
+                _ => continue,
+            };
+            if let Some(message) = range.check(v) {
+                return bad(p.key, message);
+            }
         }
         if let Some(r) = &self.fluid.rheology {
             if self.fluid.viscosity != 0.0 {
@@ -832,33 +851,8 @@ impl Scene {
                 return bad(&format!("fluid.rheology.{key}"), format!("({} model) {message}", r.name()));
             }
         }
-        if let Some(rtol) = self.viscous.rtol {
-            positive("viscous.rtol", rtol)?;
-        }
         if !self.gravity.iter().all(|g| g.is_finite()) {
             return bad("gravity", "must be two finite numbers [gx, gz] in m/s^2".into());
-        }
-        positive("resolution.dx", self.resolution.dx)?;
-        let hf = self.resolution.h_factor;
-        if !(hf.is_finite() && (1.0..=3.0).contains(&hf)) {
-            return bad("resolution.h_factor", format!("(h/dx) must lie in [1, 3], got {hf}"));
-        }
-        positive("time.end", self.time.end)?;
-        if let Some(dt) = self.time.dt {
-            positive("time.dt", dt)?;
-        }
-        if let Some(dt) = self.time.dt_max {
-            positive("time.dt_max", dt)?;
-        }
-        if !(self.time.cfl > 0.0 && self.time.cfl <= 1.0) {
-            return bad("time.cfl", format!("must lie in (0, 1], got {}", self.time.cfl));
-        }
-        if !(self.time.force > 0.0 && self.time.force <= 1.0) {
-            return bad("time.force", format!("must lie in (0, 1], got {}", self.time.force));
-        }
-        positive("output.interval", self.output.interval)?;
-        if let Some(g) = self.output.grid_spacing {
-            positive("output.grid_spacing", g)?;
         }
         if let Some(geo) = &self.georeference {
             if !(geo.origin.iter().all(|v| v.is_finite()) && geo.azimuth_deg.is_finite()) {
@@ -866,28 +860,6 @@ impl Scene {
             }
             if let Err(e) = geo.grid_mapping() {
                 return bad("georeference.epsg", e);
-            }
-        }
-        if !(self.free_surface.threshold > 0.0 && self.free_surface.threshold < 1.0) {
-            return bad("free_surface.threshold", format!("must lie in (0, 1), got {}", self.free_surface.threshold));
-        }
-        if !(self.pressure.relaxation > 0.0 && self.pressure.relaxation <= 1.0) {
-            return bad("pressure.relaxation", format!("must lie in (0, 1], got {}", self.pressure.relaxation));
-        }
-        positive("solver.rtol", self.solver.rtol)?;
-        if !(self.solver.atol.is_finite() && self.solver.atol >= 0.0) {
-            return bad("solver.atol", format!("must be >= 0, got {}", self.solver.atol));
-        }
-        if self.solver.rebuild_preconditioner_every == 0 {
-            return bad("solver.rebuild_preconditioner_every", "must be at least 1 (1 rebuilds every step)".into());
-        }
-        if self.solver.max_it == 0 {
-            return bad("solver.max_it", "must be at least 1".into());
-        }
-        if let Some(sh) = &self.shifting {
-            let a = sh.coefficient();
-            if !(a.is_finite() && a > 0.0 && a <= 10.0) {
-                return bad("shifting.coefficient", format!("must lie in (0, 10], got {a}"));
             }
         }
         if let Some(per) = &self.periodic {

@@ -150,7 +150,9 @@ impl Simulation {
             }
             (model, scheme) => {
                 let implicit = match scheme {
-                    ViscousScheme::Implicit => Some(ImplicitViscosity::new(scene.viscous.rtol.unwrap_or(1e-8))?),
+                    ViscousScheme::Implicit => {
+                        Some(ImplicitViscosity::new(scene.viscous.rtol.unwrap_or_else(|| crate::params::number("viscous.rtol")))?)
+                    }
                     ViscousScheme::Explicit => {
                         explicit_limit = Some(0.125 * rho0 * h * h / model.eta_max());
                         None
