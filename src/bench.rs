@@ -279,7 +279,6 @@ pub fn command(args: BenchArgs) -> anyhow::Result<std::process::ExitCode> {
     use std::process::ExitCode;
     let BenchArgs { sizes, steps, scenes, reuse, json, petsc } = args;
     crate::petsc::check_options(&petsc, "the command line after --").map_err(anyhow::Error::msg)?;
-    use crate::bench::BenchScene;
     let scenes = scenes
         .iter()
         .map(|s| match s.as_str() {
@@ -290,15 +289,15 @@ pub fn command(args: BenchArgs) -> anyhow::Result<std::process::ExitCode> {
         .collect::<Result<Vec<_>>>()?;
     let mut every = vec![1];
     every.extend(reuse.filter(|&n| n > 1));
-    let rows = crate::bench::run(&sizes, &scenes, steps, &every, &petsc, !json)?;
+    let rows = run(&sizes, &scenes, steps, &every, &petsc, !json)?;
     if json {
         crate::outln!("{}", serde_json::to_string_pretty(&rows)?);
     } else {
         crate::outln!(
             "seconds per step by stage; pc: preconditioner rebuilt every N steps; B/part: peak memory over fluid + wall particles"
         );
-        crate::out!("{}", crate::bench::table(&rows));
-        for line in crate::bench::targets(&rows) {
+        crate::out!("{}", table(&rows));
+        for line in targets(&rows) {
             crate::outln!("{line}");
         }
     }

@@ -92,9 +92,9 @@ pub fn command(args: RunArgs) -> Result<std::process::ExitCode> {
     };
     crate::petsc::initialize(&petsc)?;
     let command = std::env::args().collect::<Vec<_>>().join(" ");
-    crate::run::catch_interrupts()?;
+    catch_interrupts()?;
     let dump_ppe = dump_ppe.map(|d| (d, dump_steps.into_iter().collect()));
-    let opts = crate::run::RunOptions {
+    let opts = RunOptions {
         out: out_claim.as_ref().map(|c| c.real.clone()),
         quiet,
         command,
@@ -103,7 +103,7 @@ pub fn command(args: RunArgs) -> Result<std::process::ExitCode> {
         max_steps,
         dump_ppe,
     };
-    let (mut sum, outcome) = crate::run::run(scene_obj, &opts)?;
+    let (mut sum, outcome) = run(scene_obj, &opts)?;
     sum.petsc_options.unused = crate::petsc::unused_options();
     if let Some(claim) = &summary_claim {
         let json = serde_json::to_string_pretty(&sum)?;
@@ -119,12 +119,12 @@ pub fn command(args: RunArgs) -> Result<std::process::ExitCode> {
     drop(opts);
     crate::petsc::finalize()?;
     match outcome {
-        crate::run::Outcome::Completed => Ok(ExitCode::SUCCESS),
-        crate::run::Outcome::Failed(e) => {
+        Outcome::Completed => Ok(ExitCode::SUCCESS),
+        Outcome::Failed(e) => {
             crate::errln!("error: {e}");
             Ok(ExitCode::FAILURE)
         }
-        crate::run::Outcome::Interrupted => {
+        Outcome::Interrupted => {
             crate::errln!("error: {}", sum.error.as_deref().unwrap_or("interrupted"));
             Ok(ExitCode::from(130))
         }

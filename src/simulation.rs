@@ -530,25 +530,23 @@ impl Simulation {
 
     /// Post-step: particle shifting.
     fn shift(&mut self, density: &DensityField, dt: f64) {
-        let time = self.time + dt;
-        if let Some(sh) = self.shifting.as_mut() {
-            let mut ctx = PostStepContext {
-                particles: &mut self.particles,
-                neighbours: &self.neighbours,
-                kernel: &self.kernel,
-                rho0: self.rho0,
-                surface: &density.surface,
-                dt,
-                time,
-            };
-            sh.apply(&mut ctx);
+        if let Some(mut sh) = self.shifting.take() {
+            self.post_step(&mut sh, density, dt);
+            self.shifting = Some(sh);
         }
     }
 
     /// Post-step: particles that left the domain are frozen, with a warning.
     fn remove_outflow(&mut self, density: &DensityField, dt: f64) {
-        let time = self.time + dt;
-        let Some(out) = self.outflow.as_mut() else { return };
+        if let Some(mut out) = self.outflow.take() {
+            self.post_step(&mut out, density, dt);
+            self.outflow = Some(out);
+        }
+    }
+
+    /// Applies a post-step effect (taken out of `self` for the call); a warning it gives
+    /// is printed and kept, up to 20.
+    fn post_step(&mut self, effect: &mut dyn PostStep, density: &DensityField, dt: f64) {
         let mut ctx = PostStepContext {
             particles: &mut self.particles,
             neighbours: &self.neighbours,
@@ -556,9 +554,9 @@ impl Simulation {
             rho0: self.rho0,
             surface: &density.surface,
             dt,
-            time,
+            time: self.time + dt,
         };
-        if let Some(msg) = out.apply(&mut ctx) {
+        if let Some(msg) = effect.apply(&mut ctx) {
             if self.warnings.len() < 20 {
                 crate::errln!("warning: {msg}");
                 self.warnings.push(msg);

@@ -242,11 +242,11 @@ pub fn command(args: SolversArgs) -> anyhow::Result<std::process::ExitCode> {
     let rows = match scene {
         Some(scene) => {
             let s = Scene::from_file(&scene)?;
-            crate::solvers::compare(&scene, &s, steps, &tries)?
+            compare(&scene, &s, steps, &tries)?
         }
         None => {
             crate::petsc::initialize(&[])?;
-            let rows = crate::solvers::compare_saved(&load, &tries);
+            let rows = compare_saved(&load, &tries);
             crate::petsc::finalize()?;
             rows?
         }
@@ -254,7 +254,7 @@ pub fn command(args: SolversArgs) -> anyhow::Result<std::process::ExitCode> {
     if json {
         crate::outln!("{}", serde_json::to_string_pretty(&rows)?);
     } else {
-        crate::out!("{}", crate::solvers::table(&rows));
+        crate::out!("{}", table(&rows));
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -227,15 +227,15 @@ pub fn command(args: StudyArgs) -> anyhow::Result<std::process::ExitCode> {
     let StudyArgs { scene, dx, rtol, h_factor, dir, force, petsc } = args;
     // The folder is claimed before any run: a name from the scene is made safe.
     let base = Scene::from_file(&scene)?;
-    crate::study::require_reference(&scene, &base)?;
+    require_reference(&scene, &base)?;
     let dir = dir.unwrap_or_else(|| PathBuf::from(format!("study_{}", crate::output::files::safe_file_name(&base.name))));
-    let claim = crate::output::files::OutputDir::claim(&dir, "study folder", &crate::study::FILES, &[], force)?;
+    let claim = crate::output::files::OutputDir::claim(&dir, "study folder", &FILES, &[], force)?;
     crate::petsc::initialize(&petsc)?;
-    let study = crate::study::run(&scene, &dx, &rtol, &h_factor, true);
+    let study = run(&scene, &dx, &rtol, &h_factor, true);
     crate::petsc::finalize()?;
     let study = study?;
-    crate::out!("{}", crate::study::table(&study));
-    for path in crate::study::write(&study, &claim.path)? {
+    crate::out!("{}", table(&study));
+    for path in write(&study, &claim.path)? {
         crate::outln!("wrote {}", path.display());
     }
     Ok(ExitCode::SUCCESS)

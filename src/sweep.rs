@@ -226,10 +226,10 @@ pub fn command(args: SweepArgs) -> anyhow::Result<std::process::ExitCode> {
     let SweepArgs { scene, vary, jobs, dx, petsc } = args;
     crate::scene::Scene::from_file(&scene)?;
     crate::petsc::check_options(&petsc, "the command line after --").map_err(anyhow::Error::msg)?;
-    let variations = vary.iter().map(|v| crate::sweep::Variation::parse(v)).collect::<Result<Vec<_>>>()?;
+    let variations = vary.iter().map(|v| Variation::parse(v)).collect::<Result<Vec<_>>>()?;
     let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
-    let rows = crate::sweep::run(&scene, &variations, jobs, dx, &petsc)?;
-    crate::out!("{}", crate::sweep::table(&rows));
+    let rows = run(&scene, &variations, jobs, dx, &petsc)?;
+    crate::out!("{}", table(&rows));
     if rows.iter().any(|r| r.error.is_some()) {
         return Ok(ExitCode::FAILURE);
     }

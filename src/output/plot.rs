@@ -336,8 +336,8 @@ pub fn command(args: PlotArgs) -> anyhow::Result<std::process::ExitCode> {
         Err(e) => anyhow::bail!("cannot open {}: {}", output.display(), crate::output::files::io_text(&e)),
     }
     let dir = dir.unwrap_or_else(|| output.with_extension(""));
-    let claim = crate::output::files::OutputDir::claim(&dir, "plot folder", &crate::output::plot::FILES, &[], force)?;
-    for path in crate::output::plot::plot(&output, &claim.path, panels)? {
+    let claim = crate::output::files::OutputDir::claim(&dir, "plot folder", &FILES, &[], force)?;
+    for path in plot(&output, &claim.path, panels)? {
         crate::outln!("wrote {}", path.display());
     }
     Ok(ExitCode::SUCCESS)
