@@ -56,18 +56,15 @@ fn main() -> ExitCode {
 fn error_text(e: &anyhow::Error) -> String {
     let mut text = String::new();
     for cause in e.chain() {
-        let s = cause.to_string();
-        let s = match s.find(" (os error ") {
-            Some(k) if s.ends_with(')') => s[..k].to_string(),
-            _ => s,
-        };
-        if text.contains(s.as_str()) {
+        let full = cause.to_string();
+        let s = runout::output::files::without_os_code(&full);
+        if text.contains(s) {
             continue;
         }
         if !text.is_empty() {
             text.push_str(": ");
         }
-        text.push_str(&s);
+        text.push_str(s);
     }
     text
 }

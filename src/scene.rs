@@ -1000,7 +1000,7 @@ fn parse_message(e: &toml::de::Error, text: &str) -> String {
     let msg = e.message().to_string();
     match e.span() {
         Some(span) => {
-            let line = text[..span.start.min(text.len())].matches('\n').count() + 1;
+            let line = line_of(text, span.start);
             let col = span.start - text[..span.start.min(text.len())].rfind('\n').map(|p| p + 1).unwrap_or(0) + 1;
             let source = crate::output::files::shorten(text.lines().nth(line - 1).unwrap_or("").trim(), 120);
             format!("line {line}, column {col}: {}  (in `{source}`)", msg.trim().replace('\n', " "))

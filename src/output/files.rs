@@ -78,10 +78,14 @@ fn probe_writable(dir: &Path, shown: &Path) -> Result<()> {
 
 /// An io::Error's text without the "(os error N)" tail.
 pub fn io_text(e: &std::io::Error) -> String {
-    let s = e.to_string();
-    match s.find(" (os error") {
-        Some(k) => s[..k].to_string(),
-        None => s,
+    without_os_code(&e.to_string()).to_string()
+}
+
+/// An error text without a closing "(os error N)": the OS's words say it already.
+pub fn without_os_code(s: &str) -> &str {
+    match s.find(" (os error ") {
+        Some(k) if s.ends_with(')') => &s[..k],
+        _ => s,
     }
 }
 
@@ -215,12 +219,6 @@ impl OutputFile {
         bail!("cannot take the lock {}: it keeps changing", lock_path.display())
     }
 
-    /// A scratch name in the same folder for writing this output before it is renamed
-    /// into place; the extension is kept (plotters picks the image format by it).
-    pub fn temp_path(&self, tag: &str) -> PathBuf {
-        temp_beside(&self.real, tag)
-    }
-
     /// Writes the whole file under a temporary name, then renames it into place.
     pub fn write_all(&self, bytes: &[u8]) -> Result<()> {
         let done = if self.stream {
@@ -229,12 +227,6 @@ impl OutputFile {
             write_atomic(&self.real, bytes)
         };
         done.map_err(|e| anyhow::anyhow!("cannot write {} {}: {}", self.what, self.given.display(), io_text(&e)))
-    }
-
-    /// Whether two claims name one file: the same real path, or (both existing) the same
-    /// inode through a hard link.
-    pub fn same_file(&self, other: &OutputFile) -> bool {
-        same_file(&self.real, &other.real)
     }
 }
 

@@ -282,8 +282,7 @@ impl FrameWriter {
             std::fs::rename(&tmp, &path).with_context(|| format!("cannot move {} over {}", tmp.display(), path.display()))?;
         } else {
             if !history.is_empty() {
-                let old = text_attribute(&file, "history").unwrap_or_default();
-                file.add_attribute("history", format!("{old}\n{}", history.join("\n")).as_str())?;
+                file.add_attribute("history", extended_history(&file, &history).as_str())?;
             }
             file.close()?;
         }
@@ -332,8 +331,7 @@ pub fn rewrite(src: &Path, dst: &Path, format: Format, frames: usize, history: &
     .with_context(|| format!("cannot create {}", dst.display()))?;
     for a in src_file.attributes() {
         if a.name() == "history" && !history.is_empty() {
-            let old = text_attribute(&src_file, "history").unwrap_or_default();
-            out.add_attribute("history", format!("{old}\n{}", history.join("\n")).as_str())?;
+            out.add_attribute("history", extended_history(&src_file, history).as_str())?;
         } else {
             out.add_attribute(a.name(), a.value()?)?;
         }
@@ -400,6 +398,11 @@ pub fn rewrite(src: &Path, dst: &Path, format: Format, frames: usize, history: &
     }
     out.close()?;
     Ok(())
+}
+
+/// The file's history attribute with `lines` added, one per line.
+fn extended_history(file: &netcdf::File, lines: &[String]) -> String {
+    format!("{}\n{}", text_attribute(file, "history").unwrap_or_default(), lines.join("\n"))
 }
 
 /// A global text attribute.
