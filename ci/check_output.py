@@ -51,8 +51,12 @@ def main(nc, summary_path):
             fail(f"{name} has no units")
         if "long_name" not in var.attrs and "standard_name" not in var.attrs:
             fail(f"{name} has neither long_name nor standard_name")
+    # A 3D output (dim = 3) adds y and v, and its energies are whole, not per metre.
+    three_d = "y" in ds.variables
     expected = {"x": "m", "z": "m", "u": "m s-1", "w": "m s-1", "pressure": "Pa", "density": "kg m-3",
                 "flow_depth": "m", "max_speed": "m s-1", "max_pressure": "Pa", "kinetic_energy": "J m-1"}
+    if three_d:
+        expected.update({"y": "m", "v": "m s-1", "kinetic_energy": "J"})
     for name, units in expected.items():
         if ds[name].attrs.get("units") != units:
             fail(f"{name} units {ds[name].attrs.get('units')!r}, expected {units!r}")

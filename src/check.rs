@@ -24,11 +24,20 @@ pub struct CheckArgs {
 pub fn check(args: &CheckArgs) -> Result<()> {
     let (s, _) = Scene::from_file_with(&args.scene, &args.set)?;
     crate::petsc::initialize(&args.petsc)?;
-    let mut sim = crate::simulation::Simulation::new(s)?;
+    match s.dim {
+        3 => check_in::<3>(s, args)?,
+        _ => check_in::<2>(s, args)?,
+    }
+    crate::petsc::finalize()?;
+    Ok(())
+}
+
+fn check_in<const D: usize>(s: Scene, args: &CheckArgs) -> Result<()> {
+    let mut sim = crate::simulation::Simulation::<D>::new(s)?;
     let p = &sim.particles;
     crate::outln!("scene      {} ({})", sim.scene.name, args.scene.display());
     crate::outln!(
-        "particles  {} fluid, {} wall (dx = {} m, h/dx = {})",
+        "particles  {} fluid, {} wall ({D}D, dx = {} m, h/dx = {})",
         p.n_fluid,
         p.n_wall(),
         sim.scene.resolution.dx,
@@ -57,7 +66,5 @@ pub fn check(args: &CheckArgs) -> Result<()> {
         1e3 * t.other / done.max(1) as f64,
         per_step * n_steps
     );
-    drop(sim);
-    crate::petsc::finalize()?;
     Ok(())
 }

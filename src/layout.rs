@@ -1,79 +1,119 @@
 //! The particle layout of a scene: the step from the scene (data) to the numerics'
-//! particles, above both so that neither imports the other.
+//! particles, above both so that neither imports the other. One source for 2D and 3D:
+//! blocks, boxes and wall cuboids are filled on the dx lattice along every axis; the
+//! terrain profile and release polygons are 2D (checked when the scene is read).
 
-use crate::scene::{Rect, Scene, Side};
-use crate::sph::core::particles::Particles;
+use crate::scene::{Coords, Scene};
+use crate::sph::core::particles::{Particles, WallSurface};
+use crate::sph::core::space::Vector;
 
-/// Lays out the scene on a square lattice of spacing dx. Fluid blocks are filled at
-/// cell centres; each box gets ceil(2h/dx) wall layers outside its interior so a fluid
-/// particle at the wall sees a full kernel support; wall rectangles are filled.
+use crate::params::{p, Param};
+
+/// The scene keys this module reads, declared once (`params` gathers every module's).
+#[rustfmt::skip]
+pub const PARAMS: &[Param] = &[
+    p("periodic.x", "[x0, x1]", "-", None, "m", "periodic in x over [x0, x1): a whole number of dx, at least 4h (the table is optional; it names x, y or both)"),
+    p("periodic.y", "[y0, y1]", "-", None, "m", "3D: periodic in y over [y0, y1), as periodic.x"),
+    p("fluid_block[].min", "[x, z] or [x, y, z]", "", None, "m", "lower corner of a rectangle (3D: a cuboid) of fluid"),
+    p("fluid_block[].max", "[x, z] or [x, y, z]", "", None, "m", "upper corner (at least dx beyond min along every axis)"),
+    p("box[].min", "[x, z] or [x, y, z]", "", None, "m", "interior lower corner of a container"),
+    p("box[].max", "[x, z] or [x, y, z]", "", None, "m", "interior upper corner"),
+    p("box[].sides", "[left, right, bottom, top, front, back]", "[\"left\", \"right\", \"bottom\"]", None, "", "sides that carry ceil(2h/dx) wall layers (front and back close y in 3D, where the default adds them)"),
+    p("box[].velocity", "[u, w] or [u, v, w]", "[0.0, 0.0]", None, "m s-1", "velocity of the wall surface (a conveyor, a Couette plate)"),
+    p("wall[].min", "[x, z] or [x, y, z]", "", None, "m", "lower corner of a filled wall rectangle (3D: cuboid)"),
+    p("wall[].max", "[x, z] or [x, y, z]", "", None, "m", "upper corner"),
+];
+
+/// A scene vector as a D-vector (its length was checked against the scene's dim).
+fn vector<const D: usize>(c: &Coords) -> Vector<D> {
+    assert_eq!(c.len(), D, "a scene vector of the wrong length reached the layout");
+    Vector::from_fn(|a, _| c[a])
+}
+
+/// A 2D site (x, z) as a D-vector; only 2D scenes have terrain and releases.
+fn from_xz<const D: usize>((x, z): (f64, f64)) -> Vector<D> {
+    assert_eq!(D, 2, "terrain profiles and release polygons are 2D");
+    Vector::from_fn(|a, _| if a == 0 { x } else { z })
+}
+
+/// Lays out the scene on a square (cubic) lattice of spacing dx. Fluid blocks are filled
+/// at cell centres; each box gets ceil(2h/dx) wall layers outside its interior so a
+/// fluid particle at the wall sees a full kernel support; wall cuboids are filled.
 /// Wall sites that coincide with fluid or an earlier wall are dropped.
-pub fn particles(scene: &Scene, mass: f64) -> Particles {
+pub fn particles<const D: usize>(scene: &Scene, mass: f64) -> Particles<D> {
     let dx = scene.resolution.dx;
     let layers = wall_layers(scene);
-    let mut fluid: Vec<(f64, f64)> = Vec::new();
+    let mut fluid: Vec<Vector<D>> = Vec::new();
     for r in &scene.fluid_blocks {
-        fill_rect(r, dx, &mut fluid);
+        fill_box(&vector(&r.min), &vector(&r.max), dx, &mut fluid);
     }
     for r in &scene.releases {
-        fluid.extend(r.sites(dx, scene.profile.as_ref()));
+        fluid.extend(r.sites(dx, scene.profile.as_ref()).into_iter().map(from_xz));
     }
-    let mut wall: Vec<(f64, f64)> = Vec::new();
-    let mut surface: Vec<(f64, f64, f64, f64)> = Vec::new();
-    let mut velocity: Vec<(f64, f64)> = Vec::new();
+    let mut wall: Vec<Vector<D>> = Vec::new();
+    let mut surface: Vec<WallSurface<D>> = Vec::new();
+    let mut velocity: Vec<Vector<D>> = Vec::new();
     for b in &scene.boxes {
         let l = layers as f64 * dx;
-        let has = |s: Side| b.sides.contains(&s);
-        let outer = Rect {
-            min: [b.min[0] - if has(Side::Left) { l } else { 0.0 }, b.min[1] - if has(Side::Bottom) { l } else { 0.0 }],
-            max: [b.max[0] + if has(Side::Right) { l } else { 0.0 }, b.max[1] + if has(Side::Top) { l } else { 0.0 }],
-        };
+        let (min, max) = (vector::<D>(&b.min), vector::<D>(&b.max));
+        // Which ends of each axis carry walls.
+        let mut closed = [[false; 2]; D];
+        for side in b.sides() {
+            let (axis, upper) = side.axis(D);
+            closed[axis][upper as usize] = true;
+        }
+        let outer_min = Vector::<D>::from_fn(|a, _| min[a] - if closed[a][0] { l } else { 0.0 });
+        let outer_max = Vector::<D>::from_fn(|a, _| max[a] + if closed[a][1] { l } else { 0.0 });
         let mut sites = Vec::new();
-        fill_rect(&outer, dx, &mut sites);
-        for (x, z) in sites {
-            if (has(Side::Left) && x < b.min[0])
-                || (has(Side::Right) && x > b.max[0])
-                || (has(Side::Bottom) && z < b.min[1])
-                || (has(Side::Top) && z > b.max[1])
-            {
+        fill_box(&outer_min, &outer_max, dx, &mut sites);
+        for x in sites {
+            if (0..D).any(|a| (closed[a][0] && x[a] < min[a]) || (closed[a][1] && x[a] > max[a])) {
                 // The nearest point of the interior is the wall surface.
-                let (sx, sz) = (x.clamp(b.min[0], b.max[0]), z.clamp(b.min[1], b.max[1]));
-                let d = ((sx - x).powi(2) + (sz - z).powi(2)).sqrt();
-                wall.push((x, z));
-                surface.push((sx, sz, (sx - x) / d, (sz - z) / d));
-                velocity.push((b.velocity[0], b.velocity[1]));
+                let point = Vector::<D>::from_fn(|a, _| x[a].clamp(min[a], max[a]));
+                let d = (point - x).norm();
+                wall.push(x);
+                surface.push(WallSurface { point, normal: (point - x) / d });
+                velocity.push(vector(&b.velocity));
             }
         }
     }
     if let Some(profile) = &scene.profile {
-        for (site, s) in profile.wall_sites(dx, layers as f64 * dx) {
-            wall.push(site);
-            surface.push(s);
-            velocity.push((0.0, 0.0));
+        for (site, (sx, sz, nx, nz)) in profile.wall_sites(dx, layers as f64 * dx) {
+            wall.push(from_xz(site));
+            surface.push(WallSurface { point: from_xz((sx, sz)), normal: from_xz((nx, nz)) });
+            velocity.push(Vector::zeros());
         }
     }
     for r in &scene.walls {
+        let (min, max) = (vector::<D>(&r.min), vector::<D>(&r.max));
         let mut sites = Vec::new();
-        fill_rect(r, dx, &mut sites);
-        for (x, z) in sites {
-            // The nearest edge of the rectangle is the wall surface.
-            let edges = [
-                (x - r.min[0], (r.min[0], z, -1.0, 0.0)),
-                (r.max[0] - x, (r.max[0], z, 1.0, 0.0)),
-                (z - r.min[1], (x, r.min[1], 0.0, -1.0)),
-                (r.max[1] - z, (x, r.max[1], 0.0, 1.0)),
-            ];
-            let (_, s) = edges.iter().cloned().fold((f64::INFINITY, edges[0].1), |best, e| if e.0 < best.0 { e } else { best });
-            wall.push((x, z));
-            surface.push(s);
-            velocity.push((0.0, 0.0));
+        fill_box(&min, &max, dx, &mut sites);
+        for x in sites {
+            // The nearest face of the cuboid is the wall surface (the first on a tie, in
+            // the order x min, x max, then the next axis).
+            let mut best = (f64::INFINITY, 0, false);
+            for a in 0..D {
+                for (upper, d) in [(false, x[a] - min[a]), (true, max[a] - x[a])] {
+                    if d < best.0 {
+                        best = (d, a, upper);
+                    }
+                }
+            }
+            let (_, a, upper) = best;
+            let mut point = x;
+            point[a] = if upper { max[a] } else { min[a] };
+            let mut normal = Vector::<D>::zeros();
+            normal[a] = if upper { 1.0 } else { -1.0 };
+            wall.push(x);
+            surface.push(WallSurface { point, normal });
+            velocity.push(Vector::zeros());
         }
     }
     // Drop duplicates (overlapping boxes and rectangles) on the lattice.
-    let key = |(x, z): (f64, f64)| ((x / dx * 2.0).round() as i64, (z / dx * 2.0).round() as i64);
+    let key = |x: &Vector<D>| -> [i64; D] { std::array::from_fn(|a| (x[a] / dx * 2.0).round() as i64) };
     let mut seen = std::collections::HashSet::new();
-    fluid.retain(|&p| seen.insert(key(p)));
-    let keep: Vec<bool> = wall.iter().map(|&p| seen.insert(key(p))).collect();
+    fluid.retain(|p| seen.insert(key(p)));
+    let keep: Vec<bool> = wall.iter().map(|p| seen.insert(key(p))).collect();
     let mut k = keep.iter();
     wall.retain(|_| *k.next().unwrap());
     let mut k = keep.iter();
@@ -83,18 +123,20 @@ pub fn particles(scene: &Scene, mass: f64) -> Particles {
 
     let n_fluid = fluid.len();
     let n = n_fluid + wall.len();
-    let (x, z): (Vec<f64>, Vec<f64>) = fluid.into_iter().chain(wall).unzip();
-    let (u, w): (Vec<f64>, Vec<f64>) = std::iter::repeat_n((0.0, 0.0), n_fluid).chain(velocity).unzip();
+    let mut periods = [None; D];
+    if let Some(per) = &scene.periodic {
+        for (axis, span) in per.axes() {
+            periods[axis] = Some((span[0], span[1] - span[0]));
+        }
+    }
     Particles {
-        x,
-        z,
-        u,
-        w,
+        x: fluid.into_iter().chain(wall).collect(),
+        v: std::iter::repeat_n(Vector::zeros(), n_fluid).chain(velocity).collect(),
         pressure: vec![0.0; n],
         density: vec![scene.fluid.density; n],
         n_fluid,
         mass,
-        period: scene.periodic.as_ref().map(|p| (p.x[0], p.x[1] - p.x[0])),
+        periods,
         wall_surface: surface,
         spacing: dx,
     }
@@ -105,13 +147,18 @@ pub fn wall_layers(scene: &Scene) -> usize {
     (2.0 * scene.resolution.h_factor - 1e-9).ceil() as usize
 }
 
-/// Lattice sites at cell centres of the dx grid inside r (cells whose centre lies inside).
-fn fill_rect(r: &Rect, dx: f64, out: &mut Vec<(f64, f64)>) {
-    let nx = ((r.max[0] - r.min[0]) / dx + 1e-9).floor() as usize;
-    let nz = ((r.max[1] - r.min[1]) / dx + 1e-9).floor() as usize;
-    for j in 0..nz {
-        for i in 0..nx {
-            out.push((r.min[0] + (i as f64 + 0.5) * dx, r.min[1] + (j as f64 + 0.5) * dx));
+/// Lattice sites at cell centres of the dx grid inside [min, max] (cells whose centre
+/// lies inside), x varying fastest and the vertical axis slowest.
+fn fill_box<const D: usize>(min: &Vector<D>, max: &Vector<D>, dx: f64, out: &mut Vec<Vector<D>>) {
+    let n: [usize; D] = std::array::from_fn(|a| ((max[a] - min[a]) / dx + 1e-9).floor() as usize);
+    let total: usize = n.iter().product();
+    out.reserve(total);
+    for mut k in 0..total {
+        let mut x = *min;
+        for a in 0..D {
+            x[a] = min[a] + ((k % n[a]) as f64 + 0.5) * dx;
+            k /= n[a];
         }
+        out.push(x);
     }
 }

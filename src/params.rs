@@ -1,8 +1,10 @@
-//! Every scalar scene key declared once: its type, default, allowed range, unit and a
-//! one-line description. The scene's serde defaults read their values from here,
-//! `Scene::validate` checks every range declared here (through the key path, on the
-//! scene as parsed), and docs/SCENE.md is generated from this table (a test fails when
-//! the committed file differs). Geometry (blocks, boxes, walls, releases, terrain) and
+//! Every scene key declared once: its type, default, allowed range, unit and a
+//! one-line description, in a `PARAMS` table of the module that reads it (the time
+//! step's keys in `sph::core::timestep`, shifting's in `sph::effects::shifting`, ...).
+//! This module defines the declaration and gathers the tables (`GROUPS`, `all`): the
+//! scene's serde defaults read their values through it, `Scene::validate` checks every
+//! declared range (through the key path, on the scene as parsed), and docs/SCENE.md is
+//! generated from it (a test fails when the committed file differs). Geometry (blocks, boxes, walls, releases, terrain) and
 //! the rheology models' keys (`rheology.rs`) are checked where they are built.
 
 /// The values a key may take.
@@ -19,14 +21,14 @@ pub enum Range {
 }
 
 impl Range {
-    const fn closed(lo: f64, hi: f64) -> Range {
+    pub const fn closed(lo: f64, hi: f64) -> Range {
         Range::Interval { lo, lo_closed: true, hi, hi_closed: true }
     }
     /// (lo, hi]
-    const fn left_open(lo: f64, hi: f64) -> Range {
+    pub const fn left_open(lo: f64, hi: f64) -> Range {
         Range::Interval { lo, lo_closed: false, hi, hi_closed: true }
     }
-    const fn open(lo: f64, hi: f64) -> Range {
+    pub const fn open(lo: f64, hi: f64) -> Range {
         Range::Interval { lo, lo_closed: false, hi, hi_closed: false }
     }
 
@@ -75,7 +77,7 @@ pub struct Param {
     pub doc: &'static str,
 }
 
-const fn p(
+pub const fn p(
     key: &'static str,
     kind: &'static str,
     default: &'static str,
@@ -86,68 +88,33 @@ const fn p(
     Param { key, kind, default, range, unit, doc }
 }
 
-use Range::*;
-
-/// Every declared key, table by table.
-pub const PARAMS: &[Param] = &[
-    p("name", "string", "", None, "", "short name, used in output metadata and default file names; no control characters"),
-    p("description", "string", "\"\"", None, "", "free text recorded in the output"),
-    p("gravity", "[gx, gz]", "[0.0, -9.81]", None, "m s-2", "gravity vector"),
-    p("fluid.density", "number", "", Some(Positive), "kg m-3", "reference density rho0"),
-    p("fluid.viscosity", "number", "0.0", Some(NonNegative), "Pa s", "Newtonian viscosity; 0 is inviscid (no viscous pass at all); give it inside [fluid.rheology] when a model is set"),
-    p("fluid.rheology.model", "newtonian | bingham | papanastasiou | herschel_bulkley", "-", None, "", "constitutive model (its keys: README, Rheology); absent: Newtonian with fluid.viscosity"),
-    p("viscous.scheme", "implicit | explicit", "-", None, "", "viscous step: implicit (backward Euler on PETSc, options prefix -visc_) or explicit; absent: explicit for Newtonian fluids, implicit for yield-stress models"),
-    p("viscous.rtol", "number", "1e-8", Some(Positive), "1", "relative tolerance of the implicit viscous solve (overridden by -visc_ksp_rtol)"),
-    p("resolution.dx", "number", "", Some(Positive), "m", "initial particle spacing"),
-    p("resolution.h_factor", "number", "2.0", Some(Range::closed(1.0, 3.0)), "1", "smoothing length over spacing h/dx (the paper: 2; support 2h)"),
-    p("time.end", "number", "", Some(Positive), "s", "simulated end time"),
-    p("time.dt", "number", "-", Some(Positive), "s", "fixed time step; absent: adaptive (CFL and force limits)"),
-    p("time.cfl", "number", "0.1", Some(Range::left_open(0.0, 1.0)), "1", "CFL number of the adaptive step, dt <= cfl h / u_max"),
-    p("time.force", "number", "0.25", Some(Range::left_open(0.0, 1.0)), "1", "force number of the adaptive step, dt <= force sqrt(h / a_max)"),
-    p("time.dt_max", "number", "-", Some(Positive), "s", "largest adaptive step; absent: output.interval"),
-    p("time.stop_at_rest", "bool", "false", None, "", "end the run at the first frame after the kinetic-energy peak where the bulk KE is below 1e-3 of it"),
-    p("solver.ksp_type", "string", "\"cg\"", None, "", "PETSc KSP of the pressure solve (overridden by -ksp_type)"),
-    p("solver.pc_type", "string", "\"hypre\"", None, "", "PETSc PC (overridden by -pc_type)"),
-    p("solver.hypre_type", "string", "\"boomeramg\"", None, "", "hypre sub-type when pc_type = \"hypre\" (overridden by -pc_hypre_type)"),
-    p("solver.rtol", "number", "1e-8", Some(Positive), "1", "relative tolerance (overridden by -ksp_rtol)"),
-    p("solver.atol", "number", "1e-50", Some(NonNegative), "1", "absolute tolerance (overridden by -ksp_atol)"),
-    p("solver.max_it", "integer", "1000", Some(AtLeast(1)), "1", "iteration limit (overridden by -ksp_max_it)"),
-    p("solver.rebuild_preconditioner_every", "integer", "1", Some(AtLeast(1)), "steps", "build the preconditioner every N steps and keep it in between while the unknown count holds"),
-    p("pressure.scheme", "shao_lo", "\"shao_lo\"", None, "", "pressure scheme: the Shao & Lo (2003) projection"),
-    p("pressure.source", "density_invariant | divergence_free | mixed", "\"mixed\"", None, "", "PPE source term (the paper: density_invariant)"),
-    p("pressure.relaxation", "number", "0.05", Some(Range::left_open(0.0, 1.0)), "1", "weight alpha of the density-invariant term in the mixed source"),
-    p("pressure.gradient", "corrected | symmetric", "\"corrected\"", None, "", "corrector gradient: Bonet & Lok corrected, or the paper's symmetric form"),
-    p("free_surface.threshold", "number", "0.99", Some(Range::open(0.0, 1.0)), "1", "a particle is on the surface when its raw summation density is below threshold rho0"),
-    p("free_surface.condition", "robin | dirichlet", "\"robin\"", None, "", "P = 0 at the surface's estimated position (robin) or on every surface particle (dirichlet, the paper)"),
-    p("output.interval", "number", "0.05", Some(Positive), "s", "simulated time between output frames (the first is t = 0)"),
-    p("output.grid_spacing", "number", "-", Some(Positive), "m", "spacing of the gridded products along x; absent: dx"),
-    p("walls.repulsion", "bool", "true", None, "", "the Lennard-Jones wall repulsion effect"),
-    p("georeference.origin", "[easting, northing]", "", None, "m", "map position of x = 0 (the table is optional)"),
-    p("georeference.azimuth_deg", "number", "", None, "degree", "direction of +x, clockwise from grid north"),
-    p("georeference.epsg", "integer", "", None, "", "WGS 84 / UTM EPSG code, 32601-32660 or 32701-32760"),
-    p("shifting.model", "skillen | lind", "\"skillen\"", None, "", "particle shifting (off when [shifting] is absent): D = A h |u| dt (skillen) or D = A h^2 (lind)"),
-    p("shifting.coefficient", "number", "-", Some(Range::left_open(0.0, 10.0)), "1", "A in D; absent: 2 (skillen) or 0.5 (lind)"),
-    p("reference.kind", "martin_moyce_front | poiseuille_startup | bingham_poiseuille", "", None, "", "what runout study measures the error against (the table is optional)"),
-    p("reference.data", "string", "-", None, "", "reference CSV relative to the scene file (martin_moyce_front needs it)"),
-    p("periodic.x", "[x0, x1]", "", None, "m", "periodic in x over [x0, x1): a whole number of dx, at least 4h (the table is optional)"),
-    p("terrain.profile", "string", "-", None, "", "terrain polyline CSV (x, z), relative to the scene file; or terrain.points"),
-    p("terrain.points", "[[x, z], ...]", "-", None, "m", "the terrain polyline inline, x strictly increasing"),
-    p("release[].polygon", "[[x, z], ...]", "-", None, "m", "release zone: at least three vertices in order, not crossing; filled with fluid above the terrain"),
-    p("release[].pre_failure", "string", "-", None, "", "pre-failure surface CSV: the fluid is the mass between it and the terrain"),
-    p("release[].pre_failure_points", "[[x, z], ...]", "-", None, "m", "the pre-failure surface inline"),
-    p("fluid_block[].min", "[x, z]", "", None, "m", "lower-left corner of a rectangle of fluid"),
-    p("fluid_block[].max", "[x, z]", "", None, "m", "upper-right corner (at least dx beyond min)"),
-    p("box[].min", "[x, z]", "", None, "m", "interior lower-left corner of a container"),
-    p("box[].max", "[x, z]", "", None, "m", "interior upper-right corner"),
-    p("box[].sides", "[left, right, bottom, top]", "[\"left\", \"right\", \"bottom\"]", None, "", "sides that carry ceil(2h/dx) wall layers"),
-    p("box[].velocity", "[u, w]", "[0.0, 0.0]", None, "m s-1", "velocity of the wall surface (a conveyor, a Couette plate)"),
-    p("wall[].min", "[x, z]", "", None, "m", "lower-left corner of a filled wall rectangle"),
-    p("wall[].max", "[x, z]", "", None, "m", "upper-right corner"),
+/// Every declared key, owner by owner: each module declares the keys it reads (its
+/// `PARAMS`), and this list gathers them in the order docs/SCENE.md shows them.
+pub const GROUPS: &[&[Param]] = &[
+    crate::scene::PARAMS,
+    crate::rheology::PARAMS,
+    crate::sph::effects::viscous::PARAMS,
+    crate::sph::core::timestep::PARAMS,
+    crate::sph::pressure::shao_lo::ppe::PARAMS,
+    crate::sph::pressure::PARAMS,
+    crate::sph::pressure::shao_lo::PARAMS,
+    crate::sph::pressure::shao_lo::free_surface::PARAMS,
+    crate::output::PARAMS,
+    crate::sph::effects::wall_repulsion::PARAMS,
+    crate::sph::effects::shifting::PARAMS,
+    crate::reference::PARAMS,
+    crate::layout::PARAMS,
+    crate::terrain::PARAMS,
 ];
+
+/// Every declared key.
+pub fn all() -> impl Iterator<Item = &'static Param> {
+    GROUPS.iter().flat_map(|g| g.iter())
+}
 
 /// The declaration of `key`.
 pub fn param(key: &str) -> &'static Param {
-    PARAMS.iter().find(|p| p.key == key).unwrap_or_else(|| panic!("scene key {key} is not declared in params.rs"))
+    all().find(|p| p.key == key).unwrap_or_else(|| panic!("scene key {key} is not declared in params.rs"))
 }
 
 /// A number key's declared default.
@@ -169,7 +136,7 @@ pub fn markdown() -> String {
          Unknown keys and values outside the range are errors naming the file, line and key.\n\n\
          | key | type | default | range | unit | meaning |\n|---|---|---|---|---|---|\n",
     );
-    for p in PARAMS {
+    for p in all() {
         let range = p.range.map(|r| r.text()).unwrap_or_default();
         let cell = |s: &str| s.replace('|', "\\|");
         out.push_str(&format!("| `{}` | {} | {} | {} | {} | {} |\n", p.key, cell(p.kind), cell(p.default), range, p.unit, cell(p.doc)));
@@ -196,8 +163,9 @@ mod tests {
 
     #[test]
     fn keys_are_unique_and_defaults_in_range() {
-        for (i, p) in PARAMS.iter().enumerate() {
-            assert!(PARAMS[..i].iter().all(|q| q.key != p.key), "{} declared twice", p.key);
+        let every: Vec<&Param> = all().collect();
+        for (i, p) in every.iter().enumerate() {
+            assert!(every[..i].iter().all(|q| q.key != p.key), "{} declared twice", p.key);
             if let (Some(r), Ok(v)) = (p.range, p.default.parse::<f64>()) {
                 assert!(r.check(v).is_none(), "{}: default {v} outside {}", p.key, r.text());
             }
@@ -238,7 +206,7 @@ mod tests {
                 let mut found = Vec::new();
                 keys("", &tree, &mut found);
                 for k in found.iter().filter(|k| !k.starts_with("fluid.rheology")) {
-                    assert!(PARAMS.iter().any(|p| p.key == k), "{}: key {k} is not declared in params.rs", path.display());
+                    assert!(all().any(|p| p.key == k), "{}: key {k} is not declared in params.rs", path.display());
                     seen += 1;
                 }
             }

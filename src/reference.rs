@@ -14,6 +14,15 @@ use crate::simulation::{SimError, Simulation};
 use std::f64::consts::PI;
 use std::path::Path;
 
+use crate::params::{p, Param};
+
+/// The scene keys this module reads, declared once (`params` gathers every module's).
+#[rustfmt::skip]
+pub const PARAMS: &[Param] = &[
+    p("reference.kind", "martin_moyce_front | poiseuille_startup | bingham_poiseuille", "", None, "", "what runout study measures the error against (the table is optional)"),
+    p("reference.data", "string", "-", None, "", "reference CSV relative to the scene file (martin_moyce_front needs it)"),
+];
+
 /// u(z, t) of plane Poiseuille start-up between plates at z = 0 and l, body force f,
 /// kinematic viscosity nu (Morris, Fox & Zhu 1997, eq. 21).
 pub fn poiseuille_startup(z: f64, t: f64, f: f64, nu: f64, l: f64) -> f64 {
@@ -59,7 +68,7 @@ pub struct Measured {
 
 /// Runs `sim` (fresh) as far as its reference needs and returns the error. `data` is
 /// the reference CSV for `martin_moyce_front`, resolved by the caller.
-pub fn measure(sim: &mut Simulation, kind: ReferenceKind, data: Option<&[(f64, f64)]>) -> Result<Measured, SimError> {
+pub fn measure(sim: &mut Simulation<2>, kind: ReferenceKind, data: Option<&[(f64, f64)]>) -> Result<Measured, SimError> {
     // Each arm reads what it needs from the scene before the run borrows `sim`.
     let scene = &sim.scene;
     match kind {
@@ -93,7 +102,8 @@ pub fn measure(sim: &mut Simulation, kind: ReferenceKind, data: Option<&[(f64, f
             let u_max = f * l * l / (8.0 * nu);
             run_to(sim, end)?;
             let p = &sim.particles;
-            let error = (0..p.n_fluid).map(|i| (p.u[i] - poiseuille_startup(p.z[i], sim.time, f, nu, l)).abs()).fold(0.0, f64::max) / u_max;
+            let error =
+                (0..p.n_fluid).map(|i| (p.v[i][0] - poiseuille_startup(p.x[i][1], sim.time, f, nu, l)).abs()).fold(0.0, f64::max) / u_max;
             Ok(Measured { error, what: format!("max |u - u_exact| / u_max at t = {end} s"), samples: Vec::new() })
         }
         ReferenceKind::BinghamPoiseuille => {
@@ -106,7 +116,8 @@ pub fn measure(sim: &mut Simulation, kind: ReferenceKind, data: Option<&[(f64, f
             let u_plug = bingham_poiseuille(0.5 * l, g, tau_y, eta, l);
             run_to(sim, end)?;
             let p = &sim.particles;
-            let error = (0..p.n_fluid).map(|i| (p.u[i] - bingham_poiseuille(p.z[i], g, tau_y, eta, l)).abs()).fold(0.0, f64::max) / u_plug;
+            let error =
+                (0..p.n_fluid).map(|i| (p.v[i][0] - bingham_poiseuille(p.x[i][1], g, tau_y, eta, l)).abs()).fold(0.0, f64::max) / u_plug;
             Ok(Measured { error, what: format!("max |u - u_exact| / u_plug at t = {end} s"), samples: Vec::new() })
         }
     }
@@ -117,7 +128,7 @@ fn channel_width(scene: &Scene) -> f64 {
     b.max[1] - b.min[1]
 }
 
-fn run_to(sim: &mut Simulation, t: f64) -> Result<(), SimError> {
+fn run_to(sim: &mut Simulation<2>, t: f64) -> Result<(), SimError> {
     while sim.time < t - 1e-12 {
         sim.advance(t)?;
     }

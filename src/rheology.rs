@@ -9,6 +9,15 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::params::{p, Param, Range::NonNegative};
+
+/// The scene keys this module reads, declared once (`params` gathers every module's).
+#[rustfmt::skip]
+pub const PARAMS: &[Param] = &[
+    p("fluid.viscosity", "number", "0.0", Some(NonNegative), "Pa s", "Newtonian viscosity; 0 is inviscid (no viscous pass at all); give it inside [fluid.rheology] when a model is set"),
+    p("fluid.rheology.model", "newtonian | bingham | papanastasiou | herschel_bulkley", "-", None, "", "constitutive model (its keys: README, Rheology); absent: Newtonian with fluid.viscosity"),
+];
+
 pub const DEFAULT_ETA_MAX: f64 = 1e8;
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -203,14 +212,27 @@ fn check_cap(viscosity: f64, eta_max: f64) -> Result<(), (String, String)> {
 
 /// Shear rate gammadot = sqrt(gammadot_ab gammadot_ab / 2) of the 2D velocity gradient
 /// (ux = du/dx, uz = du/dz, wx = dw/dx, wz = dw/dz), gammadot_ab = du_a/dx_b + du_b/dx_a.
-pub fn shear_rate(ux: f64, uz: f64, wx: f64, wz: f64) -> f64 {
-    let s = uz + wx;
-    (2.0 * ux * ux + 2.0 * wz * wz + s * s).sqrt()
+pub fn shear_rate<const D: usize>(grad_u: &crate::sph::core::space::Matrix<D>) -> f64 {
+    // 2 D:D with D = (L + L^T)/2: twice the squared diagonal, plus each off-diagonal
+    // pair's (L_ab + L_ba)^2. In 2D, 2 ux^2 + 2 wz^2 + (uz + wx)^2.
+    let l = grad_u;
+    let mut sum = 2.0 * l[(0, 0)] * l[(0, 0)];
+    for a in 1..D {
+        sum += 2.0 * l[(a, a)] * l[(a, a)];
+    }
+    for a in 0..D {
+        for b in a + 1..D {
+            let s = l[(a, b)] + l[(b, a)];
+            sum += s * s;
+        }
+    }
+    sum.sqrt()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::Matrix2;
 
     fn mc(c: f64, phi: f64) -> YieldStress {
         YieldStress { yield_stress: None, cohesion: Some(c), friction_deg: Some(phi) }
@@ -252,11 +274,16 @@ mod tests {
     #[test]
     fn shear_rate_of_simple_shear_and_extension() {
         // u = G z: gammadot = G
-        assert!((shear_rate(0.0, 3.0, 0.0, 0.0) - 3.0).abs() < 1e-12);
+        assert!((shear_rate(&Matrix2::new(0.0, 3.0, 0.0, 0.0)) - 3.0).abs() < 1e-12);
         // pure extension u = e x, w = -e z: gammadot = 2 e
-        assert!((shear_rate(1.5, 0.0, 0.0, -1.5) - 3.0).abs() < 1e-12);
+        assert!((shear_rate(&Matrix2::new(1.5, 0.0, 0.0, -1.5)) - 3.0).abs() < 1e-12);
         // rigid rotation: no shear
-        assert!(shear_rate(0.0, 1.0, -1.0, 0.0).abs() < 1e-12);
+        assert!(shear_rate(&Matrix2::new(0.0, 1.0, -1.0, 0.0)).abs() < 1e-12);
+        // 3D simple shear du/dz = 3, and a rotation about y, as in 2D.
+        let shear = nalgebra::Matrix3::new(0.0, 0.0, 3.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+        assert!((shear_rate(&shear) - 3.0).abs() < 1e-12);
+        let spin = nalgebra::Matrix3::new(0.0, 0.0, 1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0);
+        assert!(shear_rate(&spin).abs() < 1e-12);
     }
 
     #[test]

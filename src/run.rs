@@ -211,8 +211,16 @@ pub enum Outcome {
 /// Runs the scene to its end time. A failed or interrupted run still yields a summary
 /// (with `error` set) so the caller can write it before reporting.
 pub fn run(scene: Scene, opts: &RunOptions) -> Result<(Summary, Outcome)> {
+    match scene.dim {
+        3 => run_in::<3>(scene, opts),
+        _ => run_in::<2>(scene, opts),
+    }
+}
+
+/// The run in D dimensions.
+fn run_in<const D: usize>(scene: Scene, opts: &RunOptions) -> Result<(Summary, Outcome)> {
     let started = Instant::now();
-    let mut sim = Simulation::new(scene)?;
+    let mut sim = Simulation::<D>::new(scene)?;
     if let Some((dir, steps)) = &opts.dump_ppe {
         sim.dump = Some(PpeDump::new(dir.clone(), steps.clone()).with_context(|| format!("cannot create {}", dir.display()))?);
     }

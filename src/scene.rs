@@ -10,6 +10,20 @@ use crate::terrain::{release_between, release_sites, Profile};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
+use crate::params::{p, Param, Range, Range::Positive};
+
+/// The scene keys this module reads, declared once (`params` gathers every module's).
+#[rustfmt::skip]
+pub const PARAMS: &[Param] = &[
+    p("name", "string", "", None, "", "short name, used in output metadata and default file names; no control characters"),
+    p("description", "string", "\"\"", None, "", "free text recorded in the output"),
+    p("dim", "2 | 3", "2", None, "", "2: a vertical section, vectors [x, z]; 3: a volume, vectors [x, y, z] (z up); every vector of the scene has dim numbers"),
+    p("gravity", "[gx, gz] or [gx, gy, gz]", "[0.0, -9.81]", None, "m s-2", "gravity vector; the default points down (in 3D [0.0, 0.0, -9.81])"),
+    p("fluid.density", "number", "", Some(Positive), "kg m-3", "reference density rho0"),
+    p("resolution.dx", "number", "", Some(Positive), "m", "initial particle spacing"),
+    p("resolution.h_factor", "number", "2.0", Some(Range::closed(1.0, 3.0)), "1", "smoothing length over spacing h/dx (the paper: 2; support 2h)"),
+];
+
 /// The built-in default scene: a small dam break that runs in seconds.
 pub const DEFAULT_SCENE: &str = include_str!("../cases/default.toml");
 
@@ -135,6 +149,78 @@ fn pair<'de, D: serde::Deserializer<'de>>(d: D) -> Result<[f64; 2], D::Error> {
     }
 }
 
+/// A point or vector of the scene: `[x, z]` in a 2D scene, `[x, y, z]` in a 3D one (the
+/// scene's `dim`; `Scene::validate` refuses a vector of the other length).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Coords {
+    v: [f64; 3],
+    n: usize,
+}
+
+impl Coords {
+    pub fn new(v: &[f64]) -> Coords {
+        assert!(v.len() <= 3, "at most three coordinates");
+        let mut c = Coords { v: [0.0; 3], n: v.len() };
+        c.v[..v.len()].copy_from_slice(v);
+        c
+    }
+
+    /// Not given in the scene: resolved to the dimension's default when the scene is read.
+    fn unset() -> Coords {
+        Coords { v: [0.0; 3], n: 0 }
+    }
+
+    pub fn len(&self) -> usize {
+        self.n
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
+    pub fn as_slice(&self) -> &[f64] {
+        &self.v[..self.n]
+    }
+
+    pub fn iter(&self) -> std::slice::Iter<'_, f64> {
+        self.as_slice().iter()
+    }
+}
+
+impl std::ops::Index<usize> for Coords {
+    type Output = f64;
+    fn index(&self, k: usize) -> &f64 {
+        &self.as_slice()[k]
+    }
+}
+
+impl std::ops::IndexMut<usize> for Coords {
+    fn index_mut(&mut self, k: usize) -> &mut f64 {
+        let n = self.n;
+        &mut self.v[..n][k]
+    }
+}
+
+impl Serialize for Coords {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        self.as_slice().serialize(s)
+    }
+}
+
+impl<'de> Deserialize<'de> for Coords {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Coords, D::Error> {
+        let v: Vec<f64> = Vec::deserialize(d)?;
+        match v.len() {
+            2 | 3 => Ok(Coords::new(&v)),
+            n => Err(serde::de::Error::invalid_length(n, &"two numbers [x, z] (a 2D scene) or three [x, y, z] (dim = 3)")),
+        }
+    }
+}
+
+fn unset_coords() -> Coords {
+    Coords::unset()
+}
+
 /// A list of `[x, z]` points, each exactly two numbers.
 fn points<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<Vec<[f64; 2]>>, D::Error> {
     let v: Vec<Vec<f64>> = Vec::deserialize(d)?;
@@ -155,10 +241,14 @@ pub struct Scene {
     pub name: String,
     #[serde(default)]
     pub description: String,
+    /// 2: a vertical section (x, z); 3: a volume (x, y, z). Every vector of the scene
+    /// has this many numbers.
+    #[serde(default = "default_dim")]
+    pub dim: usize,
     pub fluid: Fluid,
-    /// Gravity vector (x, z) in m/s^2.
-    #[serde(default = "default_gravity", deserialize_with = "pair")]
-    pub gravity: [f64; 2],
+    /// Gravity vector in m/s^2 ([gx, gz], or [gx, gy, gz] in 3D); the default points down.
+    #[serde(default = "unset_coords")]
+    pub gravity: Coords,
     pub resolution: Resolution,
     pub time: Time,
     #[serde(default)]
@@ -207,8 +297,8 @@ pub struct Scene {
     pub walls: Vec<Rect>,
 }
 
-fn default_gravity() -> [f64; 2] {
-    default_of("gravity")
+fn default_dim() -> usize {
+    default_of("dim")
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -628,49 +718,85 @@ pub enum ReferenceKind {
 #[serde(deny_unknown_fields)]
 pub struct Periodic {
     /// The period in x, [x_min, x_max] in m: a particle leaving at x_max enters at x_min.
-    #[serde(deserialize_with = "pair")]
-    pub x: [f64; 2],
+    #[serde(default, deserialize_with = "optional_pair")]
+    pub x: Option<[f64; 2]>,
+    /// The period in y (3D), [y_min, y_max] in m.
+    #[serde(default, deserialize_with = "optional_pair")]
+    pub y: Option<[f64; 2]>,
+}
+
+impl Periodic {
+    /// (axis, [start, end]) of each periodic axis.
+    pub fn axes(&self) -> impl Iterator<Item = (usize, [f64; 2])> + '_ {
+        [(0, self.x), (1, self.y)].into_iter().filter_map(|(a, r)| r.map(|r| (a, r)))
+    }
+}
+
+fn optional_pair<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<[f64; 2]>, D::Error> {
+    pair(d).map(Some)
 }
 
 #[derive(Debug, Clone, Copy, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Rect {
-    /// Lower-left corner (x, z) in m.
-    #[serde(deserialize_with = "pair")]
-    pub min: [f64; 2],
-    /// Upper-right corner (x, z) in m.
-    #[serde(deserialize_with = "pair")]
-    pub max: [f64; 2],
+    /// Lower corner, m ([x, z], or [x, y, z] in 3D).
+    pub min: Coords,
+    /// Upper corner, m.
+    pub max: Coords,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Side {
+    /// x = min
     Left,
+    /// x = max
     Right,
+    /// vertical = min
     Bottom,
+    /// vertical = max
     Top,
+    /// y = min (3D)
+    Front,
+    /// y = max (3D)
+    Back,
+}
+
+impl Side {
+    /// The axis the side closes (the vertical one last) and whether it is the upper end.
+    pub fn axis(self, dim: usize) -> (usize, bool) {
+        match self {
+            Side::Left => (0, false),
+            Side::Right => (0, true),
+            Side::Front => (1, false),
+            Side::Back => (1, true),
+            Side::Bottom => (dim - 1, false),
+            Side::Top => (dim - 1, true),
+        }
+    }
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct WallBox {
     /// Interior (fluid side) of the container.
-    #[serde(deserialize_with = "pair")]
-    pub min: [f64; 2],
-    #[serde(deserialize_with = "pair")]
-    pub max: [f64; 2],
-    /// Sides that carry walls; the default is an open-topped tank.
-    #[serde(default = "default_sides")]
-    pub sides: Vec<Side>,
+    pub min: Coords,
+    pub max: Coords,
+    /// Sides that carry walls; the default is an open-topped tank (in 3D with front
+    /// and back as well).
+    #[serde(default)]
+    pub sides: Option<Vec<Side>>,
     /// Velocity (m/s) of the wall surface: walls stay in place but drag the fluid
-    /// (a conveyor; with periodic x, a Couette plate).
-    #[serde(default, deserialize_with = "pair")]
-    pub velocity: [f64; 2],
+    /// (a conveyor; with periodic x, a Couette plate). Default: at rest.
+    #[serde(default = "unset_coords")]
+    pub velocity: Coords,
 }
 
-fn default_sides() -> Vec<Side> {
-    default_of("box[].sides")
+impl WallBox {
+    /// The sides that carry walls (resolved to the default when the scene is read).
+    pub fn sides(&self) -> &[Side] {
+        self.sides.as_deref().unwrap_or(&[])
+    }
 }
 
 impl Scene {
@@ -793,8 +919,99 @@ impl Scene {
                 });
             }
         }
+        self.check_dimension(origin)?;
+        self.resolve_dimension_defaults();
         self.validate(origin)?;
         Ok(self)
+    }
+
+    /// Every vector has `dim` numbers, and what only one dimension has is refused in the
+    /// other (3D terrain and releases come with DEM input; front and back walls and a
+    /// periodic y are 3D).
+    fn check_dimension(&self, origin: &str) -> Result<(), SceneError> {
+        let bad = |key: &str, message: String| {
+            Err(SceneError::Invalid { path: origin.to_string(), key: key.to_string(), message, at: String::new() })
+        };
+        let dim = self.dim;
+        if dim != 2 && dim != 3 {
+            return bad("dim", format!("must be 2 (a vertical section x, z) or 3 (x, y, z), got {dim}"));
+        }
+        let shape = if dim == 2 { "two numbers [x, z]" } else { "three numbers [x, y, z]" };
+        let mut vectors: Vec<(String, &Coords)> = vec![("gravity".into(), &self.gravity)];
+        for (k, r) in self.fluid_blocks.iter().enumerate() {
+            vectors.push((format!("fluid_block[{k}].min"), &r.min));
+            vectors.push((format!("fluid_block[{k}].max"), &r.max));
+        }
+        for (k, r) in self.walls.iter().enumerate() {
+            vectors.push((format!("wall[{k}].min"), &r.min));
+            vectors.push((format!("wall[{k}].max"), &r.max));
+        }
+        for (k, b) in self.boxes.iter().enumerate() {
+            vectors.push((format!("box[{k}].min"), &b.min));
+            vectors.push((format!("box[{k}].max"), &b.max));
+            vectors.push((format!("box[{k}].velocity"), &b.velocity));
+        }
+        for (key, v) in vectors {
+            if !v.is_empty() && v.len() != dim {
+                return bad(&key, format!("has {} numbers, but the scene has dim = {dim}: give {shape}", v.len()));
+            }
+        }
+        if dim == 3 {
+            for (key, given) in [
+                ("terrain", self.terrain.is_some()),
+                ("release", !self.releases.is_empty()),
+                ("georeference", self.georeference.is_some()),
+                ("reference", self.reference.is_some()),
+            ] {
+                if given {
+                    return bad(key, "is for 2D scenes only (dim = 2); 3D terrain comes from DEM rasters".into());
+                }
+            }
+        } else {
+            for (k, b) in self.boxes.iter().enumerate() {
+                if let Some(side) = b.sides().iter().find(|s| matches!(s, Side::Front | Side::Back)) {
+                    return bad(
+                        &format!("box[{k}].sides"),
+                        format!("{side:?} is a 3D side (y); a 2D box has left, right, bottom, top").to_lowercase(),
+                    );
+                }
+            }
+            if self.periodic.is_some_and(|p| p.y.is_some()) {
+                return bad("periodic.y", "a 2D scene has no y axis (dim = 2)".into());
+            }
+        }
+        if self.periodic.is_some_and(|p| p.x.is_none() && p.y.is_none()) {
+            return bad("periodic", "names no periodic axis: give x = [x0, x1] (or y in 3D)".into());
+        }
+        Ok(())
+    }
+
+    /// Defaults that depend on the dimension: gravity straight down, a wall at rest, an
+    /// open-topped tank.
+    fn resolve_dimension_defaults(&mut self) {
+        let dim = self.dim;
+        let down = |g: f64| {
+            let mut v = [0.0; 3];
+            v[dim - 1] = g;
+            Coords::new(&v[..dim])
+        };
+        if self.gravity.is_empty() {
+            let g: [f64; 2] = default_of("gravity");
+            self.gravity = down(g[1]);
+        }
+        let sides: Vec<Side> = default_of("box[].sides");
+        for b in &mut self.boxes {
+            if b.velocity.is_empty() {
+                b.velocity = Coords::new(&[0.0; 3][..dim]);
+            }
+            if b.sides.is_none() {
+                let mut s = sides.clone();
+                if dim == 3 {
+                    s.extend([Side::Front, Side::Back]);
+                }
+                b.sides = Some(s);
+            }
+        }
     }
 
     pub fn default_scene() -> Scene {
@@ -832,7 +1049,7 @@ impl Scene {
             Ok(t) => t,
             Err(e) => return bad("scene", format!("cannot be checked: {e}")),
         };
-        for p in crate::params::PARAMS {
+        for p in crate::params::all() {
             let (Some(range), Some(v)) = (p.range, lookup(&tree, p.key)) else { continue };
             let v = match v {
                 toml::Value::Float(x) => *x,
@@ -852,7 +1069,7 @@ impl Scene {
             }
         }
         if !self.gravity.iter().all(|g| g.is_finite()) {
-            return bad("gravity", "must be two finite numbers [gx, gz] in m/s^2".into());
+            return bad("gravity", "must be finite numbers [gx, gz] (3D: [gx, gy, gz]) in m/s^2".into());
         }
         if let Some(geo) = &self.georeference {
             if !(geo.origin.iter().all(|v| v.is_finite()) && geo.azimuth_deg.is_finite()) {
@@ -863,27 +1080,31 @@ impl Scene {
             }
         }
         if let Some(per) = &self.periodic {
-            let l = per.x[1] - per.x[0];
-            if !(per.x.iter().all(|v| v.is_finite()) && l >= 2.0 * self.h() * 2.0) {
-                return bad("periodic.x", format!("must span at least two kernel supports (4h = {} m), got {:?}", 4.0 * self.h(), per.x));
-            }
-            let cells = l / self.resolution.dx;
-            if (cells - cells.round()).abs() > 1e-6 {
-                return bad("periodic.x", format!("the period {l} m must be a whole number of dx = {}", self.resolution.dx));
+            for (axis, span) in per.axes() {
+                let key = format!("periodic.{}", ["x", "y"][axis]);
+                let l = span[1] - span[0];
+                if !(span.iter().all(|v| v.is_finite()) && l >= 2.0 * self.h() * 2.0) {
+                    return bad(&key, format!("must span at least two kernel supports (4h = {} m), got {:?}", 4.0 * self.h(), span));
+                }
+                let cells = l / self.resolution.dx;
+                if (cells - cells.round()).abs() > 1e-6 {
+                    return bad(&key, format!("the period {l} m must be a whole number of dx = {}", self.resolution.dx));
+                }
             }
         }
         // Bound the layout before anything is laid out: a huge extent against a tiny dx
         // would otherwise loop or allocate without end.
         let dx = self.resolution.dx;
         let mut sites = 0.0;
-        for r in &self.fluid_blocks {
-            sites += ((r.max[0] - r.min[0]) * (r.max[1] - r.min[1]) / (dx * dx)).abs();
-        }
-        for r in &self.walls {
-            sites += ((r.max[0] - r.min[0]) * (r.max[1] - r.min[1]) / (dx * dx)).abs();
+        // Lattice sites in a box grown by `pad` on every side.
+        let cells = |min: &Coords, max: &Coords, pad: f64| -> f64 {
+            min.iter().zip(max.iter()).map(|(a, b)| ((b - a).abs() + 2.0 * pad) / dx).product::<f64>()
+        };
+        for r in self.fluid_blocks.iter().chain(&self.walls) {
+            sites += cells(&r.min, &r.max, 0.0);
         }
         for b in &self.boxes {
-            sites += 2.0 * ((b.max[0] - b.min[0]).abs() + (b.max[1] - b.min[1]).abs()) / dx * (2.0 * self.resolution.h_factor + 2.0);
+            sites += cells(&b.min, &b.max, (2.0 * self.resolution.h_factor + 1.0) * dx) - cells(&b.min, &b.max, 0.0);
         }
         for r in &self.releases {
             if let Some(poly) = &r.polygon {
@@ -934,14 +1155,19 @@ impl Scene {
                 );
             }
         }
-        let check_rect = |key: String, min: [f64; 2], max: [f64; 2]| -> Result<(), SceneError> {
+        let check_rect = |key: String, min: Coords, max: Coords| -> Result<(), SceneError> {
             if !(min.iter().chain(max.iter()).all(|v| v.is_finite())) {
                 return bad(&key, "corners must be finite".into());
             }
-            if !(max[0] - min[0] >= self.resolution.dx && max[1] - min[1] >= self.resolution.dx) {
+            if !min.iter().zip(max.iter()).all(|(a, b)| b - a >= self.resolution.dx) {
                 return bad(
                     &key,
-                    format!("max must exceed min by at least dx = {} in x and z, got min {:?} max {:?}", self.resolution.dx, min, max),
+                    format!(
+                        "max must exceed min by at least dx = {} along every axis, got min {:?} max {:?}",
+                        self.resolution.dx,
+                        min.as_slice(),
+                        max.as_slice()
+                    ),
                 );
             }
             Ok(())
@@ -954,8 +1180,9 @@ impl Scene {
         }
         for (k, b) in self.boxes.iter().enumerate() {
             check_rect(format!("box[{k}]"), b.min, b.max)?;
-            if b.sides.is_empty() {
-                return bad(&format!("box[{k}].sides"), "must name at least one of left, right, bottom, top".into());
+            if b.sides().is_empty() {
+                let names = if self.dim == 2 { "left, right, bottom, top" } else { "left, right, front, back, bottom, top" };
+                return bad(&format!("box[{k}].sides"), format!("must name at least one of {names}"));
             }
         }
         Ok(())

@@ -19,6 +19,7 @@ use crate::sph::core::density::DensityField;
 use crate::sph::core::kernel::CubicSpline;
 use crate::sph::core::neighbours::NeighbourList;
 use crate::sph::core::particles::Particles;
+use crate::sph::core::space::Vector;
 use crate::sph::core::timestep::{Limit, TimeStepper};
 use crate::sph::effects::outflow::Outflow;
 use crate::sph::effects::rheology_step::RheologyStep;
@@ -60,14 +61,12 @@ pub struct Timings {
 
 /// The state a restart needs, read from an output frame (fluid particles only).
 #[derive(Debug, Clone, Default)]
-pub struct SavedState {
+pub struct SavedState<const D: usize> {
     pub time: f64,
     pub step: u64,
     pub a_max: f64,
-    pub x: Vec<f64>,
-    pub z: Vec<f64>,
-    pub u: Vec<f64>,
-    pub w: Vec<f64>,
+    pub x: Vec<Vector<D>>,
+    pub v: Vec<Vector<D>>,
     pub pressure: Vec<f64>,
     pub density: Vec<f64>,
 }
@@ -90,10 +89,11 @@ pub struct StepReport {
     pub reused_preconditioner: bool,
 }
 
-pub struct Simulation {
+/// A scene's simulation in D dimensions (2: a vertical section, 3: a volume).
+pub struct Simulation<const D: usize> {
     pub scene: Scene,
-    pub particles: Particles,
-    pub kernel: CubicSpline,
+    pub particles: Particles<D>,
+    pub kernel: CubicSpline<D>,
     pub time: f64,
     pub step: u64,
     pub timings: Timings,
@@ -105,32 +105,39 @@ pub struct Simulation {
     rho0: f64,
     /// |g|, m/s^2.
     g: f64,
-    forces: Vec<Box<dyn Force>>,
+    /// Gravity vector, m/s^2 (the last axis vertical).
+    gravity: Vector<D>,
+    forces: Vec<Box<dyn Force<D>>>,
     neighbours: NeighbourList,
-    pressure: Box<dyn PressureScheme>,
+    pressure: Box<dyn PressureScheme<D>>,
     stepper: TimeStepper,
     rheology: Option<RheologyStep>,
     shifting: Option<Shifting>,
-    outflow: Option<Outflow>,
+    outflow: Option<Outflow<D>>,
     a_max: f64,
     cfl_warned: bool,
     /// Seconds booked by stages nested in the one running (see `stage`).
     nested_s: f64,
 }
 
-impl Simulation {
+impl<const D: usize> Simulation<D> {
     /// Lays out the scene and creates the pressure solver; PETSc must be initialised.
-    pub fn new(scene: Scene) -> Result<Simulation, SimError> {
+    /// The scene's `dim` must be D.
+    pub fn new(scene: Scene) -> Result<Simulation<D>, SimError> {
+        if scene.dim != D {
+            return Err(SimError::Setup(format!("the scene is {}D (dim = {}), not {D}D", scene.dim, scene.dim)));
+        }
         let dx = scene.resolution.dx;
-        let kernel = CubicSpline::new(scene.h());
+        let kernel = CubicSpline::<D>::new(scene.h());
         let rho0 = scene.fluid.density;
         let mass = rho0 / kernel.lattice_sum(dx);
-        let particles = crate::layout::particles(&scene, mass);
+        let particles = crate::layout::particles::<D>(&scene, mass);
         if particles.n_fluid == 0 {
             return Err(SimError::Setup("the scene has no fluid particles".into()));
         }
-        let g = (scene.gravity[0].powi(2) + scene.gravity[1].powi(2)).sqrt();
-        let mut forces: Vec<Box<dyn Force>> = vec![Box::new(Gravity(scene.gravity))];
+        let gravity = Vector::<D>::from_fn(|a, _| scene.gravity[a]);
+        let g = gravity.iter().map(|c| c.powi(2)).sum::<f64>().sqrt();
+        let mut forces: Vec<Box<dyn Force<D>>> = vec![Box::new(Gravity(gravity))];
         if particles.n_wall() > 0 && scene.walls_spec.repulsion {
             // Energy scale of the flow: its deepest column. (The whole vertical extent
             // would make a long slope's repulsion stiff enough to launch toe particles.)
@@ -171,7 +178,7 @@ impl Simulation {
             h,
         };
         stepper.check_fixed(g).map_err(SimError::Setup)?;
-        let pressure: Box<dyn PressureScheme> = match scene.pressure.scheme {
+        let pressure: Box<dyn PressureScheme<D>> = match scene.pressure.scheme {
             PressureSchemeKind::ShaoLo => Box::new(ShaoLo::new(
                 &scene.solver.ppe_ksp_defaults(),
                 scene.solver.rebuild_preconditioner_every,
@@ -182,7 +189,7 @@ impl Simulation {
                 DeficiencyTable::new(&kernel, dx),
             )?),
         };
-        let neighbours = NeighbourList::build_periodic(&particles.x, &particles.z, kernel.support(), particles.period);
+        let neighbours = NeighbourList::build_with_walls(&particles.x, particles.n_fluid, kernel.support(), &particles.periods);
         let outflow = Outflow::new(&particles, 2.0 * kernel.h);
         let mut warnings = Vec::new();
         if particles.n_wall() == 0 && g > 0.0 {
@@ -205,6 +212,7 @@ impl Simulation {
             ppe_iterations_total: 0,
             rho0,
             g,
+            gravity,
             forces,
             neighbours,
             pressure,
@@ -236,8 +244,10 @@ impl Simulation {
         e.extend(self.rheology.iter().map(|r| r.describe()));
         e.push(self.pressure.describe());
         e.extend(self.post_step_effects().map(|p| p.describe()));
-        if self.particles.period.is_some() {
-            e.push("periodic x".into());
+        for (a, per) in self.particles.periods.iter().enumerate() {
+            if per.is_some() {
+                e.push(format!("periodic {}", crate::sph::core::space::axis_names(D)[a]));
+            }
         }
         e
     }
@@ -259,7 +269,7 @@ impl Simulation {
     }
 
     /// The post-step effects the scene runs, in order.
-    fn post_step_effects(&self) -> impl Iterator<Item = &dyn Effect> {
+    fn post_step_effects(&self) -> impl Iterator<Item = &dyn Effect> + '_ {
         let shifting = self.shifting.as_ref().map(|s| s as &dyn Effect);
         let outflow = self.outflow.as_ref().map(|o| o as &dyn Effect);
         shifting.into_iter().chain(outflow)
@@ -283,14 +293,13 @@ impl Simulation {
     /// Largest fluid speed.
     pub fn u_max(&self) -> f64 {
         let p = &self.particles;
-        (0..p.n_fluid).into_par_iter().map(|i| (p.u[i] * p.u[i] + p.w[i] * p.w[i]).sqrt()).reduce(|| 0.0, f64::max)
+        p.v[..p.n_fluid].par_iter().map(|v| v.norm()).reduce(|| 0.0, f64::max)
     }
 
-    /// Largest x of any fluid particle.
     /// Largest x of a fluid particle still in the domain.
     pub fn front(&self) -> f64 {
         let p = &self.particles;
-        (0..p.n_fluid).filter(|&i| !self.is_lost(i)).map(|i| p.x[i]).fold(f64::NEG_INFINITY, f64::max)
+        (0..p.n_fluid).filter(|&i| !self.is_lost(i)).map(|i| p.x[i][0]).fold(f64::NEG_INFINITY, f64::max)
     }
 
     /// Whether fluid particle i has left the domain (see `sph::outflow`).
@@ -308,26 +317,27 @@ impl Simulation {
     /// and the last step's largest acceleration. The neighbour list is rebuilt at the
     /// restored positions (the uninterrupted run had it from the last predictor's x*,
     /// which differs only in pairs at the edge of the support, where W vanishes).
-    pub fn restore(&mut self, state: &SavedState) -> Result<(), SimError> {
+    pub fn restore(&mut self, state: &SavedState<D>) -> Result<(), SimError> {
         let p = &mut self.particles;
         let nf = p.n_fluid;
-        for (name, v) in
-            [("x", &state.x), ("z", &state.z), ("u", &state.u), ("w", &state.w), ("pressure", &state.pressure), ("density", &state.density)]
-        {
-            if v.len() != nf {
-                return Err(SimError::Setup(format!("the restart frame has {} values of {name} for {nf} fluid particles", v.len())));
+        for (name, n) in [
+            ("positions", state.x.len()),
+            ("velocities", state.v.len()),
+            ("pressure", state.pressure.len()),
+            ("density", state.density.len()),
+        ] {
+            if n != nf {
+                return Err(SimError::Setup(format!("the restart frame has {n} values of {name} for {nf} fluid particles")));
             }
         }
         p.x[..nf].copy_from_slice(&state.x);
-        p.z[..nf].copy_from_slice(&state.z);
-        p.u[..nf].copy_from_slice(&state.u);
-        p.w[..nf].copy_from_slice(&state.w);
+        p.v[..nf].copy_from_slice(&state.v);
         p.pressure[..nf].copy_from_slice(&state.pressure);
         p.density[..nf].copy_from_slice(&state.density);
         self.time = state.time;
         self.step = state.step;
         self.a_max = state.a_max;
-        self.neighbours = NeighbourList::build_periodic(&p.x, &p.z, self.kernel.support(), p.period);
+        self.neighbours = NeighbourList::build_with_walls(&p.x, p.n_fluid, self.kernel.support(), &p.periods);
         if let Some(out) = self.outflow.as_mut() {
             out.freeze(p);
         }
@@ -345,7 +355,7 @@ impl Simulation {
     /// deposit that is at rest from ever counting as stopped.
     pub fn kinetic_energy_bulk(&self) -> f64 {
         let p = &self.particles;
-        let mut v2: Vec<f64> = (0..p.n_fluid).filter(|&i| !self.is_lost(i)).map(|i| p.u[i] * p.u[i] + p.w[i] * p.w[i]).collect();
+        let mut v2: Vec<f64> = (0..p.n_fluid).filter(|&i| !self.is_lost(i)).map(|i| p.v[i].norm_squared()).collect();
         let keep = v2.len() - (0.01 * v2.len() as f64).ceil() as usize;
         v2.sort_unstable_by(|a, b| a.total_cmp(b));
         0.5 * p.mass * v2[..keep].iter().sum::<f64>()
@@ -354,7 +364,7 @@ impl Simulation {
     /// Kinetic energy of the fluid (J per metre of depth).
     pub fn kinetic_energy(&self) -> f64 {
         let p = &self.particles;
-        0.5 * p.mass * (0..p.n_fluid).map(|i| p.u[i] * p.u[i] + p.w[i] * p.w[i]).sum::<f64>()
+        0.5 * p.mass * p.v[..p.n_fluid].iter().map(|v| v.norm_squared()).sum::<f64>()
     }
 
     /// Advances one step, no further than `t_stop`.
@@ -428,35 +438,33 @@ impl Simulation {
     /// Stage 1, the predictor: u* = u^n + dt (g + forces + viscous) and
     /// x* = x^n + dt (u* - dt g). Returns the state at the start of the step and the
     /// implicit viscous solve's iterations and residual.
-    fn predict(&mut self, dt: f64) -> Result<(StepStart, (u32, f64)), SimError> {
+    fn predict(&mut self, dt: f64) -> Result<(StepStart<D>, (u32, f64)), SimError> {
         let rho0 = self.rho0;
         let nf = self.particles.n_fluid;
         // Forces use the neighbour list of the previous step's x*: pairs that entered
         // the support since then contribute with W ~ 0 at its edge.
-        let mut ax = vec![0.0; nf];
-        let mut az = vec![0.0; nf];
+        let mut accel = vec![Vector::<D>::zeros(); nf];
         {
             let ctx = ForceContext { particles: &self.particles, neighbours: &self.neighbours, kernel: &self.kernel, dt, gravity: self.g };
             for f in &self.forces {
                 let tf = Instant::now();
-                f.accumulate(&ctx, &mut ax, &mut az);
+                f.accumulate(&ctx, &mut accel);
                 *self.timings.forces.entry(f.name()).or_insert(0.0) += tf.elapsed().as_secs_f64();
             }
         }
         if self.rheology.is_some() {
             self.stage(Stage::Viscous, |s| {
                 let rs = s.rheology.as_mut().expect("checked above");
-                rs.update(&s.particles, &s.neighbours, &s.kernel, rho0, &mut ax, &mut az);
+                rs.update(&s.particles, &s.neighbours, &s.kernel, rho0, &mut accel);
             });
         }
         // The force criterion must see the predictor's acceleration (gravity), not only
         // the net one: at rest the net acceleration vanishes but x* still moves dt^2 g.
-        let a_pred = ax.iter().zip(&az).map(|(a, b)| (a * a + b * b).sqrt()).fold(0.0, f64::max);
+        let a_pred = accel.iter().map(|a| a.norm()).fold(0.0, f64::max);
         let p = &mut self.particles;
-        let start = StepStart { x: p.x[..nf].to_vec(), z: p.z[..nf].to_vec(), u: p.u[..nf].to_vec(), w: p.w[..nf].to_vec(), a_pred };
-        for i in 0..nf {
-            p.u[i] += dt * ax[i];
-            p.w[i] += dt * az[i];
+        let start = StepStart { x: p.x[..nf].to_vec(), v: p.v[..nf].to_vec(), a_pred };
+        for (v, a) in p.v[..nf].iter_mut().zip(&accel) {
+            *v += a * dt;
         }
         let mut viscous = (0, 0.0);
         if self.rheology.as_ref().is_some_and(|r| r.implicit.is_some()) {
@@ -465,11 +473,10 @@ impl Simulation {
         // x* leaves out gravity's dt^2 g: the PPE's wall mirror already carries the
         // hydrostatic part, and a source that also saw the fluid sink into the walls
         // would count gravity twice (the fluid would lift off the floor).
-        let (gx, gz) = (self.scene.gravity[0], self.scene.gravity[1]);
+        let g = self.gravity;
         let p = &mut self.particles;
         for i in 0..nf {
-            p.x[i] += dt * (p.u[i] - dt * gx);
-            p.z[i] += dt * (p.w[i] - dt * gz);
+            p.x[i] += (p.v[i] - g * dt) * dt;
         }
         Ok((start, viscous))
     }
@@ -480,17 +487,17 @@ impl Simulation {
         let Some(rs) = self.rheology.as_mut() else { return Ok((0, 0.0)) };
         let Some(stats) = rs.solve(&mut self.particles, &self.neighbours, &self.kernel, self.rho0, dt) else { return Ok((0, 0.0)) };
         let stats = stats?;
-        for s in [&stats.u, &stats.w] {
+        for s in &stats.components {
             SimError::check_solve("viscous", s, self.step + 1, self.time + dt)?;
         }
-        Ok((stats.iterations, stats.u.residual_norm.max(stats.w.residual_norm)))
+        Ok((stats.iterations, stats.components.iter().map(|s| s.residual_norm).fold(0.0, f64::max)))
     }
 
     /// Stage 2: neighbours at x*.
     fn find_neighbours(&mut self) {
         let p = &mut self.particles;
         p.wrap();
-        self.neighbours = NeighbourList::build_periodic(&p.x, &p.z, self.kernel.support(), p.period);
+        self.neighbours = NeighbourList::build_with_walls(&p.x, p.n_fluid, self.kernel.support(), &p.periods);
     }
 
     /// Stage 3: density at x*, raw (surface test, PPE source) and normalised.
@@ -503,7 +510,7 @@ impl Simulation {
 
     /// Stages 4-6: the pressure scheme's projection (for Shao & Lo: the PPE assembled
     /// and solved, wall pressures, the corrector). Its own stage times are booked here.
-    fn project(&mut self, start: &StepStart, density: &DensityField, dt: f64) -> Result<ProjectionReport, SimError> {
+    fn project(&mut self, start: &StepStart<D>, density: &DensityField, dt: f64) -> Result<ProjectionReport, SimError> {
         let mut step = ProjectionStep {
             particles: &mut self.particles,
             neighbours: &self.neighbours,
@@ -511,7 +518,7 @@ impl Simulation {
             density,
             start,
             rho0: self.rho0,
-            gravity: self.scene.gravity,
+            gravity: self.gravity,
             dt,
             step: self.step + 1,
             time: self.time,
@@ -546,7 +553,7 @@ impl Simulation {
 
     /// Applies a post-step effect (taken out of `self` for the call); a warning it gives
     /// is printed and kept, up to 20.
-    fn post_step(&mut self, effect: &mut dyn PostStep, density: &DensityField, dt: f64) {
+    fn post_step(&mut self, effect: &mut dyn PostStep<D>, density: &DensityField, dt: f64) {
         let mut ctx = PostStepContext {
             particles: &mut self.particles,
             neighbours: &self.neighbours,
@@ -588,13 +595,18 @@ impl Timings {
     }
 }
 
-/// The thickest vertical column of fluid at the start, on dx-wide bins in x.
-fn deepest_column(p: &Particles, dx: f64) -> f64 {
-    let mut columns: std::collections::HashMap<i64, (f64, f64)> = std::collections::HashMap::new();
-    for i in 0..p.n_fluid {
-        let c = columns.entry((p.x[i] / dx).floor() as i64).or_insert((f64::INFINITY, f64::NEG_INFINITY));
-        c.0 = c.0.min(p.z[i]);
-        c.1 = c.1.max(p.z[i]);
+/// The thickest vertical column of fluid at the start, on dx-wide bins of the
+/// horizontal axes.
+fn deepest_column<const D: usize>(p: &Particles<D>, dx: f64) -> f64 {
+    let mut columns: std::collections::HashMap<[i64; 2], (f64, f64)> = std::collections::HashMap::new();
+    for x in &p.x[..p.n_fluid] {
+        let mut bin = [0i64; 2];
+        for a in 0..D - 1 {
+            bin[a] = (x[a] / dx).floor() as i64;
+        }
+        let c = columns.entry(bin).or_insert((f64::INFINITY, f64::NEG_INFINITY));
+        c.0 = c.0.min(x[D - 1]);
+        c.1 = c.1.max(x[D - 1]);
     }
     columns.values().map(|(lo, hi)| hi - lo + dx).fold(dx, f64::max)
 }

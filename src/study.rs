@@ -66,7 +66,7 @@ pub fn run(path: &Path, dxs: &[f64], rtols: &[f64], h_factors: &[f64], progress:
                     crate::errln!("study: dx = {dx}, h/dx = {h}, rtol = {rtol:e}");
                 }
                 let started = Instant::now();
-                let mut sim = Simulation::new(scene)?;
+                let mut sim = Simulation::<2>::new(scene)?;
                 let Measured { error, what: w, .. } = reference::measure(&mut sim, spec.kind, data.as_deref())
                     .with_context(|| format!("the run at dx = {dx}, h/dx = {h}, rtol = {rtol:e}"))?;
                 let wall_s = started.elapsed().as_secs_f64();

@@ -10,6 +10,18 @@
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+use crate::params::{p, Param};
+
+/// The scene keys this module reads, declared once (`params` gathers every module's).
+#[rustfmt::skip]
+pub const PARAMS: &[Param] = &[
+    p("terrain.profile", "string", "-", None, "", "terrain polyline CSV (x, z), relative to the scene file; or terrain.points"),
+    p("terrain.points", "[[x, z], ...]", "-", None, "m", "the terrain polyline inline, x strictly increasing"),
+    p("release[].polygon", "[[x, z], ...]", "-", None, "m", "release zone: at least three vertices in order, not crossing; filled with fluid above the terrain"),
+    p("release[].pre_failure", "string", "-", None, "", "pre-failure surface CSV: the fluid is the mass between it and the terrain"),
+    p("release[].pre_failure_points", "[[x, z], ...]", "-", None, "m", "the pre-failure surface inline"),
+];
+
 /// A terrain polyline, validated.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Profile {

@@ -224,6 +224,31 @@ fn vectors_of_the_wrong_dimension_are_refused() {
     refuses_scene(p, &["point 1", "two numbers"]);
 }
 
+/// The 3D channel case with `from` replaced by `to`.
+fn channel_with(from: &str, to: &str) -> PathBuf {
+    let text = std::fs::read_to_string(case("dam_break_channel_3d.toml")).unwrap();
+    assert!(text.contains(from), "{from:?} not in the 3D channel scene");
+    let p = tmp(&format!("channel-{:x}.toml", fxhash(from, to)));
+    std::fs::write(&p, text.replacen(from, to, 1)).unwrap();
+    p
+}
+
+#[test]
+fn dimension_errors_name_the_key() {
+    // A 2D vector in a 3D scene, and a 3D one in a 2D scene, name the key and its line.
+    refuses_scene(channel_with("min = [0.0, 0.0, 0.0]", "min = [0.0, 0.0]"), &["fluid_block[0].min", "line", "three numbers [x, y, z]"]);
+    refuses_scene(channel_with("dim = 3", "dim = 4"), &["dim", "must be 2", "or 3"]);
+    refuses_scene(channel_with("dim = 3", "dim = 2"), &["fluid_block[0].min", "dim = 2", "two numbers"]);
+    refuses_scene(
+        dam_break_with("sides = [\"left\", \"right\", \"bottom\"]", "sides = [\"left\", \"front\"]"),
+        &["box[0].sides", "front", "3d side"],
+    );
+    refuses_scene(dam_break_with("[[box]]", "[periodic]\ny = [0.0, 0.04]\n\n[[box]]"), &["periodic.y", "no y axis"]);
+    // What only 2D scenes have is refused in 3D, not ignored.
+    refuses_scene(channel_with("[periodic]", "[terrain]\npoints = [[0.0, 0.0], [1.0, 0.0]]\n\n[periodic]"), &["terrain", "2D scenes only"]);
+    refuses_scene(channel_with("[periodic]\ny = [0.0, 0.04]", "[periodic]"), &["periodic", "names no periodic axis"]);
+}
+
 #[test]
 fn range_errors_name_the_line_also_under_set() {
     let text = std::fs::read_to_string(case("dam_break.toml")).unwrap();

@@ -17,19 +17,19 @@ fn bingham_poiseuille_plug() {
     let half = tau_y / g;
     let u_plug = g * (0.5 * l - half).powi(2) / (2.0 * eta);
     let end = scene.time.end;
-    let mut sim = Simulation::new(scene).unwrap();
+    let mut sim = Simulation::<2>::new(scene).unwrap();
     common::run_to(&mut sim, end);
     let p = &sim.particles;
     let (etas, _) = sim.rheology_fields().unwrap();
     // Unyielded: eta' far above eta (shear rate below tau_y / (99 eta)).
     let plug: Vec<usize> = (0..p.n_fluid).filter(|&i| etas[i] > 100.0 * eta).collect();
-    let zs: Vec<f64> = plug.iter().map(|&i| p.z[i]).collect();
+    let zs: Vec<f64> = plug.iter().map(|&i| p.x[i][1]).collect();
     let (zmin, zmax) = zs.iter().fold((f64::MAX, f64::MIN), |(a, b), &z| (a.min(z), b.max(z)));
     // Particle centres of the plug lie within it: the half-width is to the outer centres + dx/2.
     let measured_half = 0.5 * (zmax - zmin) + 0.5 * dx;
-    let centre = (0..p.n_fluid).filter(|&i| (p.z[i] - 0.5 * l).abs() < 0.5 * dx + 1e-9).map(|i| p.u[i]).sum::<f64>()
-        / (0..p.n_fluid).filter(|&i| (p.z[i] - 0.5 * l).abs() < 0.5 * dx + 1e-9).count().max(1) as f64;
-    let plug_u = plug.iter().map(|&i| p.u[i]).sum::<f64>() / plug.len().max(1) as f64;
+    let centre = (0..p.n_fluid).filter(|&i| (p.x[i][1] - 0.5 * l).abs() < 0.5 * dx + 1e-9).map(|i| p.v[i][0]).sum::<f64>()
+        / (0..p.n_fluid).filter(|&i| (p.x[i][1] - 0.5 * l).abs() < 0.5 * dx + 1e-9).count().max(1) as f64;
+    let plug_u = plug.iter().map(|&i| p.v[i][0]).sum::<f64>() / plug.len().max(1) as f64;
     println!(
         "bingham poiseuille: {} particles, {} steps, plug half-width {:.4} m (exact {half:.4}, {} plug particles), plug velocity {plug_u:.4} (centre {centre:.4}) vs exact {u_plug:.4} ({:+.2} %)",
         p.n_fluid,
@@ -54,16 +54,16 @@ fn bingham_couette_wall_shear_stress() {
     let dx = scene.resolution.dx;
     let exact = tau_y + eta * speed / gap;
     let end = scene.time.end;
-    let mut sim = Simulation::new(scene).unwrap();
+    let mut sim = Simulation::<2>::new(scene).unwrap();
     common::run_to(&mut sim, end);
     let p = &sim.particles;
     let (etas, shear) = sim.rheology_fields().unwrap();
     let stress = |i: usize| etas[i] * shear[i];
-    let wall_rows: Vec<usize> = (0..p.n_fluid).filter(|&i| p.z[i] < dx || p.z[i] > gap - dx).collect();
+    let wall_rows: Vec<usize> = (0..p.n_fluid).filter(|&i| p.x[i][1] < dx || p.x[i][1] > gap - dx).collect();
     let tau_wall = wall_rows.iter().map(|&i| stress(i)).sum::<f64>() / wall_rows.len() as f64;
     let tau_mean = (0..p.n_fluid).map(stress).sum::<f64>() / p.n_fluid as f64;
     // The velocity profile is linear: u = U z / H.
-    let u_err = (0..p.n_fluid).map(|i| (p.u[i] - speed * p.z[i] / gap).abs()).fold(0.0, f64::max) / speed;
+    let u_err = (0..p.n_fluid).map(|i| (p.v[i][0] - speed * p.x[i][1] / gap).abs()).fold(0.0, f64::max) / speed;
     println!(
         "bingham couette: {} particles, {} steps, wall shear stress {tau_wall:.4} Pa, mean {tau_mean:.4} Pa, exact {exact:.4} Pa ({:+.2} %), max velocity error {:.2} % of U",
         p.n_fluid,
@@ -84,7 +84,7 @@ fn slope_speeds(tau_y: f64) -> (f64, f64, f64) {
     let g = scene.gravity;
     let h = scene.fluid_blocks[0].max[1];
     let drive = scene.fluid.density * g[0] * h;
-    let mut sim = Simulation::new(scene).unwrap();
+    let mut sim = Simulation::<2>::new(scene).unwrap();
     common::run_to(&mut sim, 0.5);
     let half = sim.u_max();
     common::run_to(&mut sim, 1.0);

@@ -11,7 +11,7 @@ fn front_follows_martin_moyce() {
     let tank = scene.boxes[0].max[0];
     let wall_top = scene.boxes[0].max[1];
     let reference = runout::reference::read_xy_csv(&common::reference("martin_moyce_1952_n1_front.csv")).unwrap();
-    let mut sim = Simulation::new(scene).unwrap();
+    let mut sim = Simulation::<2>::new(scene).unwrap();
     let measured = runout::reference::measure(&mut sim, ReferenceKind::MartinMoyceFront, Some(&reference)).unwrap();
     let worst = measured.error;
     let rows: Vec<String> = measured
@@ -29,7 +29,7 @@ fn front_follows_martin_moyce() {
     // fly over the top of the tank).
     let p = &sim.particles;
     for i in 0..p.n_fluid {
-        let inside_walls = p.z[i] > wall_top || (p.x[i] > 0.0 && p.x[i] < tank);
-        assert!(p.z[i] > 0.0 && inside_walls, "fluid particle {i} in a wall at ({}, {})", p.x[i], p.z[i]);
+        let inside_walls = p.x[i][1] > wall_top || (p.x[i][0] > 0.0 && p.x[i][0] < tank);
+        assert!(p.x[i][1] > 0.0 && inside_walls, "fluid particle {i} in a wall at ({}, {})", p.x[i][0], p.x[i][1]);
     }
 }

@@ -10,24 +10,24 @@ use runout::scene::Scene;
 use runout::simulation::Simulation;
 
 /// Potential energy of the fluid relative to z = 0 (J per metre of depth).
-fn potential(sim: &Simulation) -> f64 {
+fn potential(sim: &Simulation<2>) -> f64 {
     let p = &sim.particles;
     let g = -sim.scene.gravity[1];
-    (0..p.n_fluid).filter(|&i| !sim.is_lost(i)).map(|i| p.mass * g * p.z[i]).sum()
+    (0..p.n_fluid).filter(|&i| !sim.is_lost(i)).map(|i| p.mass * g * p.x[i][1]).sum()
 }
 
 /// Runs to `end` checking the criteria every `every` s; `inside_wall` says whether a
 /// point lies inside solid. Returns (largest (KE - PE released) / PE available, largest
 /// speed).
-fn run_checked(sim: &mut Simulation, end: f64, every: f64, inside_wall: &dyn Fn(f64, f64) -> bool) -> (f64, f64) {
+fn run_checked(sim: &mut Simulation<2>, end: f64, every: f64, inside_wall: &dyn Fn(f64, f64) -> bool) -> (f64, f64) {
     run_checked_steps(sim, end, u64::MAX, every, inside_wall)
 }
 
 /// `run_checked`, stopping also after `max_steps` steps.
-fn run_checked_steps(sim: &mut Simulation, end: f64, max_steps: u64, every: f64, inside_wall: &dyn Fn(f64, f64) -> bool) -> (f64, f64) {
+fn run_checked_steps(sim: &mut Simulation<2>, end: f64, max_steps: u64, every: f64, inside_wall: &dyn Fn(f64, f64) -> bool) -> (f64, f64) {
     let pe0 = potential(sim);
     let p = &sim.particles;
-    let floor = p.z[p.n_fluid..].iter().cloned().fold(f64::INFINITY, f64::min);
+    let floor = p.x[p.n_fluid..].iter().map(|x| x[1]).fold(f64::INFINITY, f64::min);
     let available = pe0 - p.n_fluid as f64 * p.mass * -sim.scene.gravity[1] * floor;
     let (mut worst_excess, mut vmax): (f64, f64) = (f64::NEG_INFINITY, 0.0);
     let mut t = 0.0;
@@ -39,12 +39,12 @@ fn run_checked_steps(sim: &mut Simulation, end: f64, max_steps: u64, every: f64,
         let p = &sim.particles;
         for i in 0..p.n_fluid {
             assert!(
-                p.x[i].is_finite() && p.z[i].is_finite() && p.u[i].is_finite() && p.w[i].is_finite(),
+                p.x[i][0].is_finite() && p.x[i][1].is_finite() && p.v[i][0].is_finite() && p.v[i][1].is_finite(),
                 "particle {i} not finite at t = {t}"
             );
             if !sim.is_lost(i) {
-                assert!(!inside_wall(p.x[i], p.z[i]), "fluid particle {i} inside solid at ({}, {}), t = {t}", p.x[i], p.z[i]);
-                vmax = vmax.max((p.u[i] * p.u[i] + p.w[i] * p.w[i]).sqrt());
+                assert!(!inside_wall(p.x[i][0], p.x[i][1]), "fluid particle {i} inside solid at ({}, {}), t = {t}", p.x[i][0], p.x[i][1]);
+                vmax = vmax.max((p.v[i][0] * p.v[i][0] + p.v[i][1] * p.v[i][1]).sqrt());
             }
         }
         let released = pe0 - potential(sim);
@@ -61,7 +61,7 @@ fn dam_break_overturning_on_the_far_wall() {
     // particles fly off as single particles.
     let _petsc = common::init();
     let scene = common::load("dam_break.toml");
-    let mut sim = Simulation::new(scene).unwrap();
+    let mut sim = Simulation::<2>::new(scene).unwrap();
     let (ratio, vmax) = run_checked(&mut sim, 0.8, 0.02, &|x, z| z < 0.0 || (!(0.0..=0.6).contains(&x) && z < 0.3));
     println!("overturning dam break to 0.8 s: KE - PE released <= {:.2} % of the PE available, max speed {vmax:.2} m/s", 100.0 * ratio);
 }
@@ -73,7 +73,7 @@ fn closed_tank_with_no_free_surface_stays_at_rest() {
     let _petsc = common::init();
     let text = "name = \"closed\"\n[fluid]\ndensity = 1000.0\nviscosity = 1.0\n[resolution]\ndx = 0.01\n[time]\nend = 0.5\ndt_max = 0.002\n\
         [[fluid_block]]\nmin = [0.0, 0.0]\nmax = [0.2, 0.2]\n[[box]]\nmin = [0.0, 0.0]\nmax = [0.2, 0.2]\nsides = [\"left\", \"right\", \"bottom\", \"top\"]\n";
-    let mut sim = Simulation::new(Scene::from_str(text, "closed.toml").unwrap()).unwrap();
+    let mut sim = Simulation::<2>::new(Scene::from_str(text, "closed.toml").unwrap()).unwrap();
     let outside = |x: f64, z: f64| !(0.0..=0.2).contains(&x) || !(0.0..=0.2).contains(&z);
     let (_, vmax) = run_checked(&mut sim, 0.5, 0.05, &outside);
     let scale = (9.81f64 * 0.2).sqrt();
@@ -90,7 +90,7 @@ fn nearly_full_closed_tank_tipped_against_its_lid() {
     let _petsc = common::init();
     let text = "name = \"filling\"\ngravity = [3.0, -9.81]\n[fluid]\ndensity = 1000.0\nviscosity = 1.0\n[resolution]\ndx = 0.01\n[time]\nend = 0.5\ndt_max = 0.002\n\
         [[fluid_block]]\nmin = [0.0, 0.0]\nmax = [0.2, 0.19]\n[[box]]\nmin = [0.0, 0.0]\nmax = [0.2, 0.2]\nsides = [\"left\", \"right\", \"bottom\", \"top\"]\n";
-    let mut sim = Simulation::new(Scene::from_str(text, "filling.toml").unwrap()).unwrap();
+    let mut sim = Simulation::<2>::new(Scene::from_str(text, "filling.toml").unwrap()).unwrap();
     let outside = |x: f64, z: f64| !(0.0..=0.2).contains(&x) || !(0.0..=0.2).contains(&z);
     let (ratio, vmax) = run_checked(&mut sim, 0.5, 0.01, &outside);
     println!("filling tank: KE - PE released <= {:.2} % of the PE available, max speed {vmax:.3} m/s", 100.0 * ratio);
@@ -107,7 +107,7 @@ fn release_over_a_near_vertical_cliff_and_a_sharp_corner() {
         [[release]]\npolygon = [[0.0, 1.0], [0.5, 1.0], [0.5, 1.2], [0.0, 1.2]]\n[[box]]\nmin = [0.0, 0.0]\nmax = [3.0, 2.0]\nsides = [\"left\"]\n";
     let scene = Scene::from_str(text, "cliff.toml").unwrap();
     let profile = scene.profile.clone().unwrap();
-    let mut sim = Simulation::new(scene).unwrap();
+    let mut sim = Simulation::<2>::new(scene).unwrap();
     let below = move |x: f64, z: f64| profile.elevation(x).is_some_and(|zt| z < zt - 0.01) || (x < 0.0 && z < 2.0);
     let (ratio, vmax) = run_checked(&mut sim, 1.5, 0.05, &below);
     println!(
@@ -127,7 +127,7 @@ fn coarse_and_narrow_kernels_stay_stable() {
             .replace("dx = 0.005", &format!("dx = {dx}"))
             .replace("h_factor = 2.0", &format!("h_factor = {hf}"))
             .replace("max = [0.1, 0.1]", if dx > 0.01 { "max = [0.2, 0.2]" } else { "max = [0.1, 0.1]" });
-        let mut sim = Simulation::new(Scene::from_str(&text, "variant.toml").unwrap()).unwrap();
+        let mut sim = Simulation::<2>::new(Scene::from_str(&text, "variant.toml").unwrap()).unwrap();
         let n = sim.particles.n_fluid;
         let (ratio, vmax) = run_checked(&mut sim, 0.25, 0.05, &|x, z| z < 0.0 || (!(0.0..=0.6).contains(&x) && z < 0.3));
         println!(
@@ -148,7 +148,7 @@ fn density_from_air_to_rock_scales_out() {
         let text = base
             .replace("density = 1000.0", &format!("density = {rho:.1}"))
             .replace("viscosity = 1.0e-3", &format!("viscosity = {:e}", 1e-6 * rho));
-        let mut sim = Simulation::new(Scene::from_str(&text, "rho.toml").unwrap()).unwrap();
+        let mut sim = Simulation::<2>::new(Scene::from_str(&text, "rho.toml").unwrap()).unwrap();
         let (ratio, _) = run_checked(&mut sim, 0.15, 0.05, &|x, z| z < 0.0 || (!(0.0..=0.6).contains(&x) && z < 0.3));
         println!("rho = {rho}: front {:.5} m at 0.15 s, KE - PE released <= {:.2} %", sim.front(), 100.0 * ratio);
         fronts.push(sim.front());
@@ -172,7 +172,7 @@ fn wenjia_for_20000_steps(shifting: bool) {
     assert_eq!(scene.shifting.is_some(), shifting);
     let profile = scene.profile.clone().unwrap();
     let dx = scene.resolution.dx;
-    let mut sim = Simulation::new(scene).unwrap();
+    let mut sim = Simulation::<2>::new(scene).unwrap();
     let pe0 = potential(&sim);
     let below = move |x: f64, z: f64| profile.elevation(x).is_some_and(|zt| z < zt - 0.5 * dx);
     let started = std::time::Instant::now();

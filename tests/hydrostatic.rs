@@ -17,14 +17,14 @@ fn hydrostatic_pressure_and_rest() {
     let surface = block.max[1];
     let height = block.max[1] - block.min[1];
     let end = scene.time.end;
-    let mut sim = Simulation::new(scene).unwrap();
+    let mut sim = Simulation::<2>::new(scene).unwrap();
     let mut its = Vec::new();
     while sim.time < end - 1e-12 {
         its.push(sim.advance(end).unwrap().ppe_iterations);
     }
     let p = &sim.particles;
     // Least-squares fit p = a + b z over particles deeper than 2 dx.
-    let pts: Vec<(f64, f64)> = (0..p.n_fluid).filter(|&i| surface - p.z[i] > 2.0 * dx).map(|i| (p.z[i], p.pressure[i])).collect();
+    let pts: Vec<(f64, f64)> = (0..p.n_fluid).filter(|&i| surface - p.x[i][1] > 2.0 * dx).map(|i| (p.x[i][1], p.pressure[i])).collect();
     let n = pts.len() as f64;
     let (sz, sp) = pts.iter().fold((0.0, 0.0), |(a, b), &(z, pr)| (a + z, b + pr));
     let (mz, mp) = (sz / n, sp / n);
@@ -61,6 +61,6 @@ fn hydrostatic_pressure_and_rest() {
     assert!((surface - zero_level).abs() < 0.25 * dx, "p = 0 level {zero_level} m vs surface {surface} m");
     assert!(l2 < 0.01, "L2 pressure error {l2}");
     for i in 0..p.n_fluid {
-        assert!(p.x[i] > x0 && p.x[i] < x1 && p.z[i] > 0.0, "fluid particle {i} left the tank: ({}, {})", p.x[i], p.z[i]);
+        assert!(p.x[i][0] > x0 && p.x[i][0] < x1 && p.x[i][1] > 0.0, "fluid particle {i} left the tank: ({}, {})", p.x[i][0], p.x[i][1]);
     }
 }

@@ -15,7 +15,7 @@ fn laigle_runs_at_the_papers_dt_and_comes_to_rest() {
     scene.resolution.dx = 0.01;
     let h0 = scene.fluid_blocks[0].max[1];
     let t_ref = (h0 / 9.81f64).sqrt();
-    let mut sim = Simulation::new(scene).unwrap();
+    let mut sim = Simulation::<2>::new(scene).unwrap();
     let mut rows = Vec::new();
     let (mut ke_peak, mut ke_last) = (0.0f64, 0.0);
     let mut front_t15 = 0.0;
@@ -40,7 +40,7 @@ fn laigle_runs_at_the_papers_dt_and_comes_to_rest() {
     println!("laigle (dx = 1 cm, {} steps): {}", sim.step, rows.join(", "));
     let p = &sim.particles;
     for i in 0..p.n_fluid {
-        assert!(p.u[i].is_finite() && p.z[i] > 0.0, "particle {i}");
+        assert!(p.v[i][0].is_finite() && p.x[i][1] > 0.0, "particle {i}");
     }
     assert!(ke_last < 0.01 * ke_peak, "comes to rest: KE {ke_last:.3e} vs peak {ke_peak:.3e}");
     assert!(front_t20 > 1.5 && front_t20 < 3.0, "deposit front X = {front_t20}");
@@ -52,7 +52,7 @@ fn explicit_viscosity_is_refused_at_the_papers_dt() {
     let _petsc = common::init();
     let mut scene = common::load("laigle2007.toml");
     scene.viscous.scheme = Some(ViscousScheme::Explicit);
-    match Simulation::new(scene) {
+    match Simulation::<2>::new(scene) {
         Err(SimError::Setup(msg)) => assert!(msg.contains("viscous limit") && msg.contains("2.5e-3"), "{msg}"),
         Err(e) => panic!("unexpected error {e}"),
         Ok(_) => panic!("explicit viscosity at dt = 2.5 ms and eta_max = 1e8 must be refused"),

@@ -88,7 +88,9 @@ fn sigkill_at_random_times_leaves_every_synced_frame() {
 
 #[test]
 fn sigint_closes_the_output_and_writes_the_summary() {
-    let sc = scene(5.0);
+    // Long enough that the signal lands mid-run on any machine (5 s of it take under
+    // 3 s of wall time now).
+    let sc = scene(60.0);
     let (nc, json) = (tmp("interrupted.nc"), tmp("interrupted.json"));
     let child = runout()
         .args(["run", sc.to_str().unwrap(), "-q", "--out", nc.to_str().unwrap(), "--summary", json.to_str().unwrap()])
@@ -102,7 +104,7 @@ fn sigint_closes_the_output_and_writes_the_summary() {
     let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     assert!(s["error"].as_str().unwrap().contains("interrupted"), "{}", s["error"]);
     let (t, _) = frames(&nc);
-    assert!(!t.is_empty() && *t.last().unwrap() < 5.0);
+    assert!(!t.is_empty() && *t.last().unwrap() < 60.0);
     // Closed normally: the file was rewritten as compressed NetCDF-4.
     let f = netcdf::open(&nc).unwrap();
     assert!(f.root().is_some(), "NetCDF-4 after a clean close");

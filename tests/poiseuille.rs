@@ -12,7 +12,7 @@ fn errors(scene: Scene, times: &[f64]) -> Vec<(f64, f64)> {
     let nu = scene.fluid.viscosity / scene.fluid.density;
     let l = scene.fluid_blocks[0].max[1] - scene.fluid_blocks[0].min[1];
     let u_max = f * l * l / (8.0 * nu);
-    let mut sim = Simulation::new(scene).unwrap();
+    let mut sim = Simulation::<2>::new(scene).unwrap();
     times
         .iter()
         .map(|&t| {
@@ -20,10 +20,10 @@ fn errors(scene: Scene, times: &[f64]) -> Vec<(f64, f64)> {
             let p = &sim.particles;
             let (mut emax, mut e2) = (0.0f64, 0.0);
             for i in 0..p.n_fluid {
-                let e = (p.u[i] - poiseuille_startup(p.z[i], sim.time, f, nu, l)).abs() / u_max;
+                let e = (p.v[i][0] - poiseuille_startup(p.x[i][1], sim.time, f, nu, l)).abs() / u_max;
                 emax = emax.max(e);
                 e2 += e * e;
-                assert!(p.w[i].abs() < 0.02 * u_max, "cross-flow w = {} at particle {i}", p.w[i]);
+                assert!(p.v[i][1].abs() < 0.02 * u_max, "cross-flow w = {} at particle {i}", p.v[i][1]);
             }
             (emax, (e2 / p.n_fluid as f64).sqrt())
         })
@@ -55,7 +55,7 @@ fn error_falls_with_resolution() {
     for n in [10.0, 20.0, 40.0] {
         let mut scene = common::load("poiseuille.toml");
         scene.resolution.dx = 1.0 / n;
-        scene.periodic.as_mut().unwrap().x = [0.0, 10.0 / n];
+        scene.periodic.as_mut().unwrap().x = Some([0.0, 10.0 / n]);
         scene.fluid_blocks[0].max[0] = 10.0 / n;
         scene.boxes[0].max[0] = 10.0 / n;
         let e = errors(scene, &[0.2])[0].1;

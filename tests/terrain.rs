@@ -10,7 +10,7 @@ fn release_flows_down_the_profile_without_crossing_it() {
     let _petsc = common::init();
     let scene = common::load("slope_release.toml");
     let profile = scene.profile.clone().expect("terrain loaded");
-    let mut sim = Simulation::new(scene).unwrap();
+    let mut sim = Simulation::<2>::new(scene).unwrap();
     let p = &sim.particles;
     assert!(p.n_fluid > 100 && p.n_wall() > 500, "{} fluid, {} wall", p.n_fluid, p.n_wall());
     let front0 = sim.front();
@@ -20,8 +20,8 @@ fn release_flows_down_the_profile_without_crossing_it() {
         common::run_to(&mut sim, t);
         let p = &sim.particles;
         for i in 0..p.n_fluid {
-            if let Some(zt) = profile.elevation(p.x[i]) {
-                max_below = max_below.max(zt - p.z[i]);
+            if let Some(zt) = profile.elevation(p.x[i][0]) {
+                max_below = max_below.max(zt - p.x[i][1]);
             }
         }
     }
@@ -75,7 +75,7 @@ fn release_between_pre_and_post_failure_profiles() {
     )
     .unwrap();
     let _petsc = common::init();
-    let sim = Simulation::new(scene).unwrap();
+    let sim = Simulation::<2>::new(scene).unwrap();
     let p = &sim.particles;
     let area = p.n_fluid as f64 * p.spacing * p.spacing;
     // 0.5 m x 0.3 m, less the dx/2 the fluid keeps clear of the bed along the slope.
@@ -83,7 +83,7 @@ fn release_between_pre_and_post_failure_profiles() {
     println!("release between profiles: {} particles, area {area:.4} m^2 (expected {expect:.4})", p.n_fluid);
     assert!((area - expect).abs() < 0.05 * expect, "area {area} vs {expect}");
     for i in 0..p.n_fluid {
-        assert!(p.x[i] > 0.1 && p.x[i] < 0.6, "x = {}", p.x[i]);
+        assert!(p.x[i][0] > 0.1 && p.x[i][0] < 0.6, "x = {}", p.x[i][0]);
     }
 }
 

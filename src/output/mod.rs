@@ -4,3 +4,15 @@ pub mod plot;
 pub mod products;
 pub mod summary;
 pub mod variables;
+
+use crate::params::{p, Param, Range::Positive};
+
+/// The scene keys this module reads, declared once (`params` gathers every module's).
+#[rustfmt::skip]
+pub const PARAMS: &[Param] = &[
+    p("output.interval", "number", "0.05", Some(Positive), "s", "simulated time between output frames (the first is t = 0)"),
+    p("output.grid_spacing", "number", "-", Some(Positive), "m", "spacing of the gridded products along x; absent: dx"),
+    p("georeference.origin", "[easting, northing]", "", None, "m", "map position of x = 0 (the table is optional)"),
+    p("georeference.azimuth_deg", "number", "", None, "degree", "direction of +x, clockwise from grid north"),
+    p("georeference.epsg", "integer", "", None, "", "WGS 84 / UTM EPSG code, 32601-32660 or 32701-32760"),
+];

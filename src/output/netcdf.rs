@@ -25,7 +25,7 @@
 //! All netcdf calls happen on the calling (main) thread.
 
 use crate::output::products::ProfileProducts;
-use crate::output::variables::{of_shape, FrameSource, OutputVar, Shape, Values, VARIABLES};
+use crate::output::variables::{of_shape, variables, FrameSource, OutputVar, Shape, Values};
 use crate::scene::GridMappingValue;
 use crate::simulation::{SavedState, Simulation};
 use anyhow::{bail, Context, Result};
@@ -78,7 +78,7 @@ fn put_text(v: &mut netcdf::VariableMut, name: &str, value: &str) -> Result<()> 
 
 impl FrameWriter {
     /// Creates the output as classic CDF-5 with every variable defined.
-    pub fn create(path: &Path, sim: &Simulation, products: &ProfileProducts, meta: &OutputMeta) -> Result<FrameWriter> {
+    pub fn create<const D: usize>(path: &Path, sim: &Simulation<D>, products: &ProfileProducts, meta: &OutputMeta) -> Result<FrameWriter> {
         let n = sim.particles.len();
         let tmp = crate::output::files::temp_beside(path, "new");
         let made = Self::define(&tmp, sim, products, meta, n);
@@ -95,7 +95,13 @@ impl FrameWriter {
         Ok(FrameWriter { file, path: path.to_path_buf(), frames: 0, n, classic: true, appended: false, history: Vec::new(), _held: held })
     }
 
-    fn define(path: &Path, sim: &Simulation, products: &ProfileProducts, meta: &OutputMeta, n: usize) -> Result<netcdf::FileMut> {
+    fn define<const D: usize>(
+        path: &Path,
+        sim: &Simulation<D>,
+        products: &ProfileProducts,
+        meta: &OutputMeta,
+        n: usize,
+    ) -> Result<netcdf::FileMut> {
         let mut file =
             netcdf::create_with(path, netcdf::Options::_64BIT_DATA).with_context(|| format!("cannot create {}", path.display()))?;
         file.add_attribute("Conventions", "CF-1.8")?;
@@ -107,7 +113,11 @@ impl FrameWriter {
             "references",
             "ISPH after Shao & Lo (2003); SPH debris-flow method of the seed paper (Bingham with Mohr-Coulomb yield; Bayi and Wenjia gullies, post-Wenchuan); see the runout README",
         )?;
-        file.add_attribute("comment", "2D plane flow: masses, momenta and energies are per metre of depth")?;
+        if D == 2 {
+            file.add_attribute("comment", "2D plane flow: masses, momenta and energies are per metre of depth")?;
+        } else {
+            file.add_attribute("comment", "3D flow: x, y horizontal, z up")?;
+        }
         file.add_attribute("scene", meta.scene_text)?;
         file.add_attribute("scene_name", sim.scene.name.as_str())?;
         file.add_attribute("petsc_options", meta.petsc_options)?;
@@ -117,7 +127,7 @@ impl FrameWriter {
         file.add_attribute("effects", sim.effects().join("; ").as_str())?;
         file.add_attribute("dx_m", sim.scene.resolution.dx)?;
         file.add_attribute("h_over_dx", sim.scene.resolution.h_factor)?;
-        file.add_attribute("particle_mass_kg_per_m", sim.particles.mass)?;
+        file.add_attribute(if D == 2 { "particle_mass_kg_per_m" } else { "particle_mass_kg" }, sim.particles.mass)?;
         file.add_attribute("output_interval_s", sim.scene.output.interval)?;
         file.add_unlimited_dimension("time")?;
         file.add_dimension("particle", n)?;
@@ -139,7 +149,7 @@ impl FrameWriter {
         if rheology {
             file.add_attribute("rheology", sim.rheology_name())?;
         }
-        for var in of_shape(Shape::Particle).chain(of_shape(Shape::Frame)).filter(|v| rheology || !v.rheology) {
+        for var in of_shape::<D>(Shape::Particle).chain(of_shape::<D>(Shape::Frame)).filter(|v| rheology || !v.rheology) {
             define(&mut file, var, None)?;
         }
         // Gridded products along the profile; values that do not change go in once
@@ -188,7 +198,7 @@ impl FrameWriter {
             annotate(&mut b)?;
             statics.push(("bed_elevation".to_string(), along.bed_z.clone()));
         }
-        for var in of_shape(Shape::GridFrame).chain(of_shape(Shape::Grid)) {
+        for var in of_shape::<D>(Shape::GridFrame).chain(of_shape::<D>(Shape::Grid)) {
             define(&mut file, var, coords)?;
         }
         // The terrain and any pre-failure surface, so plots and GIS users need no scene.
@@ -225,7 +235,7 @@ impl FrameWriter {
 
     /// Opens an existing output to append frames after its last complete one (a
     /// restart); `history` is added to the file's history attribute at close.
-    pub fn append(path: &Path, sim: &Simulation, history: Vec<String>) -> Result<FrameWriter> {
+    pub fn append<const D: usize>(path: &Path, sim: &Simulation<D>, history: Vec<String>) -> Result<FrameWriter> {
         let held = crate::output::files::hold(path).with_context(|| format!("cannot lock {}", path.display()))?;
         let file = netcdf::append(path).with_context(|| format!("cannot open {} to append", path.display()))?;
         let frames = complete_frames(&file);
@@ -238,12 +248,12 @@ impl FrameWriter {
         Ok(FrameWriter { file, path: path.to_path_buf(), frames, n, classic, appended: true, history, _held: held })
     }
 
-    pub fn write_frame(&mut self, sim: &Simulation, products: &ProfileProducts, diag: &FrameDiagnostics) -> Result<()> {
+    pub fn write_frame<const D: usize>(&mut self, sim: &Simulation<D>, products: &ProfileProducts, diag: &FrameDiagnostics) -> Result<()> {
         let t = self.frames;
         assert_eq!(sim.particles.len(), self.n);
         let source = FrameSource { sim, along: products.current(), diag };
         let rheology = sim.rheology_fields().is_some();
-        for var in VARIABLES.iter().filter(|v| rheology || !v.rheology) {
+        for var in variables::<D>().filter(|v| rheology || !v.rheology) {
             let Some(mut v) = self.file.variable_mut(var.name) else {
                 // A restart appending to an output written before this variable existed.
                 if self.appended {
@@ -292,7 +302,7 @@ impl FrameWriter {
 
 /// Defines a frame variable from its table entry (`coords`: the grid's coordinates and
 /// grid mapping, when georeferenced).
-fn define(file: &mut netcdf::FileMut, var: &OutputVar, coords: Option<&str>) -> Result<()> {
+fn define<const D: usize>(file: &mut netcdf::FileMut, var: &OutputVar<D>, coords: Option<&str>) -> Result<()> {
     let mut v = file.add_variable::<f64>(var.name, var.shape.dims())?;
     put_text(&mut v, "long_name", var.long_name)?;
     put_text(&mut v, "units", var.units)?;
@@ -433,8 +443,8 @@ pub fn complete_frames(file: &netcdf::File) -> usize {
 
 /// What a restart takes from an output: the state at its last frame and the history
 /// the summary needs.
-pub struct Restart {
-    pub state: SavedState,
+pub struct Restart<const D: usize> {
+    pub state: SavedState<D>,
     pub frames: usize,
     pub front: Vec<[f64; 2]>,
     pub energy: Vec<[f64; 2]>,
@@ -452,7 +462,7 @@ pub struct Restart {
 /// an output of another layout: scene name, particle counts, wall positions, dx, h/dx,
 /// the geometry keys, or the products' grid. Changed physics (fluid, gravity, solver...)
 /// is accepted with a warning per key, returned in `warnings`.
-pub fn read_restart(path: &Path, sim: &Simulation, scene_text: &str, grid: &[f64]) -> Result<Restart> {
+pub fn read_restart<const D: usize>(path: &Path, sim: &Simulation<D>, scene_text: &str, grid: &[f64]) -> Result<Restart<D>> {
     let scene_name = sim.scene.name.as_str();
     let n_fluid = sim.particles.n_fluid;
     if !path.is_file() {
@@ -494,16 +504,20 @@ pub fn read_restart(path: &Path, sim: &Simulation, scene_text: &str, grid: &[f64
     let frames = complete_frames(&f);
     let Some(k) = frames.checked_sub(1) else { bail!("{} holds no complete frame to restart from", path.display()) };
     // Walls never move: the file's wall particles must be the scene's.
-    let (x0, z0): (Vec<f64>, Vec<f64>) = (
-        f.variable("x").context("no `x`")?.get_values::<f64, _>((0, ..))?,
-        f.variable("z").context("no `z`")?.get_values::<f64, _>((0, ..))?,
-    );
+    let axes = crate::sph::core::space::axis_names(D);
+    let first: Vec<Vec<f64>> = axes
+        .iter()
+        .map(|a| Ok(f.variable(a).with_context(|| format!("no `{a}`"))?.get_values::<f64, _>((0, ..))?))
+        .collect::<Result<_>>()?;
     let p = &sim.particles;
     let tol = 1e-9 * sim.scene.resolution.dx.max(1e-300) * 1e3;
-    if let Some(i) = (n_fluid..p.len()).find(|&i| (x0[i] - p.x[i]).abs() > tol || (z0[i] - p.z[i]).abs() > tol) {
+    if let Some(i) = (n_fluid..p.len()).find(|&i| (0..D).any(|a| (first[a][i] - p.x[i][a]).abs() > tol)) {
+        let file_at: Vec<String> = (0..D).map(|a| first[a][i].to_string()).collect();
+        let scene_at: Vec<String> = (0..D).map(|a| p.x[i][a].to_string()).collect();
         return Err(refuse(format!(
-            "wall particle {i} lies at ({}, {}) in the file and at ({}, {}) in the scene: the walls or the terrain moved",
-            x0[i], z0[i], p.x[i], p.z[i]
+            "wall particle {i} lies at ({}) in the file and at ({}) in the scene: the walls or the terrain moved",
+            file_at.join(", "),
+            scene_at.join(", ")
         )));
     }
     let distance = get("distance")?;
@@ -529,23 +543,25 @@ pub fn read_restart(path: &Path, sim: &Simulation, scene_text: &str, grid: &[f64
     let bulk = if f.variable("kinetic_energy_bulk").is_some() { get("kinetic_energy_bulk")? } else { energy.clone() };
     // The particle state is what the variable table marks for a restart.
     let mut particle: std::collections::HashMap<&str, Vec<f64>> =
-        of_shape(Shape::Particle).filter(|v| v.restart).map(|v| Ok((v.name, frame(v.name)?))).collect::<Result<_>>()?;
+        of_shape::<D>(Shape::Particle).filter(|v| v.restart).map(|v| Ok((v.name, frame(v.name)?))).collect::<Result<_>>()?;
     let mut take = |name: &str| particle.remove(name).with_context(|| format!("the variable table marks no restart field {name}"));
+    let position: Vec<Vec<f64>> = axes.iter().map(|a| take(a)).collect::<Result<_>>()?;
+    let velocity: Vec<Vec<f64>> = crate::sph::core::space::velocity_names(D).iter().map(|a| take(a)).collect::<Result<_>>()?;
+    if let Some(bad) = position.iter().chain(&velocity).find_map(|v| v.iter().position(|x| !x.is_finite() || x.abs() > 1e30)) {
+        bail!("{}: frame {k} (t = {} s) has no valid value for fluid particle {bad}: the file is damaged", path.display(), time[k]);
+    }
+    let vectors = |c: &[Vec<f64>]| -> Vec<crate::sph::core::space::Vector<D>> {
+        (0..c[0].len()).map(|i| crate::sph::core::space::Vector::<D>::from_fn(|a, _| c[a][i])).collect()
+    };
     let state = SavedState {
         time: time[k],
         step: steps[k] as u64,
         a_max: a_max[k],
-        x: take("x")?,
-        z: take("z")?,
-        u: take("u")?,
-        w: take("w")?,
+        x: vectors(&position),
+        v: vectors(&velocity),
         pressure: take("pressure")?,
         density: take("density")?,
     };
-    if let Some(bad) = [&state.x, &state.z, &state.u, &state.w].iter().find_map(|v| v.iter().position(|x| !x.is_finite() || x.abs() > 1e30))
-    {
-        bail!("{}: frame {k} (t = {} s) has no valid value for fluid particle {bad}: the file is damaged", path.display(), time[k]);
-    }
     let series = |v: &[f64]| time[..frames].iter().zip(v).map(|(&t, &x)| [t, x]).collect::<Vec<_>>();
     Ok(Restart {
         state,

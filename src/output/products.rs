@@ -1,7 +1,9 @@
 //! Results a hazard engineer needs, on a regular grid along x (spacing dx): flow depth
 //! and surface elevation per frame, and over the run the maximum flow depth, speed and
 //! pressure (the basal load) and the final deposit. The bed is the terrain profile where the scene has one,
-//! else the lowest fluid particle's level at the start (a flat floor).
+//! else the lowest fluid particle's level at the start (a flat floor). In 3D the bins
+//! run along x and take the highest particle across y (a side view of a channel; the
+//! plan-view rasters over a DEM are issue 15's).
 
 use crate::simulation::Simulation;
 use serde::Serialize;
@@ -42,13 +44,13 @@ pub struct ProfileProducts {
 }
 
 impl ProfileProducts {
-    pub fn new(sim: &Simulation) -> ProfileProducts {
+    pub fn new<const D: usize>(sim: &Simulation<D>) -> ProfileProducts {
         let p = &sim.particles;
         let dx = sim.scene.output.grid_spacing.unwrap_or(sim.scene.resolution.dx);
         let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-        for i in 0..p.len() {
-            lo = lo.min(p.x[i]);
-            hi = hi.max(p.x[i]);
+        for x in &p.x {
+            lo = lo.min(x[0]);
+            hi = hi.max(x[0]);
         }
         let (lo, hi) = match &sim.scene.profile {
             Some(t) => t.x_range(),
@@ -58,7 +60,7 @@ impl ProfileProducts {
         let x: Vec<f64> = (0..n).map(|k| lo + (k as f64 + 0.5) * dx).collect();
         let flat_bed = match &sim.scene.profile {
             Some(_) => None,
-            None => Some(p.z[..p.n_fluid].iter().cloned().fold(f64::INFINITY, f64::min) - 0.5 * p.spacing),
+            None => Some(p.x[..p.n_fluid].iter().map(|x| x[D - 1]).fold(f64::INFINITY, f64::min) - 0.5 * p.spacing),
         };
         let bed_z = x.iter().map(|&xi| match (&sim.scene.profile, flat_bed) {
             (Some(t), _) => t.elevation(xi).unwrap_or(f64::NAN),
@@ -86,7 +88,7 @@ impl ProfileProducts {
     }
 
     /// Takes one frame: surface = highest fluid particle in the bin + dx/2.
-    pub fn frame(&mut self, sim: &Simulation) {
+    pub fn frame<const D: usize>(&mut self, sim: &Simulation<D>) {
         let p = &sim.particles;
         let n = self.out.x.len();
         let mut surface = vec![f64::NEG_INFINITY; n];
@@ -96,13 +98,13 @@ impl ProfileProducts {
             if sim.is_lost(i) {
                 continue;
             }
-            let k = ((p.x[i] - self.x0) / self.dx).floor();
+            let k = ((p.x[i][0] - self.x0) / self.dx).floor();
             if k < 0.0 || k as usize >= n {
                 continue;
             }
             let k = k as usize;
-            surface[k] = surface[k].max(p.z[i] + 0.5 * p.spacing);
-            speed[k] = speed[k].max((p.u[i] * p.u[i] + p.w[i] * p.w[i]).sqrt());
+            surface[k] = surface[k].max(p.height(i) + 0.5 * p.spacing);
+            speed[k] = speed[k].max(p.v[i].norm());
             pressure[k] = pressure[k].max(p.pressure[i]);
         }
         for k in 0..n {

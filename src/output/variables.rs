@@ -2,7 +2,8 @@
 //! shape and how each is read off the simulation. The NetCDF writer defines and writes
 //! them from this table, the restart reader takes its state from the entries marked
 //! `restart`, and the variable table in docs/OUTPUT.md is generated from it (a test
-//! fails when the committed table differs).
+//! fails when the committed table differs). One table serves 2D and 3D: an entry says
+//! which dimensions write it (y and v only in 3D; per-depth energies only in 2D).
 
 use crate::output::netcdf::FrameDiagnostics;
 use crate::output::products::AlongProfile;
@@ -34,9 +35,27 @@ impl Shape {
     }
 }
 
+/// Which scenes write a variable.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Dims {
+    Both,
+    Only2,
+    Only3,
+}
+
+impl Dims {
+    pub fn has(self, d: usize) -> bool {
+        match self {
+            Dims::Both => true,
+            Dims::Only2 => d == 2,
+            Dims::Only3 => d == 3,
+        }
+    }
+}
+
 /// What a frame's values are read from.
-pub struct FrameSource<'a> {
-    pub sim: &'a Simulation,
+pub struct FrameSource<'a, const D: usize> {
+    pub sim: &'a Simulation<D>,
     pub along: &'a AlongProfile,
     pub diag: &'a FrameDiagnostics,
 }
@@ -48,7 +67,7 @@ pub enum Values<'a> {
 }
 
 /// One frame variable.
-pub struct OutputVar {
+pub struct OutputVar<const D: usize> {
     pub name: &'static str,
     pub long_name: &'static str,
     pub units: &'static str,
@@ -58,171 +77,237 @@ pub struct OutputVar {
     pub rheology: bool,
     /// Read back by `--restart` (the state at the last complete frame).
     pub restart: bool,
-    pub value: for<'a> fn(&FrameSource<'a>) -> Values<'a>,
+    pub dims: Dims,
+    pub value: for<'a> fn(&FrameSource<'a, D>) -> Values<'a>,
 }
 
-const fn var(
+const fn var<const D: usize>(
     name: &'static str,
     long_name: &'static str,
     units: &'static str,
     shape: Shape,
-    value: for<'a> fn(&FrameSource<'a>) -> Values<'a>,
-) -> OutputVar {
-    OutputVar { name, long_name, units, standard_name: None, shape, rheology: false, restart: false, value }
+    value: for<'a> fn(&FrameSource<'a, D>) -> Values<'a>,
+) -> OutputVar<D> {
+    OutputVar { name, long_name, units, standard_name: None, shape, rheology: false, restart: false, dims: Dims::Both, value }
 }
 
 fn array(v: &[f64]) -> Values<'_> {
     Values::Array(Cow::Borrowed(v))
 }
 
+fn owned<'a>(v: Vec<f64>) -> Values<'a> {
+    Values::Array(Cow::Owned(v))
+}
+
 /// A fluid-only field padded with NaN over the wall particles.
-fn padded<'a>(s: &FrameSource<'a>, fluid: Vec<f64>) -> Values<'a> {
+fn padded<'a, const D: usize>(s: &FrameSource<'a, D>, fluid: Vec<f64>) -> Values<'a> {
     let n = s.sim.particles.len();
     Values::Array(Cow::Owned(fluid.into_iter().chain(std::iter::repeat(f64::NAN)).take(n).collect()))
 }
 
-fn rheology(s: &FrameSource) -> (Vec<f64>, Vec<f64>) {
+fn rheology<const D: usize>(s: &FrameSource<D>) -> (Vec<f64>, Vec<f64>) {
     let (eta, shear) = s.sim.rheology_fields().expect("rheology variables are written only with a rheology");
     (eta.to_vec(), shear.to_vec())
 }
 
-/// Every frame variable, in the order the file defines them. (`time` itself, the
-/// coordinate, is defined apart and written last: it marks a frame complete.)
-pub const VARIABLES: &[OutputVar] = &[
-    OutputVar {
-        restart: true,
-        ..var("x", "horizontal position (distance along the profile)", "m", Shape::Particle, |s| array(&s.sim.particles.x))
-    },
-    OutputVar {
-        restart: true,
-        standard_name: Some("altitude"),
-        ..var("z", "vertical position (elevation)", "m", Shape::Particle, |s| array(&s.sim.particles.z))
-    },
-    OutputVar { restart: true, ..var("u", "horizontal velocity", "m s-1", Shape::Particle, |s| array(&s.sim.particles.u)) },
-    OutputVar { restart: true, ..var("w", "vertical velocity", "m s-1", Shape::Particle, |s| array(&s.sim.particles.w)) },
-    OutputVar {
-        restart: true,
-        ..var("pressure", "pressure (gauge, zero at the free surface)", "Pa", Shape::Particle, |s| array(&s.sim.particles.pressure))
-    },
-    OutputVar {
-        restart: true,
-        ..var("density", "normalised summation density", "kg m-3", Shape::Particle, |s| array(&s.sim.particles.density))
-    },
-    OutputVar {
-        rheology: true,
-        ..var("viscosity_eff", "equivalent viscosity eta'", "Pa s", Shape::Particle, |s| padded(s, rheology(s).0))
-    },
-    OutputVar {
-        rheology: true,
-        ..var("shear_rate", "shear rate sqrt(gammadot_ab gammadot_ab / 2)", "s-1", Shape::Particle, |s| padded(s, rheology(s).1))
-    },
-    OutputVar {
-        rheology: true,
-        ..var("yielded", "1 where the shear rate exceeds the yield threshold, else 0", "1", Shape::Particle, |s| {
-            let yielded = rheology(s).1.iter().map(|&g| if g > YIELD_SHEAR_RATE { 1.0 } else { 0.0 }).collect();
-            padded(s, yielded)
-        })
-    },
-    OutputVar {
-        restart: true,
-        ..var("front", "largest x of any fluid particle in the domain", "m", Shape::Frame, |s| Values::Scalar(s.sim.front()))
-    },
-    OutputVar {
-        restart: true,
-        ..var("deposit_toe", "largest x where the fluid is at least 2 dx thick", "m", Shape::Frame, |s| {
-            Values::Scalar(s.along.deposit_toe_x)
-        })
-    },
-    OutputVar {
-        restart: true,
-        ..var("kinetic_energy", "kinetic energy of the fluid per metre of depth", "J m-1", Shape::Frame, |s| {
-            Values::Scalar(s.sim.kinetic_energy())
-        })
-    },
-    OutputVar {
-        restart: true,
-        ..var(
-            "kinetic_energy_bulk",
-            "kinetic energy of all but the fastest 1 % of the fluid particles (the rest criterion)",
-            "J m-1",
+/// The table, one instance per dimension.
+struct Table<const D: usize>;
+
+impl<const D: usize> Table<D> {
+    /// Every frame variable, in the order the file defines them. (`time` itself, the
+    /// coordinate, is defined apart and written last: it marks a frame complete.)
+    const VARIABLES: &'static [OutputVar<D>] = &[
+        OutputVar {
+            restart: true,
+            dims: Dims::Only2,
+            ..var("x", "horizontal position (distance along the profile)", "m", Shape::Particle, |s| owned(s.sim.particles.coordinate(0)))
+        },
+        OutputVar {
+            restart: true,
+            dims: Dims::Only3,
+            ..var("x", "horizontal position x", "m", Shape::Particle, |s| owned(s.sim.particles.coordinate(0)))
+        },
+        OutputVar {
+            restart: true,
+            dims: Dims::Only3,
+            ..var("y", "horizontal position y", "m", Shape::Particle, |s| owned(s.sim.particles.coordinate(1)))
+        },
+        OutputVar {
+            restart: true,
+            standard_name: Some("altitude"),
+            ..var("z", "vertical position (elevation)", "m", Shape::Particle, |s| owned(s.sim.particles.coordinate(D - 1)))
+        },
+        OutputVar {
+            restart: true,
+            dims: Dims::Only2,
+            ..var("u", "horizontal velocity", "m s-1", Shape::Particle, |s| owned(s.sim.particles.velocity_component(0)))
+        },
+        OutputVar {
+            restart: true,
+            dims: Dims::Only3,
+            ..var("u", "velocity along x", "m s-1", Shape::Particle, |s| owned(s.sim.particles.velocity_component(0)))
+        },
+        OutputVar {
+            restart: true,
+            dims: Dims::Only3,
+            ..var("v", "velocity along y", "m s-1", Shape::Particle, |s| owned(s.sim.particles.velocity_component(1)))
+        },
+        OutputVar {
+            restart: true,
+            ..var("w", "vertical velocity", "m s-1", Shape::Particle, |s| owned(s.sim.particles.velocity_component(D - 1)))
+        },
+        OutputVar {
+            restart: true,
+            ..var("pressure", "pressure (gauge, zero at the free surface)", "Pa", Shape::Particle, |s| array(&s.sim.particles.pressure))
+        },
+        OutputVar {
+            restart: true,
+            ..var("density", "normalised summation density", "kg m-3", Shape::Particle, |s| array(&s.sim.particles.density))
+        },
+        OutputVar {
+            rheology: true,
+            ..var("viscosity_eff", "equivalent viscosity eta'", "Pa s", Shape::Particle, |s| padded(s, rheology(s).0))
+        },
+        OutputVar {
+            rheology: true,
+            ..var("shear_rate", "shear rate sqrt(gammadot_ab gammadot_ab / 2)", "s-1", Shape::Particle, |s| padded(s, rheology(s).1))
+        },
+        OutputVar {
+            rheology: true,
+            ..var("yielded", "1 where the shear rate exceeds the yield threshold, else 0", "1", Shape::Particle, |s| {
+                let yielded = rheology(s).1.iter().map(|&g| if g > YIELD_SHEAR_RATE { 1.0 } else { 0.0 }).collect();
+                padded(s, yielded)
+            })
+        },
+        OutputVar {
+            restart: true,
+            ..var("front", "largest x of any fluid particle in the domain", "m", Shape::Frame, |s| Values::Scalar(s.sim.front()))
+        },
+        OutputVar {
+            restart: true,
+            ..var("deposit_toe", "largest x where the fluid is at least 2 dx thick", "m", Shape::Frame, |s| {
+                Values::Scalar(s.along.deposit_toe_x)
+            })
+        },
+        OutputVar {
+            restart: true,
+            dims: Dims::Only2,
+            ..var("kinetic_energy", "kinetic energy of the fluid per metre of depth", "J m-1", Shape::Frame, |s| {
+                Values::Scalar(s.sim.kinetic_energy())
+            })
+        },
+        OutputVar {
+            restart: true,
+            dims: Dims::Only3,
+            ..var("kinetic_energy", "kinetic energy of the fluid", "J", Shape::Frame, |s| Values::Scalar(s.sim.kinetic_energy()))
+        },
+        OutputVar {
+            restart: true,
+            dims: Dims::Only2,
+            ..var(
+                "kinetic_energy_bulk",
+                "kinetic energy of all but the fastest 1 % of the fluid particles (the rest criterion)",
+                "J m-1",
+                Shape::Frame,
+                |s| Values::Scalar(s.sim.kinetic_energy_bulk()),
+            )
+        },
+        OutputVar {
+            restart: true,
+            dims: Dims::Only3,
+            ..var(
+                "kinetic_energy_bulk",
+                "kinetic energy of all but the fastest 1 % of the fluid particles (the rest criterion)",
+                "J",
+                Shape::Frame,
+                |s| Values::Scalar(s.sim.kinetic_energy_bulk()),
+            )
+        },
+        OutputVar {
+            restart: true,
+            ..var("steps", "time steps taken since the start", "1", Shape::Frame, |s| Values::Scalar(s.sim.step as f64))
+        },
+        var("ppe_iterations", "pressure solve iterations per step since the previous frame (mean)", "1", Shape::Frame, |s| {
+            Values::Scalar(s.diag.ppe_iterations_mean)
+        }),
+        var("ppe_residual", "largest true relative residual of the pressure solves since the previous frame", "1", Shape::Frame, |s| {
+            Values::Scalar(s.diag.ppe_residual_max)
+        }),
+        var("viscous_iterations", "implicit viscous solve iterations per step since the previous frame (mean)", "1", Shape::Frame, |s| {
+            Values::Scalar(s.diag.viscous_iterations_mean)
+        }),
+        var(
+            "viscous_residual",
+            "largest final residual norm of the implicit viscous solves since the previous frame (as PETSc reports it)",
+            "m s-1",
             Shape::Frame,
-            |s| Values::Scalar(s.sim.kinetic_energy_bulk()),
-        )
-    },
-    OutputVar {
-        restart: true,
-        ..var("steps", "time steps taken since the start", "1", Shape::Frame, |s| Values::Scalar(s.sim.step as f64))
-    },
-    var("ppe_iterations", "pressure solve iterations per step since the previous frame (mean)", "1", Shape::Frame, |s| {
-        Values::Scalar(s.diag.ppe_iterations_mean)
-    }),
-    var("ppe_residual", "largest true relative residual of the pressure solves since the previous frame", "1", Shape::Frame, |s| {
-        Values::Scalar(s.diag.ppe_residual_max)
-    }),
-    var("viscous_iterations", "implicit viscous solve iterations per step since the previous frame (mean)", "1", Shape::Frame, |s| {
-        Values::Scalar(s.diag.viscous_iterations_mean)
-    }),
-    var(
-        "viscous_residual",
-        "largest final residual norm of the implicit viscous solves since the previous frame (as PETSc reports it)",
-        "m s-1",
-        Shape::Frame,
-        |s| Values::Scalar(s.diag.viscous_residual_max),
-    ),
-    var("step_wall_time", "wall time per step since the previous frame (mean)", "s", Shape::Frame, |s| {
-        Values::Scalar(s.diag.step_wall_time_s)
-    }),
-    var("dt", "time step of the last step before the frame", "s", Shape::Frame, |s| Values::Scalar(s.diag.dt_s)),
-    OutputVar {
-        restart: true,
-        ..var(
-            "max_acceleration",
-            "largest particle acceleration of the last step (the next step's force limit)",
-            "m s-2",
-            Shape::Frame,
-            |s| Values::Scalar(s.sim.a_max()),
-        )
-    },
-    var("lost_particles", "fluid particles that have left the domain the walls span", "1", Shape::Frame, |s| {
-        Values::Scalar(s.sim.lost_particles() as f64)
-    }),
-    // The latest frame's depth and surface are the deposit so far.
-    var("flow_depth", "flow depth above the bed", "m", Shape::GridFrame, |s| array(&s.along.deposit_thickness)),
-    var("surface_elevation", "elevation of the flow surface (NaN without fluid)", "m", Shape::GridFrame, |s| {
-        array(&s.along.final_surface_z)
-    }),
-    OutputVar {
-        restart: true,
-        ..var("max_flow_depth", "largest flow depth over the run so far", "m", Shape::Grid, |s| array(&s.along.max_flow_depth))
-    },
-    OutputVar {
-        restart: true,
-        ..var("max_speed", "largest fluid speed over the run so far", "m s-1", Shape::Grid, |s| array(&s.along.max_speed))
-    },
-    OutputVar {
-        restart: true,
-        ..var("max_pressure", "largest fluid pressure over the run so far (the load on the bed)", "Pa", Shape::Grid, |s| {
-            array(&s.along.max_pressure)
-        })
-    },
-    var("deposit_thickness", "deposit thickness at the latest frame", "m", Shape::Grid, |s| array(&s.along.deposit_thickness)),
-];
+            |s| Values::Scalar(s.diag.viscous_residual_max),
+        ),
+        var("step_wall_time", "wall time per step since the previous frame (mean)", "s", Shape::Frame, |s| {
+            Values::Scalar(s.diag.step_wall_time_s)
+        }),
+        var("dt", "time step of the last step before the frame", "s", Shape::Frame, |s| Values::Scalar(s.diag.dt_s)),
+        OutputVar {
+            restart: true,
+            ..var(
+                "max_acceleration",
+                "largest particle acceleration of the last step (the next step's force limit)",
+                "m s-2",
+                Shape::Frame,
+                |s| Values::Scalar(s.sim.a_max()),
+            )
+        },
+        var("lost_particles", "fluid particles that have left the domain the walls span", "1", Shape::Frame, |s| {
+            Values::Scalar(s.sim.lost_particles() as f64)
+        }),
+        // The latest frame's depth and surface are the deposit so far.
+        var("flow_depth", "flow depth above the bed", "m", Shape::GridFrame, |s| array(&s.along.deposit_thickness)),
+        var("surface_elevation", "elevation of the flow surface (NaN without fluid)", "m", Shape::GridFrame, |s| {
+            array(&s.along.final_surface_z)
+        }),
+        OutputVar {
+            restart: true,
+            ..var("max_flow_depth", "largest flow depth over the run so far", "m", Shape::Grid, |s| array(&s.along.max_flow_depth))
+        },
+        OutputVar {
+            restart: true,
+            ..var("max_speed", "largest fluid speed over the run so far", "m s-1", Shape::Grid, |s| array(&s.along.max_speed))
+        },
+        OutputVar {
+            restart: true,
+            ..var("max_pressure", "largest fluid pressure over the run so far (the load on the bed)", "Pa", Shape::Grid, |s| {
+                array(&s.along.max_pressure)
+            })
+        },
+        var("deposit_thickness", "deposit thickness at the latest frame", "m", Shape::Grid, |s| array(&s.along.deposit_thickness)),
+    ];
+}
+
+/// The frame variables a D-dimensional scene writes, in table order.
+pub fn variables<const D: usize>() -> impl Iterator<Item = &'static OutputVar<D>> {
+    Table::<D>::VARIABLES.iter().filter(|v| v.dims.has(D))
+}
 
 /// The variables of a shape, in table order.
-pub fn of_shape(shape: Shape) -> impl Iterator<Item = &'static OutputVar> {
-    VARIABLES.iter().filter(move |v| v.shape == shape)
+pub fn of_shape<const D: usize>(shape: Shape) -> impl Iterator<Item = &'static OutputVar<D>> {
+    variables::<D>().filter(move |v| v.shape == shape)
 }
 
 /// The entry for `name` (a name the table declares).
-pub fn named(name: &str) -> &'static OutputVar {
-    VARIABLES.iter().find(|v| v.name == name).unwrap_or_else(|| panic!("no output variable {name} in the table"))
+pub fn named<const D: usize>(name: &str) -> &'static OutputVar<D> {
+    variables::<D>().find(|v| v.name == name).unwrap_or_else(|| panic!("no output variable {name} in the table"))
 }
 
 /// The Markdown table of the frame variables, as docs/OUTPUT.md carries it.
 pub fn markdown_table() -> String {
     let mut out = String::from("| variable | dimensions | units | meaning | read by `--restart` |\n|---|---|---|---|---|\n");
-    for v in VARIABLES {
+    for v in Table::<3>::VARIABLES {
         let mut meaning = v.long_name.to_string();
+        match v.dims {
+            Dims::Both => {}
+            Dims::Only2 => meaning.push_str(" (2D scenes)"),
+            Dims::Only3 => meaning.push_str(" (3D scenes)"),
+        }
         if let Some(s) = v.standard_name {
             meaning.push_str(&format!(" (standard_name {s})"));
         }
@@ -266,9 +351,19 @@ mod tests {
     }
 
     #[test]
-    fn names_are_unique() {
-        for (i, v) in VARIABLES.iter().enumerate() {
-            assert!(VARIABLES[..i].iter().all(|w| w.name != v.name), "{} twice", v.name);
+    fn names_are_unique_in_each_dimension() {
+        fn check<const D: usize>() {
+            let all: Vec<_> = variables::<D>().collect();
+            for (i, v) in all.iter().enumerate() {
+                assert!(all[..i].iter().all(|w| w.name != v.name), "{} twice in {D}D", v.name);
+            }
         }
+        check::<2>();
+        check::<3>();
+        let names = |d: Vec<&str>| d.join(" ");
+        assert!(names(variables::<2>().filter(|v| v.shape == Shape::Particle).map(|v| v.name).collect()).starts_with("x z u w pressure"));
+        assert!(
+            names(variables::<3>().filter(|v| v.shape == Shape::Particle).map(|v| v.name).collect()).starts_with("x y z u v w pressure")
+        );
     }
 }

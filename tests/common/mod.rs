@@ -32,7 +32,7 @@ pub fn load(name: &str) -> Scene {
 }
 
 /// Runs to time t (no output), returning the simulation.
-pub fn run_to(sim: &mut Simulation, t: f64) {
+pub fn run_to<const D: usize>(sim: &mut Simulation<D>, t: f64) {
     while sim.time < t - 1e-12 {
         sim.advance(t).expect("step succeeds");
     }

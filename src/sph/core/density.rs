@@ -27,8 +27,9 @@ pub struct DensityField {
 }
 
 impl DensityField {
-    /// `previous` is the density every particle carried into this step (walls: rho0).
-    pub fn compute(p: &Particles, nl: &NeighbourList, k: &CubicSpline, rho0: f64, threshold: f64) -> DensityField {
+    /// Both sums of every fluid particle, from the density each particle carried into
+    /// this step (walls: rho0).
+    pub fn compute<const D: usize>(p: &Particles<D>, nl: &NeighbourList, k: &CubicSpline<D>, rho0: f64, threshold: f64) -> DensityField {
         let w0 = k.w(0.0);
         let m = p.mass;
         let (raw, normalised): (Vec<f64>, Vec<f64>) = (0..p.n_fluid)
@@ -36,12 +37,10 @@ impl DensityField {
             .map(|i| {
                 let mut sum_w = w0;
                 let mut sum_v = w0 / p.density[i];
-                for &j in nl.of(i) {
-                    let j = j as usize;
-                    let (dx, dz) = p.sep(i, j);
-                    let w = k.w((dx * dx + dz * dz).sqrt());
+                for pair in p.pairs(nl, k, i) {
+                    let w = pair.w();
                     sum_w += w;
-                    sum_v += w / p.density[j];
+                    sum_v += w / p.density[pair.j];
                 }
                 (m * sum_w, sum_w / sum_v)
             })

@@ -1,8 +1,10 @@
-//! The SPH infrastructure every scheme and effect uses.
+//! The SPH infrastructure every scheme and effect uses, written once for D = 2 and 3
+//! (`space`: the vector and matrix types).
 pub mod csr;
 pub mod density;
 pub mod gradient;
 pub mod kernel;
 pub mod neighbours;
 pub mod particles;
+pub mod space;
 pub mod timestep;

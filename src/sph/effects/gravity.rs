@@ -1,20 +1,20 @@
 //! Gravity, the body force every scene has.
 
 use super::{Effect, Force, ForceContext};
+use crate::sph::core::space::Vector;
 use rayon::prelude::*;
 
-pub struct Gravity(pub [f64; 2]);
+pub struct Gravity<const D: usize>(pub Vector<D>);
 
-impl Effect for Gravity {
+impl<const D: usize> Effect for Gravity<D> {
     fn name(&self) -> &'static str {
         "gravity"
     }
 }
 
-impl Force for Gravity {
-    fn accumulate(&self, _ctx: &ForceContext, ax: &mut [f64], az: &mut [f64]) {
-        let [gx, gz] = self.0;
-        ax.par_iter_mut().for_each(|a| *a += gx);
-        az.par_iter_mut().for_each(|a| *a += gz);
+impl<const D: usize> Force<D> for Gravity<D> {
+    fn accumulate(&self, _ctx: &ForceContext<D>, accel: &mut [Vector<D>]) {
+        let g = self.0;
+        accel.par_iter_mut().for_each(|a| *a += g);
     }
 }

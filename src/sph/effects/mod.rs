@@ -19,12 +19,13 @@ pub use wall_repulsion::WallRepulsion;
 use crate::sph::core::kernel::CubicSpline;
 use crate::sph::core::neighbours::NeighbourList;
 use crate::sph::core::particles::Particles;
+use crate::sph::core::space::Vector;
 
 /// What a force sees: the particles at the start of the step and a neighbour list.
-pub struct ForceContext<'a> {
-    pub particles: &'a Particles,
+pub struct ForceContext<'a, const D: usize> {
+    pub particles: &'a Particles<D>,
     pub neighbours: &'a NeighbourList,
-    pub kernel: &'a CubicSpline,
+    pub kernel: &'a CubicSpline<D>,
     /// The step about to be taken, s.
     pub dt: f64,
     /// |g|, m/s^2.
@@ -42,10 +43,10 @@ pub trait Effect {
 }
 
 /// What a post-step effect sees: the particles after the corrector.
-pub struct PostStepContext<'a> {
-    pub particles: &'a mut Particles,
+pub struct PostStepContext<'a, const D: usize> {
+    pub particles: &'a mut Particles<D>,
     pub neighbours: &'a NeighbourList,
-    pub kernel: &'a CubicSpline,
+    pub kernel: &'a CubicSpline<D>,
     pub rho0: f64,
     /// Free-surface flags of the step's density stage.
     pub surface: &'a [bool],
@@ -55,15 +56,15 @@ pub struct PostStepContext<'a> {
 }
 
 /// An effect applied after the corrector (particle shifting, outflow).
-pub trait PostStep: Effect {
+pub trait PostStep<const D: usize>: Effect {
     /// Applies the effect; returns a warning to report, if any.
-    fn apply(&mut self, ctx: &mut PostStepContext) -> Option<String>;
+    fn apply(&mut self, ctx: &mut PostStepContext<D>) -> Option<String>;
 }
 
 /// A non-pressure force of the predictor.
-pub trait Force: Effect + Send + Sync {
-    /// Adds this force's acceleration (m/s^2) of each fluid particle to (ax, az).
-    fn accumulate(&self, ctx: &ForceContext, ax: &mut [f64], az: &mut [f64]);
+pub trait Force<const D: usize>: Effect + Send + Sync {
+    /// Adds this force's acceleration (m/s^2) of each fluid particle to `accel`.
+    fn accumulate(&self, ctx: &ForceContext<D>, accel: &mut [Vector<D>]);
     /// Largest stable explicit step for this force, if it limits one.
     fn dt_limit(&self, _h: f64, _rho0: f64) -> Option<f64> {
         None

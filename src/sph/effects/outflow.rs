@@ -1,58 +1,58 @@
 //! Outflow: a fluid particle that leaves the region the walls span (past either end of
-//! the terrain or a container, or below the lowest wall, by more than a kernel support)
-//! has left the modelled domain. It is frozen where it left: zero velocity, excluded
-//! from the front and the envelopes, and counted. Without this, a particle that runs
-//! off the end of a profile falls without end, drags the time step down and keeps the
-//! kinetic energy from ever falling (so a run never comes to rest).
+//! the terrain or a container along a horizontal axis, or below the lowest wall, by more
+//! than a kernel support) has left the modelled domain. It is frozen where it left: zero
+//! velocity, excluded from the front and the envelopes, and counted. Without this, a
+//! particle that runs off the end of a profile falls without end, drags the time step
+//! down and keeps the kinetic energy from ever falling (so a run never comes to rest).
 
 use crate::sph::core::particles::Particles;
+use crate::sph::core::space::{format_point, Vector};
 
 #[derive(Debug, Clone)]
-pub struct Outflow {
-    x_range: Option<(f64, f64)>,
+pub struct Outflow<const D: usize> {
+    /// The span of each horizontal axis (None on a periodic one), padded.
+    ranges: Vec<Option<(f64, f64)>>,
     z_min: f64,
     /// Where each lost fluid particle was frozen; None while it is in the domain.
-    frozen: Vec<Option<(f64, f64)>>,
+    frozen: Vec<Option<Vector<D>>>,
     lost: usize,
     /// Where the latest particle left, for the warning.
-    pub last_exit: Option<(f64, f64)>,
+    pub last_exit: Option<Vector<D>>,
 }
 
-impl Outflow {
+impl<const D: usize> Outflow<D> {
     /// The domain the walls span, padded by `margin`; None without walls.
-    pub fn new(p: &Particles, margin: f64) -> Option<Outflow> {
+    pub fn new(p: &Particles<D>, margin: f64) -> Option<Outflow<D>> {
         if p.n_wall() == 0 {
             return None;
         }
-        let (mut x0, mut x1, mut z0) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY);
-        for i in p.n_fluid..p.len() {
-            x0 = x0.min(p.x[i]);
-            x1 = x1.max(p.x[i]);
-            z0 = z0.min(p.z[i]);
+        let (mut lo, mut hi) = (Vector::<D>::repeat(f64::INFINITY), Vector::<D>::repeat(f64::NEG_INFINITY));
+        for x in &p.x[p.n_fluid..] {
+            lo = lo.inf(x);
+            hi = hi.sup(x);
         }
-        let x_range = if p.period.is_some() { None } else { Some((x0 - margin, x1 + margin)) };
-        Some(Outflow { x_range, z_min: z0 - margin, frozen: vec![None; p.n_fluid], lost: 0, last_exit: None })
+        let ranges = (0..D - 1).map(|a| if p.periods[a].is_some() { None } else { Some((lo[a] - margin, hi[a] + margin)) }).collect();
+        Some(Outflow { ranges, z_min: lo[D - 1] - margin, frozen: vec![None; p.n_fluid], lost: 0, last_exit: None })
     }
 
     /// Freezes particles that have left and holds the frozen ones in place. Returns how
     /// many left in this call.
-    pub fn freeze(&mut self, p: &mut Particles) -> usize {
+    pub fn freeze(&mut self, p: &mut Particles<D>) -> usize {
         let mut newly = 0;
         for i in 0..p.n_fluid {
-            if let Some((x, z)) = self.frozen[i] {
+            if let Some(x) = self.frozen[i] {
                 p.x[i] = x;
-                p.z[i] = z;
             } else {
-                let out_x = self.x_range.is_some_and(|(a, b)| p.x[i] < a || p.x[i] > b);
-                if !(out_x || p.z[i] < self.z_min) {
+                let x = p.x[i];
+                let out = self.ranges.iter().enumerate().any(|(a, r)| r.is_some_and(|(lo, hi)| x[a] < lo || x[a] > hi));
+                if !(out || x[D - 1] < self.z_min) {
                     continue;
                 }
-                self.frozen[i] = Some((p.x[i], p.z[i]));
-                self.last_exit = Some((p.x[i], p.z[i]));
+                self.frozen[i] = Some(x);
+                self.last_exit = Some(x);
                 newly += 1;
             }
-            p.u[i] = 0.0;
-            p.w[i] = 0.0;
+            p.v[i] = Vector::zeros();
             p.pressure[i] = 0.0;
         }
         self.lost += newly;
@@ -68,21 +68,21 @@ impl Outflow {
     }
 }
 
-impl super::Effect for Outflow {
+impl<const D: usize> super::Effect for Outflow<D> {
     fn name(&self) -> &'static str {
         "outflow"
     }
 }
 
-impl super::PostStep for Outflow {
-    fn apply(&mut self, ctx: &mut super::PostStepContext) -> Option<String> {
+impl<const D: usize> super::PostStep<D> for Outflow<D> {
+    fn apply(&mut self, ctx: &mut super::PostStepContext<D>) -> Option<String> {
         let newly = self.freeze(ctx.particles);
         if newly == 0 {
             return None;
         }
-        let (ex, ez) = self.last_exit.unwrap_or((f64::NAN, f64::NAN));
+        let at = self.last_exit.map_or_else(|| "?".to_string(), |x| format_point(&x));
         Some(format!(
-            "{newly} fluid particle(s) left the domain the walls span at t = {:.4} s (the last at x = {ex:.3}, z = {ez:.3} m) and were frozen there ({} in all)",
+            "{newly} fluid particle(s) left the domain the walls span at t = {:.4} s (the last at {at} m) and were frozen there ({} in all)",
             ctx.time,
             self.lost()
         ))
@@ -93,20 +93,33 @@ impl super::PostStep for Outflow {
 mod tests {
     use super::*;
 
+    fn v(x: f64, z: f64) -> Vector<2> {
+        Vector::<2>::new(x, z)
+    }
+
     #[test]
     fn particles_past_the_walls_are_frozen_where_they_left() {
         // One wall particle at the origin, two fluid particles.
-        let mut p = Particles::for_test(&[(0.5, 1.0), (5.0, 1.0)], &[(0.0, 0.0), (2.0, 0.0)]);
-        p.u[1] = 3.0;
+        let mut p = Particles::for_test(&[v(0.5, 1.0), v(5.0, 1.0)], &[v(0.0, 0.0), v(2.0, 0.0)]);
+        p.v[1][0] = 3.0;
         let mut out = Outflow::new(&p, 1.0).unwrap();
         assert_eq!(out.freeze(&mut p), 1, "the particle at x = 5 is past x = 2 + 1");
-        assert!(out.is_lost(1) && !out.is_lost(0) && p.u[1] == 0.0);
-        p.x[1] = 9.0;
-        p.u[1] = 7.0;
+        assert!(out.is_lost(1) && !out.is_lost(0) && p.v[1][0] == 0.0);
+        p.x[1][0] = 9.0;
+        p.v[1][0] = 7.0;
         assert_eq!(out.freeze(&mut p), 0);
-        assert_eq!((p.x[1], p.u[1]), (5.0, 0.0), "held where it left");
-        p.z[0] = -1.5;
+        assert_eq!((p.x[1][0], p.v[1][0]), (5.0, 0.0), "held where it left");
+        p.x[0][1] = -1.5;
         assert_eq!(out.freeze(&mut p), 1, "below the lowest wall by more than the margin");
         assert_eq!(out.lost(), 2);
+    }
+
+    #[test]
+    fn in_3d_both_horizontal_axes_bound_the_domain() {
+        let w = [Vector::<3>::new(0.0, 0.0, 0.0), Vector::<3>::new(2.0, 2.0, 0.0)];
+        let mut p = Particles::for_test(&[Vector::<3>::new(1.0, 3.5, 1.0), Vector::<3>::new(1.0, 1.0, 1.0)], &w);
+        let mut out = Outflow::new(&p, 1.0).unwrap();
+        assert_eq!(out.freeze(&mut p), 1, "y = 3.5 is past y = 2 + 1");
+        assert!(out.is_lost(0) && !out.is_lost(1));
     }
 }

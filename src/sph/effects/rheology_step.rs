@@ -9,6 +9,7 @@ use crate::rheology::Rheology;
 use crate::sph::core::kernel::CubicSpline;
 use crate::sph::core::neighbours::NeighbourList;
 use crate::sph::core::particles::Particles;
+use crate::sph::core::space::Vector;
 
 /// Per-particle rheology, kept when eta' varies or the viscous step is implicit.
 pub struct RheologyStep {
@@ -40,23 +41,23 @@ impl RheologyStep {
     }
 
     /// Shear rates and eta' at the start of the step; with the explicit scheme, adds the
-    /// viscous acceleration to (ax, az).
-    pub fn update(&mut self, p: &Particles, nl: &NeighbourList, k: &CubicSpline, rho0: f64, ax: &mut [f64], az: &mut [f64]) {
+    /// viscous acceleration to `accel`.
+    pub fn update<const D: usize>(&mut self, p: &Particles<D>, nl: &NeighbourList, k: &CubicSpline<D>, rho0: f64, accel: &mut [Vector<D>]) {
         let nf = p.n_fluid;
         self.shear = viscous::shear_rates(p, nl, k, rho0);
         self.eta = viscous::equivalent_viscosity(&self.model, &self.shear, &p.pressure[..nf]);
         if self.implicit.is_none() {
             let eta = &self.eta;
-            viscous::explicit_acceleration(p, nl, k, |i| eta[i], rho0, ax, az);
+            viscous::explicit_acceleration(p, nl, k, |i| eta[i], rho0, accel);
         }
     }
 
     /// The implicit solve on u* (None with the explicit scheme).
-    pub fn solve(
+    pub fn solve<const D: usize>(
         &mut self,
-        p: &mut Particles,
+        p: &mut Particles<D>,
         nl: &NeighbourList,
-        k: &CubicSpline,
+        k: &CubicSpline<D>,
         rho0: f64,
         dt: f64,
     ) -> Option<crate::petsc::Result<ViscousStats>> {

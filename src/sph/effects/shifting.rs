@@ -14,7 +14,17 @@ use crate::sph::core::gradient::Moment;
 use crate::sph::core::kernel::CubicSpline;
 use crate::sph::core::neighbours::NeighbourList;
 use crate::sph::core::particles::Particles;
+use crate::sph::core::space::{Matrix, Vector};
 use rayon::prelude::*;
+
+use crate::params::{p, Param, Range};
+
+/// The scene keys this module reads, declared once (`params` gathers every module's).
+#[rustfmt::skip]
+pub const PARAMS: &[Param] = &[
+    p("shifting.model", "skillen | lind", "\"skillen\"", None, "", "particle shifting (off when [shifting] is absent): D = A h |u| dt (skillen) or D = A h^2 (lind)"),
+    p("shifting.coefficient", "number", "-", Some(Range::left_open(0.0, 10.0)), "1", "A in D; absent: 2 (skillen) or 0.5 (lind)"),
+];
 
 /// Largest shift in one step, as a fraction of h.
 const MAX_SHIFT: f64 = 0.1;
@@ -51,8 +61,8 @@ impl super::Effect for Shifting {
     }
 }
 
-impl super::PostStep for Shifting {
-    fn apply(&mut self, ctx: &mut super::PostStepContext) -> Option<String> {
+impl<const D: usize> super::PostStep<D> for Shifting {
+    fn apply(&mut self, ctx: &mut super::PostStepContext<D>) -> Option<String> {
         self.shift(ctx.particles, ctx.neighbours, ctx.kernel, ctx.rho0, ctx.surface, ctx.dt);
         None
     }
@@ -61,79 +71,84 @@ impl super::PostStep for Shifting {
 impl Shifting {
     /// Shifts the fluid particles in place; `surface[i]` flags free-surface particles.
     /// Returns the largest shift in m.
-    pub fn shift(&self, p: &mut Particles, nl: &NeighbourList, k: &CubicSpline, rho0: f64, surface: &[bool], dt: f64) -> f64 {
+    pub fn shift<const D: usize>(
+        &self,
+        p: &mut Particles<D>,
+        nl: &NeighbourList,
+        k: &CubicSpline<D>,
+        rho0: f64,
+        surface: &[bool],
+        dt: f64,
+    ) -> f64 {
         let nf = p.n_fluid;
         let h = k.h;
         let w_dx = k.w(p.spacing);
-        let full = k.lattice_sum(p.spacing) * p.spacing * p.spacing;
-        let shifted: Vec<(f64, f64, f64, f64)> = (0..nf)
+        let full = k.lattice_sum(p.spacing) * p.spacing.powi(D as i32);
+        let none = (Vector::<D>::zeros(), Vector::<D>::zeros());
+        let shifted: Vec<(Vector<D>, Vector<D>)> = (0..nf)
             .into_par_iter()
             .map(|i| {
-                let speed = (p.u[i] * p.u[i] + p.w[i] * p.w[i]).sqrt();
+                let speed = p.v[i].norm();
                 if speed == 0.0 && self.model == ShiftModel::Skillen {
-                    return (0.0, 0.0, 0.0, 0.0);
+                    return none;
                 }
-                let (mut c, mut cx, mut cz) = (k.w(0.0) * p.mass / p.density[i], 0.0, 0.0);
+                let (mut c, mut grad_c) = (k.w(0.0) * p.mass / p.density[i], Vector::<D>::zeros());
                 let mut moment = Moment::default();
-                let (mut sux, mut suz, mut swx, mut swz) = (0.0, 0.0, 0.0, 0.0);
-                for &j in nl.of(i) {
-                    let j = j as usize;
+                // s_ab = sum V (u_j - u_i)_a gradW_b
+                let mut su = Matrix::<D>::zeros();
+                for pair in p.pairs(nl, k, i) {
+                    let j = pair.j;
                     if j == i {
                         continue;
                     }
-                    let v = p.mass / if j < nf { p.density[j] } else { rho0 };
-                    let (dx, dz) = p.sep(i, j);
-                    let r = (dx * dx + dz * dz).sqrt();
-                    let w = k.w(r);
-                    let (gx, gz) = k.grad(dx, dz, r);
+                    let v = p.mass / p.density_or(j, rho0);
+                    let w = pair.w();
+                    let g = pair.grad();
                     c += v * w;
                     let boost = 1.0 + ANTI_CLUSTER * (w / w_dx).powi(4);
-                    cx += v * gx * boost;
-                    cz += v * gz * boost;
-                    moment.add(v, dx, dz, gx, gz);
-                    let (du, dw) = (p.u[j] - p.u[i], p.w[j] - p.w[i]);
-                    sux += v * du * gx;
-                    suz += v * du * gz;
-                    swx += v * dw * gx;
-                    swz += v * dw * gz;
+                    grad_c += g * v * boost;
+                    moment.add(v, &pair.r, &g);
+                    let dv = p.v[j] - p.v[i];
+                    for a in 0..D {
+                        for b in 0..D {
+                            su[(a, b)] += v * dv[a] * g[b];
+                        }
+                    }
                 }
                 if c < 0.5 * full {
-                    return (0.0, 0.0, 0.0, 0.0);
+                    return none;
                 }
                 let d = match self.model {
                     ShiftModel::Lind => self.coefficient * h * h,
                     ShiftModel::Skillen => self.coefficient * h * speed * dt,
                 };
-                let (mut sx, mut sz) = (-d * cx, -d * cz);
+                let mut shift = grad_c * -d;
                 // Near the surface the support is truncated and grad C points into the
                 // fluid: shifting along it would pull the surface rows inwards.
                 if surface[i] || c < NEAR_SURFACE * full {
                     // Keep the part along the surface: the normal is -grad C.
-                    let g = (cx * cx + cz * cz).sqrt();
+                    let g = grad_c.norm();
                     if g > 0.0 {
-                        let (nx, nz) = (-cx / g, -cz / g);
-                        let along = sx * nx + sz * nz;
-                        sx -= along * nx;
-                        sz -= along * nz;
+                        let n = -grad_c / g;
+                        let along = shift.dot(&n);
+                        shift -= n * along;
                     }
                 }
-                let len = (sx * sx + sz * sz).sqrt();
+                let len = shift.norm();
                 if len > MAX_SHIFT * h {
-                    sx *= MAX_SHIFT * h / len;
-                    sz *= MAX_SHIFT * h / len;
+                    shift *= MAX_SHIFT * h / len;
                 }
-                let (ux, uz) = moment.solve(sux, suz);
-                let (wx, wz) = moment.solve(swx, swz);
-                (sx, sz, sx * ux + sz * uz, sx * wx + sz * wz)
+                // The velocity carried along: u(x + dr) = u + (grad u) dr.
+                let grad_u = moment.solve_rows(&su);
+                let dv = Vector::<D>::from_fn(|a, _| (1..D).fold(grad_u[(a, 0)] * shift[0], |t, b| t + grad_u[(a, b)] * shift[b]));
+                (shift, dv)
             })
             .collect();
         let mut largest = 0.0f64;
-        for (i, (sx, sz, du, dw)) in shifted.into_iter().enumerate() {
-            p.x[i] += sx;
-            p.z[i] += sz;
-            p.u[i] += du;
-            p.w[i] += dw;
-            largest = largest.max((sx * sx + sz * sz).sqrt());
+        for (i, (dr, dv)) in shifted.into_iter().enumerate() {
+            p.x[i] += dr;
+            p.v[i] += dv;
+            largest = largest.max(dr.norm());
         }
         p.wrap();
         largest

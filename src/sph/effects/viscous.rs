@@ -10,45 +10,48 @@
 //! from u^n and P^n, which keeps the system linear; with eta_max = 1e8 the explicit
 //! limit 0.125 rho h^2 / eta' is about 1e-10 s, which is why implicit is the default.
 
-use crate::petsc::{Ksp, KspDefaults, Mat, SolveStats, Vector};
+use crate::petsc::{Ksp, KspDefaults, Mat, SolveStats, Vector as PetscVector};
 use crate::rheology::{shear_rate, Rheology};
 use crate::sph::core::csr::Csr;
 use crate::sph::core::gradient::Moment;
 use crate::sph::core::kernel::CubicSpline;
 use crate::sph::core::neighbours::NeighbourList;
-use crate::sph::core::particles::Particles;
+use crate::sph::core::particles::{Pair, Particles};
+use crate::sph::core::space::{Matrix, Vector};
 use rayon::prelude::*;
+
+use crate::params::{p, Param, Range::Positive};
+
+/// The scene keys this module reads, declared once (`params` gathers every module's).
+#[rustfmt::skip]
+pub const PARAMS: &[Param] = &[
+    p("viscous.scheme", "implicit | explicit", "-", None, "", "viscous step: implicit (backward Euler on PETSc, options prefix -visc_) or explicit; absent: explicit for Newtonian fluids, implicit for yield-stress models"),
+    p("viscous.rtol", "number", "1e-8", Some(Positive), "1", "relative tolerance of the implicit viscous solve (overridden by -visc_ksp_rtol)"),
+];
 
 /// Shear rate of every fluid particle from the kernel-gradient-corrected velocity
 /// gradient (walls with the Morris no-slip velocity).
-pub fn shear_rates(p: &Particles, nl: &NeighbourList, k: &CubicSpline, rho0: f64) -> Vec<f64> {
+pub fn shear_rates<const D: usize>(p: &Particles<D>, nl: &NeighbourList, k: &CubicSpline<D>, rho0: f64) -> Vec<f64> {
     let nf = p.n_fluid;
     (0..nf)
         .into_par_iter()
         .map(|i| {
             let mut moment = Moment::default();
             // s_ab = sum V (u_j - u_i)_a gradW_b
-            let (mut su_x, mut su_z, mut sw_x, mut sw_z) = (0.0, 0.0, 0.0, 0.0);
-            for &j in nl.of(i) {
-                let j = j as usize;
-                let v = p.mass / if j < nf { p.density[j] } else { rho0 };
-                let (dx, dz) = p.sep(i, j);
-                let (gx, gz) = k.grad(dx, dz, (dx * dx + dz * dz).sqrt());
-                moment.add(v, dx, dz, gx, gz);
-                let (du, dw) = if j < nf {
-                    (p.u[j] - p.u[i], p.w[j] - p.w[i])
-                } else {
-                    let (bx, bz) = p.no_slip_factor(i, j);
-                    (bx * (p.u[j] - p.u[i]), bz * (p.w[j] - p.w[i]))
-                };
-                su_x += v * du * gx;
-                su_z += v * du * gz;
-                sw_x += v * dw * gx;
-                sw_z += v * dw * gz;
+            let mut s = Matrix::<D>::zeros();
+            for pair in p.pairs(nl, k, i) {
+                let j = pair.j;
+                let v = p.mass / p.density_or(j, rho0);
+                let g = pair.grad();
+                moment.add(v, &pair.r, &g);
+                let dv = if j < nf { p.v[j] - p.v[i] } else { p.no_slip_factor(i, j).component_mul(&(p.v[j] - p.v[i])) };
+                for a in 0..D {
+                    for b in 0..D {
+                        s[(a, b)] += v * dv[a] * g[b];
+                    }
+                }
             }
-            let (ux, uz) = moment.solve(su_x, su_z);
-            let (wx, wz) = moment.solve(sw_x, sw_z);
-            shear_rate(ux, uz, wx, wz)
+            shear_rate(&moment.solve_rows(&s))
         })
         .collect()
 }
@@ -58,56 +61,45 @@ pub fn equivalent_viscosity(model: &Rheology, shear: &[f64], pressure: &[f64]) -
     shear.par_iter().zip(pressure.par_iter()).map(|(&g, &pr)| model.viscosity(g, pr)).collect()
 }
 
-/// K_ij / m for the pair (i, j) (non-positive), with `eta(i)` the viscosity of fluid
-/// particle i; walls take eta_i and rho0.
+/// K_ij / m for particle i and its neighbour `pair` (non-positive), with `eta(i)` the
+/// viscosity of fluid particle i; walls take eta_i and rho0.
 #[inline]
-fn coupling(p: &Particles, k: &CubicSpline, eta: &impl Fn(usize) -> f64, rho0: f64, i: usize, j: usize) -> f64 {
-    let nf = p.n_fluid;
-    let (dx, dz) = p.sep(i, j);
-    let r2 = dx * dx + dz * dz;
-    let (gx, gz) = k.grad(dx, dz, r2.sqrt());
-    let (eta_i, (eta_j, rho_j)) = (eta(i), if j < nf { (eta(j), p.density[j]) } else { (eta(i), rho0) });
-    p.mass * (eta_i + eta_j) / (p.density[i] * rho_j) * (dx * gx + dz * gz) / (r2 + (0.1 * k.h).powi(2))
+fn coupling<const D: usize>(p: &Particles<D>, k: &CubicSpline<D>, eta: &impl Fn(usize) -> f64, rho0: f64, i: usize, pair: &Pair<D>) -> f64 {
+    let j = pair.j;
+    let (eta_i, (eta_j, rho_j)) = (eta(i), if j < p.n_fluid { (eta(j), p.density[j]) } else { (eta(i), rho0) });
+    p.mass * (eta_i + eta_j) / (p.density[i] * rho_j) * pair.r.dot(&pair.grad()) / (pair.r.norm_squared() + (0.1 * k.h).powi(2))
 }
 
 /// Explicit viscous acceleration in the Morris et al. (1997) form with the no-slip wall
 /// velocity (added to ax, az); `eta(i)` is fluid particle i's viscosity: eta' for a
 /// rheology, a constant for a Newtonian fluid.
-pub fn explicit_acceleration(
-    p: &Particles,
+pub fn explicit_acceleration<const D: usize>(
+    p: &Particles<D>,
     nl: &NeighbourList,
-    k: &CubicSpline,
+    k: &CubicSpline<D>,
     eta: impl Fn(usize) -> f64 + Sync,
     rho0: f64,
-    ax: &mut [f64],
-    az: &mut [f64],
+    accel: &mut [Vector<D>],
 ) {
     let nf = p.n_fluid;
-    ax.par_iter_mut().zip(az.par_iter_mut()).enumerate().for_each(|(i, (ax, az))| {
-        let (mut sx, mut sz) = (0.0, 0.0);
-        for &j in nl.of(i) {
-            let j = j as usize;
-            let c = coupling(p, k, &eta, rho0, i, j);
-            let (du, dw) = if j < nf {
-                (p.u[i] - p.u[j], p.w[i] - p.w[j])
-            } else {
-                let (bx, bz) = p.no_slip_factor(i, j);
-                (bx * (p.u[i] - p.u[j]), bz * (p.w[i] - p.w[j]))
-            };
-            sx += c * du;
-            sz += c * dw;
+    accel.par_iter_mut().enumerate().for_each(|(i, a)| {
+        let mut s = Vector::<D>::zeros();
+        for pair in p.pairs(nl, k, i) {
+            let j = pair.j;
+            let c = coupling(p, k, &eta, rho0, i, &pair);
+            let dv = if j < nf { p.v[i] - p.v[j] } else { p.no_slip_factor(i, j).component_mul(&(p.v[i] - p.v[j])) };
+            s += dv * c;
         }
-        *ax += sx;
-        *az += sz;
+        *a += s;
     });
 }
 
-/// Outcome of one implicit viscous step (both components).
+/// Outcome of one implicit viscous step (all components).
 #[derive(Debug, Clone)]
 pub struct ViscousStats {
     pub iterations: u32,
-    pub u: SolveStats,
-    pub w: SolveStats,
+    /// One solve per velocity component, in axis order.
+    pub components: Vec<SolveStats>,
 }
 
 /// The implicit viscous solve: one KSP (prefix `visc_`) for the run.
@@ -140,13 +132,13 @@ impl ImplicitViscosity {
         self.ksp.pc_type().unwrap_or_default()
     }
 
-    /// Replaces (u, w) of the fluid by the backward-Euler solution of
+    /// Replaces the fluid velocities by the backward-Euler solution of
     /// (m/dt) u* - sum_j K_ij (u*_i - u*_j) = (m/dt) u, warm-started from u.
-    pub fn solve(
+    pub fn solve<const D: usize>(
         &mut self,
-        p: &mut Particles,
+        p: &mut Particles<D>,
         nl: &NeighbourList,
-        k: &CubicSpline,
+        k: &CubicSpline<D>,
         eta: &[f64],
         rho0: f64,
         dt: f64,
@@ -156,30 +148,30 @@ impl ImplicitViscosity {
             (0..nf).into_par_iter().map(|i| 1 + nl.of(i).iter().filter(|&&j| (j as usize) < nf).count() as i32).collect();
         let mut csr = Csr::with_counts(&counts);
         // sum over walls of beta |K_iw| / m times the wall velocity, per component
-        let mut wall_rhs = vec![(0.0f64, 0.0f64); nf];
+        let mut wall_rhs = vec![Vector::<D>::zeros(); nf];
         // and beta |K_iw| / m itself, the walls' share of each component's diagonal
-        let mut wall_diag = vec![(0.0f64, 0.0f64); nf];
+        let mut wall_diag = vec![Vector::<D>::zeros(); nf];
         {
-            let pr: &Particles = p;
+            let pr: &Particles<D> = p;
             csr.rows_mut().into_par_iter().zip(wall_rhs.par_iter_mut()).zip(wall_diag.par_iter_mut()).enumerate().for_each(
                 |(i, (((rc, rv), wr), wd))| {
                     // Rows are divided by m: (1/dt) u_i + sum_j |K_ij|/m (u_i - u_j).
                     let mut diag = 1.0 / dt;
                     let mut pos = 0;
                     let mut diag_pos = usize::MAX;
-                    for &j in nl.of(i) {
-                        let j = j as usize;
-                        let c = -coupling(pr, k, &|i: usize| eta[i], rho0, i, j);
+                    for pair in pr.pairs(nl, k, i) {
+                        let j = pair.j;
+                        let c = -coupling(pr, k, &|i: usize| eta[i], rho0, i, &pair);
                         // A wall's extrapolated velocity u_w = U - (beta - 1)(u_i - U): the
                         // u_i part joins the diagonal, the wall's own U the right-hand side.
                         if j < nf {
                             diag += c;
                         } else {
-                            let (bx, bz) = pr.no_slip_factor(i, j);
-                            wd.0 += c * bx;
-                            wd.1 += c * bz;
-                            wr.0 += c * bx * pr.u[j];
-                            wr.1 += c * bz * pr.w[j];
+                            let b = pr.no_slip_factor(i, j);
+                            for a in 0..D {
+                                wd[a] += c * b[a];
+                                wr[a] += c * b[a] * pr.v[j][a];
+                            }
                         }
                         if j < nf {
                             if diag_pos == usize::MAX && j > i {
@@ -200,34 +192,36 @@ impl ImplicitViscosity {
             );
         }
         // The components differ only in the walls' diagonal share: one PETSc matrix
-        // for u, then its diagonal moved to w's (our CSR freed once PETSc has its copy).
+        // for the first, then its diagonal moved to each next one's (our CSR freed once
+        // PETSc has its copy).
         let Csr { row_ptr, cols, mut vals } = csr;
         for i in 0..nf {
             let (a, b) = (row_ptr[i] as usize, row_ptr[i + 1] as usize);
             let at = a + cols[a..b].iter().position(|&c| c == i as i32).unwrap();
-            vals[at] += wall_diag[i].0;
+            vals[at] += wall_diag[i][0];
         }
         let mut mat = Mat::from_csr(nf, &row_ptr, &cols, &vals)?;
         drop((row_ptr, cols, vals));
-        let mut out = Vec::with_capacity(2);
-        for comp in 0..2 {
-            if comp == 1 {
-                let shift: Vec<f64> = wall_diag.iter().map(|d| d.1 - d.0).collect();
+        let mut components = Vec::with_capacity(D);
+        for comp in 0..D {
+            if comp > 0 {
+                let shift: Vec<f64> = wall_diag.iter().map(|d| d[comp] - d[comp - 1]).collect();
                 mat.add_to_diagonal(&shift)?;
             }
             self.ksp.set_operator(&mat)?;
-            let v = if comp == 0 { &mut p.u } else { &mut p.w };
-            let rhs: Vec<f64> = v[..nf].iter().zip(&wall_rhs).map(|(x, wr)| x / dt + if comp == 0 { wr.0 } else { wr.1 }).collect();
-            let b = Vector::from_slice(&rhs)?;
-            let mut x = Vector::from_slice(&v[..nf])?;
+            let mut v: Vec<f64> = p.v[..nf].iter().map(|v| v[comp]).collect();
+            let rhs: Vec<f64> = v.iter().zip(&wall_rhs).map(|(x, wr)| x / dt + wr[comp]).collect();
+            let b = PetscVector::from_slice(&rhs)?;
+            let mut x = PetscVector::from_slice(&v)?;
             let stats = self.ksp.solve(&b, &mut x)?;
-            x.copy_to(&mut v[..nf])?;
-            out.push(stats);
+            x.copy_to(&mut v)?;
+            for (pv, vi) in p.v[..nf].iter_mut().zip(&v) {
+                pv[comp] = *vi;
+            }
+            components.push(stats);
         }
         // Free the matrix and the AMG hierarchy before the pressure solve's memory peak.
         self.ksp.renew()?;
-        let w = out.pop().unwrap();
-        let u = out.pop().unwrap();
-        Ok(ViscousStats { iterations: u.iterations + w.iterations, u, w })
+        Ok(ViscousStats { iterations: components.iter().map(|s| s.iterations).sum(), components })
     }
 }

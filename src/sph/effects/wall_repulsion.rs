@@ -1,7 +1,16 @@
 //! The Lennard-Jones wall repulsion ([walls] repulsion).
 
 use super::{Effect, Force, ForceContext};
+use crate::sph::core::space::Vector;
 use rayon::prelude::*;
+
+use crate::params::{p, Param};
+
+/// The scene keys this module reads, declared once (`params` gathers every module's).
+#[rustfmt::skip]
+pub const PARAMS: &[Param] = &[
+    p("walls.repulsion", "bool", "true", None, "", "the Lennard-Jones wall repulsion effect"),
+];
 
 /// Short-range repulsion from wall particles (Monaghan 1994, the boundary Shao & Lo
 /// 2003 used): a Lennard-Jones force that acts only within r0 = dx of a wall particle,
@@ -22,38 +31,31 @@ impl Effect for WallRepulsion {
     }
 }
 
-impl Force for WallRepulsion {
-    fn accumulate(&self, ctx: &ForceContext, ax: &mut [f64], az: &mut [f64]) {
+impl<const D: usize> Force<D> for WallRepulsion {
+    fn accumulate(&self, ctx: &ForceContext<D>, accel: &mut [Vector<D>]) {
         let p = ctx.particles;
         let nf = p.n_fluid;
         let r0 = self.r0;
-        ax.par_iter_mut().zip(az.par_iter_mut()).enumerate().for_each(|(i, (ax, az))| {
-            let (mut fx, mut fz, mut approach) = (0.0, 0.0, 0.0f64);
-            for &j in ctx.neighbours.of(i) {
-                let j = j as usize;
-                if j < nf {
-                    continue;
-                }
-                let (dx, dz) = p.sep(i, j);
-                let r2 = dx * dx + dz * dz;
+        accel.par_iter_mut().enumerate().for_each(|(i, a)| {
+            let (mut force, mut approach) = (Vector::<D>::zeros(), 0.0f64);
+            for pair in p.pairs(ctx.neighbours, ctx.kernel, i).filter(|q| q.j >= nf) {
+                let (j, r) = (pair.j, pair.r);
+                let r2 = r.norm_squared();
                 if r2 >= r0 * r0 || r2 == 0.0 {
                     continue;
                 }
                 let q2 = r0 * r0 / r2;
                 let q4 = q2 * q2;
                 let f = self.strength * (q4 * q4 * q4 - q4) / r2;
-                fx += f * dx;
-                fz += f * dz;
+                force += r * f;
                 // Speed of approach towards this wall particle.
-                let r = r2.sqrt();
-                approach = approach.max(-((p.u[i] - p.u[j]) * dx + (p.w[i] - p.w[j]) * dz) / r);
+                approach = approach.max(-(p.v[i] - p.v[j]).dot(&r) / r2.sqrt());
             }
-            let f = (fx * fx + fz * fz).sqrt();
+            let f = force.norm();
             if f > 0.0 {
                 let cap = approach / ctx.dt + 2.0 * ctx.gravity;
                 let scale = if f > cap { cap / f } else { 1.0 };
-                *ax += fx * scale;
-                *az += fz * scale;
+                *a += force * scale;
             }
         });
     }

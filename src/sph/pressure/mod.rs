@@ -10,29 +10,36 @@ use crate::sph::core::density::DensityField;
 use crate::sph::core::kernel::CubicSpline;
 use crate::sph::core::neighbours::NeighbourList;
 use crate::sph::core::particles::Particles;
+use crate::sph::core::space::Vector;
 use crate::sph::error::SimError;
 use ppe_file::PpeDump;
 
+use crate::params::{p, Param};
+
+/// The scene keys this module reads, declared once (`params` gathers every module's).
+#[rustfmt::skip]
+pub const PARAMS: &[Param] = &[
+    p("pressure.scheme", "shao_lo", "\"shao_lo\"", None, "", "pressure scheme: the Shao & Lo (2003) projection"),
+];
+
 /// The state at the start of a step that a scheme's corrector needs (fluid particles).
-pub struct StepStart {
-    pub x: Vec<f64>,
-    pub z: Vec<f64>,
-    pub u: Vec<f64>,
-    pub w: Vec<f64>,
+pub struct StepStart<const D: usize> {
+    pub x: Vec<Vector<D>>,
+    pub v: Vec<Vector<D>>,
     /// The predictor's largest acceleration (gravity included).
     pub a_pred: f64,
 }
 
 /// What a scheme sees of the step it completes.
-pub struct ProjectionStep<'a> {
+pub struct ProjectionStep<'a, const D: usize> {
     /// At x*, with u*, the density at x* and the previous pressures.
-    pub particles: &'a mut Particles,
+    pub particles: &'a mut Particles<D>,
     pub neighbours: &'a NeighbourList,
-    pub kernel: &'a CubicSpline,
+    pub kernel: &'a CubicSpline<D>,
     pub density: &'a DensityField,
-    pub start: &'a StepStart,
+    pub start: &'a StepStart<D>,
     pub rho0: f64,
-    pub gravity: [f64; 2],
+    pub gravity: Vector<D>,
     pub dt: f64,
     /// The number of the step being taken (1 for the first).
     pub step: u64,
@@ -65,11 +72,11 @@ pub struct ProjectionReport {
     pub times: SchemeTimes,
 }
 
-pub trait PressureScheme {
+pub trait PressureScheme<const D: usize> {
     /// One line for `runout check` and the output's `effects` attribute.
     fn describe(&self) -> String;
     /// Completes the step from the predicted state.
-    fn project(&mut self, step: &mut ProjectionStep) -> Result<ProjectionReport, SimError>;
+    fn project(&mut self, step: &mut ProjectionStep<D>) -> Result<ProjectionReport, SimError>;
     /// The linear solver's KSP and PC types, and its settings as PETSc options.
     fn ksp_type(&self) -> String;
     fn pc_type(&self) -> String;

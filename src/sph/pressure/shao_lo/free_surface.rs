@@ -17,8 +17,18 @@
 use crate::sph::core::kernel::CubicSpline;
 use crate::sph::core::neighbours::NeighbourList;
 use crate::sph::core::particles::Particles;
+use crate::sph::core::space::{lattice, Vector};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+
+use crate::params::{p, Param, Range};
+
+/// The scene keys this module reads, declared once (`params` gathers every module's).
+#[rustfmt::skip]
+pub const PARAMS: &[Param] = &[
+    p("free_surface.threshold", "number", "0.99", Some(Range::open(0.0, 1.0)), "1", "a particle is on the surface when its raw summation density is below threshold rho0"),
+    p("free_surface.condition", "robin | dirichlet", "\"robin\"", None, "", "P = 0 at the surface's estimated position (robin) or on every surface particle (dirichlet, the paper)"),
+];
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -32,12 +42,12 @@ const SPLASH_RATIO: f64 = 0.5;
 
 /// How a fluid particle's PPE row treats the free surface.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub enum SurfaceRow {
+pub enum SurfaceRow<const D: usize> {
     Interior,
     /// P = 0 at depth `delta` (m) along the outward unit normal `normal`.
     Robin {
         delta: f64,
-        normal: (f64, f64),
+        normal: Vector<D>,
     },
     /// P = 0 on the particle: eliminated from the PPE.
     Dirichlet,
@@ -52,17 +62,19 @@ pub struct DeficiencyTable {
 }
 
 impl DeficiencyTable {
-    pub fn new(k: &CubicSpline, dx: f64) -> DeficiencyTable {
+    /// The table of a square (D = 2) or cubic (D = 3) lattice under a flat surface.
+    pub fn new<const D: usize>(k: &CubicSpline<D>, dx: f64) -> DeficiencyTable {
         let rows = (k.support() / dx).ceil() as i64 + 1;
         let full = k.lattice_sum(dx);
         let ratio = (0..=rows)
             .map(|depth| {
-                let mut s = 0.0;
-                for j in -rows - 1..=depth {
-                    for i in -rows - 1..=rows + 1 {
-                        s += k.w((((i * i + j * j) as f64).sqrt()) * dx);
-                    }
-                }
+                // The lattice sites at most `depth` rows above the particle, summed row
+                // by row from the bottom (the lattice's first index is the vertical one
+                // here, which fixes the summation order).
+                let s: f64 = lattice::<D>(rows + 1)
+                    .filter(|p| p[0] <= depth)
+                    .map(|p| k.w(((p.iter().map(|c| c * c).sum::<i64>() as f64).sqrt()) * dx))
+                    .sum();
                 s / full
             })
             .collect();
@@ -88,16 +100,16 @@ impl DeficiencyTable {
 /// Classifies every fluid particle from its raw density (`raw`, kg/m^3).
 // The step's state passed piecewise; it becomes one stage context with the named stages (issue 13).
 #[allow(clippy::too_many_arguments)]
-pub fn classify(
-    p: &Particles,
+pub fn classify<const D: usize>(
+    p: &Particles<D>,
     nl: &NeighbourList,
-    k: &CubicSpline,
+    k: &CubicSpline<D>,
     raw: &[f64],
     rho0: f64,
     threshold: f64,
     condition: SurfaceCondition,
     table: &DeficiencyTable,
-) -> Vec<SurfaceRow> {
+) -> Vec<SurfaceRow<D>> {
     (0..p.n_fluid)
         .into_par_iter()
         .map(|i| {
@@ -110,19 +122,16 @@ pub fn classify(
             }
             // Outward normal: minus the gradient of the number density (walls count
             // as material, not air).
-            let (mut gx, mut gz) = (0.0, 0.0);
-            for &j in nl.of(i) {
-                let j = j as usize;
-                let (dx, dz) = p.sep(i, j);
-                let (wx, wz) = k.grad(dx, dz, (dx * dx + dz * dz).sqrt());
-                gx += wx;
-                gz += wz;
+            let mut g = Vector::<D>::zeros();
+            for pair in p.pairs(nl, k, i) {
+                g += pair.grad();
             }
-            let norm = (gx * gx + gz * gz).sqrt();
-            if norm * k.h * k.h < 1e-3 {
+            let norm = g.norm();
+            // No direction to speak of (a particle alone, or evenly surrounded): P = 0.
+            if norm * k.h.powi(D as i32) < 1e-3 {
                 return SurfaceRow::Dirichlet;
             }
-            SurfaceRow::Robin { delta: table.depth(ratio), normal: (-gx / norm, -gz / norm) }
+            SurfaceRow::Robin { delta: table.depth(ratio), normal: -g / norm }
         })
         .collect()
 }
@@ -134,7 +143,7 @@ mod tests {
     #[test]
     fn deficiency_table_matches_the_lattice_rows() {
         let dx = 0.01;
-        let k = CubicSpline::new(2.0 * dx);
+        let k = CubicSpline::<2>::new(2.0 * dx);
         let t = DeficiencyTable::new(&k, dx);
         // The top three rows of a lattice block at h = 2 dx (see DESIGN.md's 0.99 trap).
         assert!((t.ratio[0] - 0.6705).abs() < 1e-3, "{:?}", t.ratio);
@@ -145,5 +154,17 @@ mod tests {
         let mid = 0.5 * (t.ratio[0] + t.ratio[1]);
         assert!((t.depth(mid) - dx).abs() < 1e-12);
         assert!(t.depth(1.0) >= 2.5 * dx);
+    }
+
+    #[test]
+    fn deficiency_table_in_3d_rises_to_one() {
+        let dx = 0.01;
+        let k = CubicSpline::<3>::new(2.0 * dx);
+        let t = DeficiencyTable::new(&k, dx);
+        // The surface row of a cubic lattice holds a bit more than half a support, and
+        // four rows down (h = 2 dx: the support's depth) the sum is whole.
+        assert!(t.ratio[0] > 0.5 && t.ratio[0] < 0.75, "{:?}", t.ratio);
+        assert!(t.ratio.windows(2).all(|w| w[1] >= w[0]), "{:?}", t.ratio);
+        assert!((t.ratio[4] - 1.0).abs() < 1e-12, "{:?}", t.ratio);
     }
 }

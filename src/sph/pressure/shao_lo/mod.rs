@@ -17,6 +17,16 @@ use ppe::{pressure_acceleration, pressure_acceleration_corrected, PpeSystem, Pre
 use source::SourceTerm;
 use std::time::Instant;
 
+use crate::params::{p, Param, Range};
+
+/// The scene keys this module reads, declared once (`params` gathers every module's).
+#[rustfmt::skip]
+pub const PARAMS: &[Param] = &[
+    p("pressure.source", "density_invariant | divergence_free | mixed", "\"mixed\"", None, "", "PPE source term (the paper: density_invariant)"),
+    p("pressure.relaxation", "number", "0.05", Some(Range::left_open(0.0, 1.0)), "1", "weight alpha of the density-invariant term in the mixed source"),
+    p("pressure.gradient", "corrected | symmetric", "\"corrected\"", None, "", "corrector gradient: Bonet & Lok corrected, or the paper's symmetric form"),
+];
+
 /// The corrector's pressure gradient.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -52,7 +62,7 @@ impl ShaoLo {
     }
 
     /// The PPE system at x* and its warm start (the previous pressures).
-    fn assemble(&self, s: &ProjectionStep) -> (PpeSystem, Vec<f64>) {
+    fn assemble<const D: usize>(&self, s: &ProjectionStep<D>) -> (PpeSystem, Vec<f64>) {
         let (p, rho0, gravity) = (&*s.particles, s.rho0, s.gravity);
         let surface = free_surface::classify(
             p,
@@ -64,15 +74,21 @@ impl ShaoLo {
             self.surface_condition,
             &self.deficiency,
         );
-        let source = self.source.compute(p, s.neighbours, s.kernel, s.density, rho0, gravity, s.dt);
-        let sys = PpeSystem::assemble(p, s.neighbours, s.kernel, s.density, &surface, &source, rho0, gravity);
+        let source = self.source.compute(p, s.neighbours, s.kernel, s.density, rho0, &gravity, s.dt);
+        let sys = PpeSystem::assemble(p, s.neighbours, s.kernel, s.density, &surface, &source, rho0, &gravity);
         let guess: Vec<f64> = sys.particle_of.iter().map(|&i| p.pressure[i as usize]).collect();
         (sys, guess)
     }
 
     /// The PPE solve (saved first when --dump-ppe names this step); the fluid takes its
     /// pressures.
-    fn solve(&mut self, s: &mut ProjectionStep, mut sys: PpeSystem, guess: &[f64], report: &mut ProjectionReport) -> Result<(), SimError> {
+    fn solve<const D: usize>(
+        &mut self,
+        s: &mut ProjectionStep<D>,
+        mut sys: PpeSystem,
+        guess: &[f64],
+        report: &mut ProjectionReport,
+    ) -> Result<(), SimError> {
         let nf = s.particles.n_fluid;
         s.particles.pressure[..nf].iter_mut().for_each(|v| *v = 0.0);
         if let Some(dump) = s.dump.as_mut() {
@@ -97,33 +113,30 @@ impl ShaoLo {
     }
 
     /// Wall pressures, then the corrector; returns the largest acceleration.
-    fn correct(&self, s: &mut ProjectionStep) -> Result<f64, SimError> {
+    fn correct<const D: usize>(&self, s: &mut ProjectionStep<D>) -> Result<f64, SimError> {
         let (rho0, dt, start) = (s.rho0, s.dt, s.start);
         let p = &mut *s.particles;
         let nf = p.n_fluid;
-        walls::extrapolate_pressure(p, s.neighbours, s.kernel, s.gravity);
-        let (px, pz) = match self.gradient {
+        walls::extrapolate_pressure(p, s.neighbours, s.kernel, &s.gravity);
+        let accel = match self.gradient {
             GradientKind::Symmetric => pressure_acceleration(p, s.neighbours, s.kernel, rho0),
             GradientKind::Corrected => pressure_acceleration_corrected(p, s.neighbours, s.kernel, rho0),
         };
         let mut a_max: f64 = start.a_pred;
-        for i in 0..nf {
-            p.u[i] += dt * px[i];
-            p.w[i] += dt * pz[i];
-            if !(p.u[i].is_finite() && p.w[i].is_finite()) {
+        for (i, a) in accel.iter().enumerate().take(nf) {
+            p.v[i] += a * dt;
+            if !p.v[i].iter().all(|c| c.is_finite()) {
                 return Err(SimError::NonFinite { step: s.step, time: s.time + dt, particle: i });
             }
-            p.x[i] = start.x[i] + 0.5 * dt * (start.u[i] + p.u[i]);
-            p.z[i] = start.z[i] + 0.5 * dt * (start.w[i] + p.w[i]);
-            let (dax, daz) = ((p.u[i] - start.u[i]) / dt, (p.w[i] - start.w[i]) / dt);
-            a_max = a_max.max((dax * dax + daz * daz).sqrt());
+            p.x[i] = start.x[i] + (start.v[i] + p.v[i]) * (0.5 * dt);
+            a_max = a_max.max(((p.v[i] - start.v[i]) / dt).norm());
         }
         p.wrap();
         Ok(a_max)
     }
 }
 
-impl PressureScheme for ShaoLo {
+impl<const D: usize> PressureScheme<D> for ShaoLo {
     fn describe(&self) -> String {
         format!(
             "pressure projection (source {:?}, gradient {:?}), free surface ({:?}, threshold {})",
@@ -132,7 +145,7 @@ impl PressureScheme for ShaoLo {
         .to_lowercase()
     }
 
-    fn project(&mut self, step: &mut ProjectionStep) -> Result<ProjectionReport, SimError> {
+    fn project(&mut self, step: &mut ProjectionStep<D>) -> Result<ProjectionReport, SimError> {
         let mut report = ProjectionReport::default();
         let t0 = Instant::now();
         let (sys, guess) = self.assemble(step);

@@ -13,16 +13,34 @@
 //! condition dP/dn = rho g.n), so its term moves to the right-hand side. A domain with no
 //! surface particle is pure Neumann and singular: it gets the constant null space.
 
-use crate::petsc::{Ksp, KspDefaults, Mat, SolveStats, Vector};
+use crate::petsc::{Ksp, KspDefaults, Mat, SolveStats, Vector as PetscVector};
 use crate::sph::core::csr::Csr;
 use crate::sph::core::density::DensityField;
 use crate::sph::core::gradient::Moment;
 use crate::sph::core::kernel::CubicSpline;
 use crate::sph::core::neighbours::NeighbourList;
 use crate::sph::core::particles::Particles;
+use crate::sph::core::space::Vector;
 use crate::sph::pressure::shao_lo::free_surface::SurfaceRow;
 use rayon::prelude::*;
 use std::time::Instant;
+
+use crate::params::{
+    p, Param,
+    Range::{AtLeast, NonNegative, Positive},
+};
+
+/// The scene keys this module reads, declared once (`params` gathers every module's).
+#[rustfmt::skip]
+pub const PARAMS: &[Param] = &[
+    p("solver.ksp_type", "string", "\"cg\"", None, "", "PETSc KSP of the pressure solve (overridden by -ksp_type)"),
+    p("solver.pc_type", "string", "\"hypre\"", None, "", "PETSc PC (overridden by -pc_type)"),
+    p("solver.hypre_type", "string", "\"boomeramg\"", None, "", "hypre sub-type when pc_type = \"hypre\" (overridden by -pc_hypre_type)"),
+    p("solver.rtol", "number", "1e-8", Some(Positive), "1", "relative tolerance (overridden by -ksp_rtol)"),
+    p("solver.atol", "number", "1e-50", Some(NonNegative), "1", "absolute tolerance (overridden by -ksp_atol)"),
+    p("solver.max_it", "integer", "1000", Some(AtLeast(1)), "1", "iteration limit (overridden by -ksp_max_it)"),
+    p("solver.rebuild_preconditioner_every", "integer", "1", Some(AtLeast(1)), "steps", "build the preconditioner every N steps and keep it in between while the unknown count holds"),
+];
 
 /// One step's assembled PPE in CSR form, ready for PETSc.
 #[derive(Debug, Clone, Default)]
@@ -46,15 +64,15 @@ impl PpeSystem {
 
     // The step's state passed piecewise; it becomes one stage context with the named stages (issue 13).
     #[allow(clippy::too_many_arguments)]
-    pub fn assemble(
-        p: &Particles,
+    pub fn assemble<const D: usize>(
+        p: &Particles<D>,
         nl: &NeighbourList,
-        k: &CubicSpline,
+        k: &CubicSpline<D>,
         density: &DensityField,
-        surface: &[SurfaceRow],
+        surface: &[SurfaceRow<D>],
         source: &[f64],
         rho0: f64,
-        gravity: [f64; 2],
+        gravity: &Vector<D>,
     ) -> PpeSystem {
         let nf = p.n_fluid;
         let mut unknown_of = vec![-1i32; nf];
@@ -68,13 +86,10 @@ impl PpeSystem {
         let eta2 = (0.1 * k.h).powi(2);
         let rho_of = |j: usize| if j < nf { density.normalised[j] } else { rho0 };
         // c_ij = -m 8/(rho_i+rho_j)^2 r.gradW/(r^2+eta^2) >= 0
-        let coeff = |i: usize, j: usize| -> f64 {
-            let (dx, dz) = p.sep(i, j);
-            let r2 = dx * dx + dz * dz;
-            let r = r2.sqrt();
-            let (gx, gz) = k.grad(dx, dz, r);
-            let rs = rho_of(i) + rho_of(j);
-            -p.mass * 8.0 / (rs * rs) * (dx * gx + dz * gz) / (r2 + eta2)
+        let coeff = |i: usize, pair: &crate::sph::core::particles::Pair<D>| -> f64 {
+            let r2 = pair.r.norm_squared();
+            let rs = rho_of(i) + rho_of(pair.j);
+            -p.mass * 8.0 / (rs * rs) * pair.r.dot(&pair.grad()) / (r2 + eta2)
         };
         let counts: Vec<i32> = particle_of
             .par_iter()
@@ -100,18 +115,17 @@ impl PpeSystem {
                 let (mut cn, mut cr) = (0.0, 0.0);
                 let mut pos = 0;
                 let mut diag_pos = usize::MAX;
-                for &j in nl.of(i) {
-                    let j = j as usize;
-                    let c = coeff(i, j);
-                    if let Some((_, (nx, nz))) = robin {
-                        let (dx, dz) = p.sep(i, j);
-                        cn += c * (dx * nx + dz * nz);
-                        cr += c * (dx * dx + dz * dz).sqrt();
+                for pair in p.pairs(nl, k, i) {
+                    let j = pair.j;
+                    let c = coeff(i, &pair);
+                    if let Some((_, n)) = robin {
+                        cn += c * pair.r.dot(&n);
+                        cr += c * pair.dist;
                     }
                     if j >= nf {
                         // wall: mirrored hydrostatic pressure, known part to the rhs
-                        let (sx, sz) = p.sep(j, i);
-                        let gdx = gravity[0] * sx + gravity[1] * sz;
+                        // g.(x_w - x_i) = -g.r_iw
+                        let gdx = -gravity.dot(&pair.r);
                         b += c * density.normalised[i] * gdx;
                         continue;
                     }
@@ -236,7 +250,7 @@ impl PressureSolver {
             let mean = rhs.iter().sum::<f64>() / n as f64;
             rhs.iter_mut().for_each(|b| *b -= mean);
         }
-        let b = Vector::from_slice(&rhs)?;
+        let b = PetscVector::from_slice(&rhs)?;
         let mut reuse = self.age > 0 && self.age < self.rebuild_every && self.built_for == n;
         // Summed over both tries when a kept preconditioner fails and is rebuilt.
         let (mut setup_s, mut solve_s) = (0.0, 0.0);
@@ -246,7 +260,7 @@ impl PressureSolver {
             self.ksp.set_reuse_preconditioner(reuse)?;
             self.ksp.set_up()?;
             let t1 = Instant::now();
-            let mut x = Vector::from_slice(guess)?;
+            let mut x = PetscVector::from_slice(guess)?;
             let stats = self.ksp.solve(&b, &mut x)?;
             let t2 = Instant::now();
             setup_s += (t1 - t0).as_secs_f64();
@@ -263,7 +277,7 @@ impl PressureSolver {
                 self.ksp.renew()?;
             }
             let mut pressure = x.to_vec()?;
-            let mut ax = Vector::new(n)?;
+            let mut ax = PetscVector::new(n)?;
             mat.mult(&x, &mut ax)?;
             let ax = ax.to_vec()?;
             let (mut rr, mut bb) = (0.0, 0.0);
@@ -288,100 +302,115 @@ impl PressureSolver {
 /// where the symmetric form pushes surface particles with a spurious force of order g.
 /// Particles with a near-singular moment matrix (isolated splashes) use B = I
 /// (see `gradient::Moment`).
-pub fn pressure_acceleration_corrected(p: &Particles, nl: &NeighbourList, k: &CubicSpline, rho0: f64) -> (Vec<f64>, Vec<f64>) {
-    let nf = p.n_fluid;
-    (0..nf)
+pub fn pressure_acceleration_corrected<const D: usize>(
+    p: &Particles<D>,
+    nl: &NeighbourList,
+    k: &CubicSpline<D>,
+    rho0: f64,
+) -> Vec<Vector<D>> {
+    (0..p.n_fluid)
         .into_par_iter()
         .map(|i| {
             let mut moment = Moment::default();
-            let (mut sx, mut sz) = (0.0, 0.0);
-            for &j in nl.of(i) {
-                let j = j as usize;
-                let rho_j = if j < nf { p.density[j] } else { rho0 };
-                let v = p.mass / rho_j;
-                let (dx, dz) = p.sep(i, j);
-                let (gx, gz) = k.grad(dx, dz, (dx * dx + dz * dz).sqrt());
-                moment.add(v, dx, dz, gx, gz);
+            let mut s = Vector::<D>::zeros();
+            for pair in p.pairs(nl, k, i) {
+                let j = pair.j;
+                let v = p.mass / p.density_or(j, rho0);
+                let g = pair.grad();
+                moment.add(v, &pair.r, &g);
                 let dp = v * (p.pressure[j] - p.pressure[i]);
-                sx += dp * gx;
-                sz += dp * gz;
+                s += g * dp;
             }
-            let (gpx, gpz) = moment.solve(sx, sz);
-            let rho = p.density[i];
-            (-gpx / rho, -gpz / rho)
+            -moment.solve(&s) / p.density[i]
         })
-        .unzip()
+        .collect()
 }
 
 /// Pressure-gradient acceleration -grad P / rho of each fluid particle in the symmetric
 /// form sum_j m (P_i/rho_i^2 + P_j/rho_j^2) grad_i W_ij (walls at rho0).
-pub fn pressure_acceleration(p: &Particles, nl: &NeighbourList, k: &CubicSpline, rho0: f64) -> (Vec<f64>, Vec<f64>) {
-    let nf = p.n_fluid;
-    (0..nf)
+pub fn pressure_acceleration<const D: usize>(p: &Particles<D>, nl: &NeighbourList, k: &CubicSpline<D>, rho0: f64) -> Vec<Vector<D>> {
+    (0..p.n_fluid)
         .into_par_iter()
         .map(|i| {
             let pi = p.pressure[i] / (p.density[i] * p.density[i]);
-            let (mut ax, mut az) = (0.0, 0.0);
-            for &j in nl.of(i) {
-                let j = j as usize;
-                let rho_j = if j < nf { p.density[j] } else { rho0 };
-                let f = pi + p.pressure[j] / (rho_j * rho_j);
-                let (dx, dz) = p.sep(i, j);
-                let (gx, gz) = k.grad(dx, dz, (dx * dx + dz * dz).sqrt());
-                ax -= p.mass * f * gx;
-                az -= p.mass * f * gz;
+            let mut a = Vector::<D>::zeros();
+            for pair in p.pairs(nl, k, i) {
+                let rho_j = p.density_or(pair.j, rho0);
+                let f = pi + p.pressure[pair.j] / (rho_j * rho_j);
+                a -= pair.grad() * (p.mass * f);
             }
-            (ax, az)
+            a
         })
-        .unzip()
+        .collect()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::sph::core::density::DensityField;
+    use crate::sph::core::particles::WallSurface;
     use crate::sph::pressure::shao_lo::free_surface::{self, DeficiencyTable, SurfaceCondition};
 
-    /// A jittered block of fluid on a wall floor.
-    fn block() -> (Particles, NeighbourList, CubicSpline, DensityField) {
+    /// A jittered block of fluid on a wall floor: 15 x 15 in 2D, 9 x 5 x 9 in 3D (y
+    /// periodic over its 5 rows in 3D, so every particle sees a full support in y).
+    fn block<const D: usize>() -> (Particles<D>, NeighbourList, CubicSpline<D>, DensityField) {
         let dx = 0.01;
-        let k = CubicSpline::new(2.0 * dx);
+        let k = CubicSpline::<D>::new(2.0 * dx);
         let rho0 = 1000.0;
-        let mut x = Vec::new();
-        let mut z = Vec::new();
         let mut seed = 7u64;
         let mut jitter = || {
             seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1);
             ((seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 0.2 * dx
         };
-        for j in 0..15 {
-            for i in 0..15 {
-                x.push((i as f64 + 0.5) * dx + jitter());
-                z.push((j as f64 + 0.5) * dx + jitter());
+        let (nh, ny) = if D == 2 { (15, 1) } else { (9, 8) };
+        let site = |i: i64, y: i64, z: f64| -> Vector<D> {
+            let mut v = Vector::<D>::zeros();
+            v[0] = (i as f64 + 0.5) * dx;
+            if D == 3 {
+                v[1] = (y as f64 + 0.5) * dx;
+            }
+            v[D - 1] = z;
+            v
+        };
+        let mut x = Vec::new();
+        for j in 0..nh {
+            for y in 0..ny {
+                for i in 0..nh {
+                    let mut v = site(i, y, (j as f64 + 0.5) * dx);
+                    for c in v.iter_mut() {
+                        *c += jitter();
+                    }
+                    x.push(v);
+                }
             }
         }
         let nf = x.len();
         for j in 0..4 {
-            for i in -4..19 {
-                x.push((i as f64 + 0.5) * dx);
-                z.push(-(j as f64 + 0.5) * dx);
+            for y in 0..ny {
+                for i in -4..nh + 4 {
+                    x.push(site(i, y, -(j as f64 + 0.5) * dx));
+                }
             }
         }
         let n = x.len();
+        let mut periods = [None; D];
+        if D == 3 {
+            periods[1] = Some((0.0, ny as f64 * dx));
+        }
+        let mut up = Vector::<D>::zeros();
+        up[D - 1] = 1.0;
         let p = Particles {
-            u: vec![0.0; n],
-            w: vec![0.0; n],
+            v: vec![Vector::zeros(); n],
             pressure: vec![0.0; n],
             density: vec![rho0; n],
             x,
-            z,
             n_fluid: nf,
             mass: rho0 / k.lattice_sum(dx),
-            period: None,
+            periods,
             spacing: dx,
-            wall_surface: (0..n - nf).map(|_| (0.0, 0.0, 0.0, 1.0)).collect(),
+            wall_surface: (0..n - nf).map(|_| WallSurface { point: Vector::zeros(), normal: up }).collect(),
         };
-        let nl = NeighbourList::build(&p.x, &p.z, k.support());
+        let nl = NeighbourList::build_periodic(&p.x, k.support(), &p.periods);
         let d = DensityField::compute(&p, &nl, &k, rho0, 0.99);
         (p, nl, k, d)
     }
@@ -422,17 +451,34 @@ mod tests {
         (sums, scale)
     }
 
-    fn rows(p: &Particles, nl: &NeighbourList, k: &CubicSpline, d: &DensityField, condition: SurfaceCondition) -> Vec<SurfaceRow> {
+    fn rows<const D: usize>(
+        p: &Particles<D>,
+        nl: &NeighbourList,
+        k: &CubicSpline<D>,
+        d: &DensityField,
+        condition: SurfaceCondition,
+    ) -> Vec<SurfaceRow<D>> {
         let table = DeficiencyTable::new(k, 0.01);
         free_surface::classify(p, nl, k, &d.raw, 1000.0, 0.99, condition, &table)
     }
 
     #[test]
     fn dirichlet_matrix_is_symmetric_with_nonnegative_row_sums() {
-        let (p, nl, k, d) = block();
+        dirichlet_matrix::<2>();
+        dirichlet_matrix::<3>();
+    }
+
+    fn gravity<const D: usize>() -> Vector<D> {
+        let mut g = Vector::<D>::zeros();
+        g[D - 1] = -9.81;
+        g
+    }
+
+    fn dirichlet_matrix<const D: usize>() {
+        let (p, nl, k, d) = block::<D>();
         let surface = rows(&p, &nl, &k, &d, SurfaceCondition::Dirichlet);
         let source: Vec<f64> = d.raw.iter().map(|r| (1000.0 - r) / 1000.0 / 1e-6).collect();
-        let sys = PpeSystem::assemble(&p, &nl, &k, &d, &surface, &source, 1000.0, [0.0, -9.81]);
+        let sys = PpeSystem::assemble(&p, &nl, &k, &d, &surface, &source, 1000.0, &gravity::<D>());
         assert!(sys.n() > 50 && sys.n() < p.n_fluid, "some surface particles are eliminated");
         let (sums, scale) = check_symmetric(&sys);
         let mut surface_rows = 0;
@@ -452,12 +498,17 @@ mod tests {
 
     #[test]
     fn robin_rows_keep_symmetry_and_vanish_linearly_at_the_surface() {
-        let (p, nl, k, d) = block();
+        robin_rows::<2>();
+        robin_rows::<3>();
+    }
+
+    fn robin_rows<const D: usize>() {
+        let (p, nl, k, d) = block::<D>();
         let surface = rows(&p, &nl, &k, &d, SurfaceCondition::Robin);
         let robin = surface.iter().filter(|r| matches!(r, SurfaceRow::Robin { .. })).count();
         assert!(robin > 20, "the top rows are Robin rows ({robin})");
         let source = vec![0.0; p.n_fluid];
-        let sys = PpeSystem::assemble(&p, &nl, &k, &d, &surface, &source, 1000.0, [0.0, -9.81]);
+        let sys = PpeSystem::assemble(&p, &nl, &k, &d, &surface, &source, 1000.0, &gravity::<D>());
         let (sums, scale) = check_symmetric(&sys);
         for (r, sum) in sums.iter().enumerate() {
             let i = sys.particle_of[r] as usize;
@@ -473,8 +524,10 @@ mod tests {
         // The top-row normals point up.
         for (i, row) in surface.iter().enumerate().take(p.n_fluid) {
             if let SurfaceRow::Robin { normal, .. } = *row {
-                if p.z[i] > 0.14 && p.x[i] > 0.04 && p.x[i] < 0.11 {
-                    assert!(normal.1 > 0.8, "normal {normal:?} at ({}, {})", p.x[i], p.z[i]);
+                let top = if D == 2 { 0.14 } else { 0.08 };
+                let (x, z) = (p.x[i][0], p.x[i][D - 1]);
+                if z > top && x > 0.04 && x < 0.01 * (if D == 2 { 15.0 } else { 9.0 }) - 0.04 {
+                    assert!(normal[D - 1] > 0.8, "normal {normal:?} at {}", p.x[i]);
                 }
             }
         }

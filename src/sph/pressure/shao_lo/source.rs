@@ -15,6 +15,7 @@ use crate::sph::core::density::DensityField;
 use crate::sph::core::kernel::CubicSpline;
 use crate::sph::core::neighbours::NeighbourList;
 use crate::sph::core::particles::Particles;
+use crate::sph::core::space::Vector;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -40,17 +41,17 @@ impl SourceTerm {
     /// removes gravity's part of u* at the walls (see `simulation`).
     // The step's state passed piecewise; it becomes one stage context with the named stages (issue 13).
     #[allow(clippy::too_many_arguments)]
-    pub fn compute(
+    pub fn compute<const D: usize>(
         &self,
-        p: &Particles,
+        p: &Particles<D>,
         nl: &NeighbourList,
-        k: &CubicSpline,
+        k: &CubicSpline<D>,
         density: &DensityField,
         rho0: f64,
-        gravity: [f64; 2],
+        gravity: &Vector<D>,
         dt: f64,
     ) -> Vec<f64> {
-        let wall_velocity = (dt * gravity[0], dt * gravity[1]);
+        let wall_velocity = gravity * dt;
         let inv_dt2 = 1.0 / (dt * dt);
         let density_term = |i: usize| (rho0 - density.raw[i]) / rho0 * inv_dt2;
         match self.kind {
@@ -65,15 +66,13 @@ impl SourceTerm {
 }
 
 /// div u_i = sum_j (m / rho_j) (u_j - u_i) . grad_i W_ij.
-fn divergence(p: &Particles, nl: &NeighbourList, k: &CubicSpline, wall_velocity: (f64, f64), i: usize) -> f64 {
+fn divergence<const D: usize>(p: &Particles<D>, nl: &NeighbourList, k: &CubicSpline<D>, wall_velocity: Vector<D>, i: usize) -> f64 {
     let nf = p.n_fluid;
     let mut d = 0.0;
-    for &j in nl.of(i) {
-        let j = j as usize;
-        let (dx, dz) = p.sep(i, j);
-        let (gx, gz) = k.grad(dx, dz, (dx * dx + dz * dz).sqrt());
-        let (uj, wj) = if j < nf { (p.u[j], p.w[j]) } else { (wall_velocity.0 + p.u[j], wall_velocity.1 + p.w[j]) };
-        d += p.mass / p.density[j] * ((uj - p.u[i]) * gx + (wj - p.w[i]) * gz);
+    for pair in p.pairs(nl, k, i) {
+        let j = pair.j;
+        let vj = if j < nf { p.v[j] } else { wall_velocity + p.v[j] };
+        d += p.mass / p.density[j] * (vj - p.v[i]).dot(&pair.grad());
     }
     d
 }

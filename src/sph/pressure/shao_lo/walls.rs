@@ -6,22 +6,22 @@
 use crate::sph::core::kernel::CubicSpline;
 use crate::sph::core::neighbours::NeighbourList;
 use crate::sph::core::particles::Particles;
+use crate::sph::core::space::Vector;
 use rayon::prelude::*;
 
-pub fn extrapolate_pressure(p: &mut Particles, nl: &NeighbourList, k: &CubicSpline, gravity: [f64; 2]) {
+pub fn extrapolate_pressure<const D: usize>(p: &mut Particles<D>, nl: &NeighbourList, k: &CubicSpline<D>, gravity: &Vector<D>) {
     let nf = p.n_fluid;
     let pw: Vec<f64> = (nf..p.len())
         .into_par_iter()
         .map(|w| {
             let (mut num, mut den) = (0.0, 0.0);
-            for &f in nl.of(w) {
-                let f = f as usize;
+            for pair in p.pairs(nl, k, w) {
+                let f = pair.j;
                 if f >= nf {
                     continue;
                 }
-                let (dx, dz) = p.sep(w, f);
-                let wf = k.w((dx * dx + dz * dz).sqrt());
-                num += (p.pressure[f] + p.density[f] * (gravity[0] * dx + gravity[1] * dz)) * wf;
+                let wf = pair.w();
+                num += (p.pressure[f] + p.density[f] * gravity.dot(&pair.r)) * wf;
                 den += wf;
             }
             if den > 0.0 {

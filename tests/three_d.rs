@@ -1,0 +1,138 @@
+//! 3D from the same source as 2D: a hydrostatic tank, the dam break in a periodic
+//! channel against the 2D run, and the 3D output (x, y, z, u, v, w) with a restart.
+mod common;
+
+use runout::simulation::Simulation;
+use std::path::PathBuf;
+use std::process::Command;
+
+#[test]
+fn hydrostatic_pressure_and_rest_in_3d() {
+    let _petsc = common::init();
+    let scene = common::load("hydrostatic_3d.toml");
+    assert_eq!(scene.dim, 3);
+    let dx = scene.resolution.dx;
+    let rho0 = scene.fluid.density;
+    let g = -scene.gravity[2];
+    let block = scene.fluid_blocks[0];
+    let surface = block.max[2];
+    let height = block.max[2] - block.min[2];
+    let end = scene.time.end;
+    let mut sim = Simulation::<3>::new(scene).unwrap();
+    let mut its = Vec::new();
+    while sim.time < end - 1e-12 {
+        its.push(sim.advance(end).unwrap().ppe_iterations);
+    }
+    let p = &sim.particles;
+    let (mut num, mut den, mut deep) = (0.0, 0.0, 0);
+    for i in 0..p.n_fluid {
+        let depth = surface - p.x[i][2];
+        if depth > 2.0 * dx {
+            let exact = rho0 * g * depth;
+            num += (p.pressure[i] - exact).powi(2);
+            den += exact * exact;
+            deep += 1;
+        }
+    }
+    let l2 = (num / den).sqrt();
+    let u_ref = (g * height).sqrt();
+    let u_max = sim.u_max();
+    let it_mean = its.iter().sum::<u32>() as f64 / its.len() as f64;
+    println!(
+        "hydrostatic 3D: {} fluid, {} wall particles, {} steps, L2 pressure error {:.2} % over {deep} particles, max|u| = {:.2e} sqrt(gH), PPE its mean {:.2}",
+        p.n_fluid,
+        p.n_wall(),
+        sim.step,
+        100.0 * l2,
+        u_max / u_ref,
+        it_mean
+    );
+    assert!(l2 < 0.01, "L2 pressure error {l2}");
+    assert!(u_max < 1e-3 * u_ref, "max |u| = {u_max} m/s vs sqrt(gH) = {u_ref}");
+    for i in 0..p.n_fluid {
+        let x = p.x[i];
+        assert!((0..2).all(|a| x[a] > block.min[a] && x[a] < block.max[a]) && x[2] > 0.0, "fluid particle {i} left the tank: {x}");
+    }
+}
+
+/// Front x_front / a of a run at the times T = t sqrt(g / a) in `at`.
+fn fronts<const D: usize>(mut sim: Simulation<D>, a: f64, at: &[f64]) -> Vec<f64> {
+    let g = 9.81;
+    at.iter()
+        .map(|&t| {
+            common::run_to(&mut sim, t * (a / g).sqrt());
+            sim.front() / a
+        })
+        .collect()
+}
+
+#[test]
+fn channel_dam_break_reproduces_the_2d_front() {
+    let _petsc = common::init();
+    let at = [1.0, 1.5, 2.0, 2.5, 3.0];
+    let two = common::load("dam_break.toml");
+    let three = common::load("dam_break_channel_3d.toml");
+    assert_eq!((two.resolution.dx, three.resolution.dx), (0.005, 0.005), "the same resolution");
+    let a = two.fluid_blocks[0].max[0];
+    let z2 = fronts(Simulation::<2>::new(two).unwrap(), a, &at);
+    let sim3 = Simulation::<3>::new(three).unwrap();
+    let (nf3, nw3) = (sim3.particles.n_fluid, sim3.particles.n_wall());
+    let z3 = fronts(sim3, a, &at);
+    let rows: Vec<String> = at
+        .iter()
+        .zip(z2.iter().zip(&z3))
+        .map(|(t, (p, q))| format!("T={t:.1} Z2={p:.3} Z3={q:.3} ({:+.2} %)", 100.0 * (q - p) / p))
+        .collect();
+    println!("channel dam break ({nf3} fluid, {nw3} wall particles in 3D):\n  {}", rows.join("\n  "));
+    for ((t, p), q) in at.iter().zip(&z2).zip(&z3) {
+        assert!((q - p).abs() < 0.03 * p, "T = {t}: 3D front {q} vs 2D {p}");
+    }
+}
+
+fn runout() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_runout"))
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("runout-3d-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    let p = d.join(name);
+    let _ = std::fs::remove_file(&p);
+    p
+}
+
+#[test]
+fn output_has_three_coordinates_and_restarts() {
+    let case = common::case("dam_break_channel_3d.toml");
+    let run = |end: f64, out: &PathBuf, restart: Option<&PathBuf>| {
+        let mut c = runout();
+        c.args(["run", case.to_str().unwrap(), "-q", "--set", &format!("time.end={end}"), "--out", out.to_str().unwrap()]);
+        if let Some(r) = restart {
+            c.args(["--restart", r.to_str().unwrap()]);
+        }
+        let o = c.output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    let full = tmp("full.nc");
+    run(0.04, &full, None);
+    let half = tmp("half.nc");
+    run(0.02, &half, None);
+    let rest = tmp("rest.nc");
+    run(0.04, &rest, Some(&half));
+    let f = netcdf::open(&full).unwrap();
+    for v in ["x", "y", "z", "u", "v", "w", "pressure", "density"] {
+        let var = f.variable(v).unwrap_or_else(|| panic!("no variable {v}"));
+        assert_eq!(var.dimensions().iter().map(|d| d.name()).collect::<Vec<_>>(), ["time", "particle"], "{v}");
+    }
+    let frames = f.variable("time").unwrap().len();
+    let y: Vec<f64> = f.variable("y").unwrap().get_values::<f64, _>((frames - 1, ..)).unwrap();
+    assert!(y.iter().all(|&y| (0.0..0.04).contains(&y)), "y stays in the period");
+    let r = netcdf::open(&rest).unwrap();
+    for v in ["x", "y", "z"] {
+        let a: Vec<f64> = f.variable(v).unwrap().get_values::<f64, _>((frames - 1, ..)).unwrap();
+        let b: Vec<f64> = r.variable(v).unwrap().get_values::<f64, _>((frames - 1, ..)).unwrap();
+        let worst = a.iter().zip(&b).map(|(p, q)| (p - q).abs()).fold(0.0, f64::max);
+        // As in 2D: the restart's neighbour list differs only at the support's edge.
+        assert!(worst < 1e-6, "{v}: restart differs by {worst} m");
+    }
+}
