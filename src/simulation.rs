@@ -428,7 +428,10 @@ impl<const D: usize> Simulation<D> {
             // particles. Within two steps of t_stop, split what is left into equal steps
             // of at least dt/2.
             let left = t_stop - self.time;
-            let n = (left / dt).ceil().max(1.0);
+            // Round-off in the summed time (left = dt (1 + 1e-12)) must not turn the
+            // one step that lands into two half steps: the PPE's density term scales
+            // with 1/dt^2, and the halved step kicks the flow at every frame.
+            let n = (left / dt * (1.0 - 1e-9)).ceil().max(1.0);
             dt = left / n;
             limit = Limit::Output;
         }

@@ -64,3 +64,26 @@ fn hydrostatic_pressure_and_rest() {
         assert!(p.x[i][0] > x0 && p.x[i][0] < x1 && p.x[i][1] > 0.0, "fluid particle {i} left the tank: ({}, {})", p.x[i][0], p.x[i][1]);
     }
 }
+
+/// Landing on the frame times takes no extra steps: at rest dt = dt_max divides the
+/// frame interval, and round-off in the summed time must not split a frame's last step
+/// in two (the halved step's 1/dt^2 density term kicked the fluid at every frame:
+/// 757 steps instead of 750 over this scene's 1.5 s).
+#[test]
+fn frames_are_reached_without_half_steps() {
+    let _petsc = common::init();
+    let scene = common::load("hydrostatic.toml");
+    let (interval, dt_max) = (scene.output.interval, scene.time.dt_max.unwrap());
+    let mut sim = Simulation::<2>::new(scene).unwrap();
+    let mut dts = Vec::new();
+    for frame in 1..=5 {
+        let t = frame as f64 * interval;
+        while sim.time < t - 1e-9 * interval {
+            dts.push(sim.advance(t).unwrap().dt);
+        }
+    }
+    let smallest = dts.iter().cloned().fold(f64::INFINITY, f64::min);
+    println!("{} steps to t = {} s, smallest dt {smallest:e} s (dt_max {dt_max:e})", dts.len(), sim.time);
+    assert_eq!(dts.len(), (5.0 * interval / dt_max).round() as usize, "one step per dt_max");
+    assert!(smallest > dt_max * (1.0 - 1e-6), "a step of {smallest} s");
+}
