@@ -75,7 +75,7 @@ impl ShaoLo {
             &self.deficiency,
         );
         let source = self.source.compute(p, s.neighbours, s.kernel, s.density, rho0, &gravity, s.dt);
-        let sys = PpeSystem::assemble(p, s.neighbours, s.kernel, s.density, &surface, &source, rho0, &gravity);
+        let sys = PpeSystem::assemble(p, s.neighbours, s.kernel, s.density, &surface, &source, rho0, &gravity, self.solver.rows());
         let guess: Vec<f64> = sys.particle_of.iter().map(|&i| p.pressure[i as usize]).collect();
         (sys, guess)
     }
@@ -104,7 +104,8 @@ impl ShaoLo {
         report.times.setup_s = sol.setup_s;
         SimError::check_solve("pressure", &sol.stats, s.step, s.time + s.dt)?;
         for (k, &i) in sys.particle_of.iter().enumerate() {
-            s.particles.pressure[i as usize] = sol.pressure[k];
+            // A kept P = 0 row solves to zero only to the tolerance: impose it.
+            s.particles.pressure[i as usize] = if sys.zero.get(k) == Some(&true) { 0.0 } else { sol.pressure[k] };
         }
         report.iterations = sol.stats.iterations;
         report.residual = sol.residual;

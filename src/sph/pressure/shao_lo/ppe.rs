@@ -39,15 +39,25 @@ pub const PARAMS: &[Param] = &[
     p("solver.rtol", "number", "1e-8", Some(Positive), "1", "relative tolerance (overridden by -ksp_rtol)"),
     p("solver.atol", "number", "1e-50", Some(NonNegative), "1", "absolute tolerance (overridden by -ksp_atol)"),
     p("solver.max_it", "integer", "1000", Some(AtLeast(1)), "1", "iteration limit (overridden by -ksp_max_it)"),
-    p("solver.rebuild_preconditioner_every", "integer", "1", Some(AtLeast(1)), "steps", "build the preconditioner every N steps and keep it in between while the unknown count holds"),
+    p("solver.rebuild_preconditioner_every", "integer", "1", Some(AtLeast(1)), "steps", "build the preconditioner every N steps and keep it in between (with N > 1 the PPE keeps a decoupled row for every P = 0 particle, so its size holds from step to step)"),
 ];
+
+/// Which fluid particles the PPE has rows for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PpeRows {
+    /// P = 0 particles are eliminated: the smallest system.
+    Unknowns,
+    /// Every fluid particle has a row (P = 0 ones decoupled, P = 0 exactly): the size
+    /// holds from step to step, so a kept preconditioner can serve the next steps.
+    EveryFluidParticle,
+}
 
 /// One step's assembled PPE in CSR form, ready for PETSc.
 #[derive(Debug, Clone, Default)]
 pub struct PpeSystem {
     /// Fluid particle of each unknown.
     pub particle_of: Vec<u32>,
-    /// Unknown of each fluid particle, or -1 where P = 0 is imposed on it.
+    /// Unknown of each fluid particle, or -1 where P = 0 is imposed on it and eliminated.
     pub unknown_of: Vec<i32>,
     pub row_ptr: Vec<i32>,
     pub cols: Vec<i32>,
@@ -55,6 +65,8 @@ pub struct PpeSystem {
     pub rhs: Vec<f64>,
     /// No free-surface row at all: constants are in the null space.
     pub singular: bool,
+    /// Unknowns whose P = 0 is imposed on a kept, decoupled row (`PpeRows::EveryFluidParticle`).
+    pub zero: Vec<bool>,
 }
 
 impl PpeSystem {
@@ -73,16 +85,20 @@ impl PpeSystem {
         source: &[f64],
         rho0: f64,
         gravity: &Vector<D>,
+        rows: PpeRows,
     ) -> PpeSystem {
         let nf = p.n_fluid;
+        let dirichlet: Vec<bool> = surface.iter().map(|r| *r == SurfaceRow::Dirichlet).collect();
         let mut unknown_of = vec![-1i32; nf];
         let mut particle_of = Vec::with_capacity(nf);
         for i in 0..nf {
-            if surface[i] != SurfaceRow::Dirichlet {
+            if !dirichlet[i] || rows == PpeRows::EveryFluidParticle {
                 unknown_of[i] = particle_of.len() as i32;
                 particle_of.push(i as u32);
             }
         }
+        // Known (P = 0) neighbours leave the other rows either way.
+        let is_column = |j: usize| j < nf && !dirichlet[j];
         let eta2 = (0.1 * k.h).powi(2);
         let rho_of = |j: usize| if j < nf { density.normalised[j] } else { rho0 };
         // c_ij = -m 8/(rho_i+rho_j)^2 r.gradW/(r^2+eta^2) >= 0
@@ -91,10 +107,17 @@ impl PpeSystem {
             let rs = rho_of(i) + rho_of(pair.j);
             -p.mass * 8.0 / (rs * rs) * pair.r.dot(&pair.grad()) / (r2 + eta2)
         };
-        let counts: Vec<i32> = particle_of
-            .par_iter()
-            .map(|&i| 1 + nl.of(i as usize).iter().filter(|&&j| (j as usize) < nf && unknown_of[j as usize] >= 0).count() as i32)
-            .collect();
+        let counts: Vec<i32> =
+            particle_of
+                .par_iter()
+                .map(|&i| {
+                    if dirichlet[i as usize] {
+                        1
+                    } else {
+                        1 + nl.of(i as usize).iter().filter(|&&j| is_column(j as usize)).count() as i32
+                    }
+                })
+                .collect();
         let mut csr = Csr::with_counts(&counts);
         let rhs: Vec<f64> = csr
             .rows_mut()
@@ -103,6 +126,13 @@ impl PpeSystem {
             .map(|((rc, rv), &i)| {
                 let i = i as usize;
                 let row = unknown_of[i];
+                if dirichlet[i] {
+                    // A kept P = 0 row: decoupled, scaled like the rows around it.
+                    let diag: f64 = p.pairs(nl, k, i).filter(|q| q.j < nf).map(|q| coeff(i, &q)).sum();
+                    rc[0] = row;
+                    rv[0] = if diag > 0.0 { diag } else { 1.0 };
+                    return 0.0;
+                }
                 let mut diag = 0.0;
                 let robin = match surface[i] {
                     SurfaceRow::Robin { delta, normal } => Some((delta, normal)),
@@ -130,8 +160,8 @@ impl PpeSystem {
                         continue;
                     }
                     diag += c;
-                    let col = unknown_of[j];
-                    if col >= 0 {
+                    if is_column(j) {
+                        let col = unknown_of[j];
                         if diag_pos == usize::MAX && col > row {
                             diag_pos = pos;
                             pos += 1;
@@ -154,8 +184,12 @@ impl PpeSystem {
             })
             .collect();
         let singular = !particle_of.is_empty() && surface.iter().all(|r| *r == SurfaceRow::Interior);
+        let zero = match rows {
+            PpeRows::Unknowns => Vec::new(),
+            PpeRows::EveryFluidParticle => particle_of.iter().map(|&i| dirichlet[i as usize]).collect(),
+        };
         let Csr { row_ptr, cols, vals } = csr;
-        PpeSystem { particle_of, unknown_of, row_ptr, cols, vals, rhs, singular }
+        PpeSystem { particle_of, unknown_of, row_ptr, cols, vals, rhs, singular, zero }
     }
 }
 
@@ -208,6 +242,15 @@ impl PressureSolver {
 
     pub fn pc_type(&self) -> String {
         self.ksp.pc_type().unwrap_or_default()
+    }
+
+    /// The rows the systems need: a kept preconditioner needs a size that holds.
+    pub fn rows(&self) -> PpeRows {
+        if self.rebuild_every > 1 {
+            PpeRows::EveryFluidParticle
+        } else {
+            PpeRows::Unknowns
+        }
     }
 
     /// The solver in use, as PETSc options: "-ksp_type cg -pc_type hypre ...".
@@ -478,7 +521,7 @@ mod tests {
         let (p, nl, k, d) = block::<D>();
         let surface = rows(&p, &nl, &k, &d, SurfaceCondition::Dirichlet);
         let source: Vec<f64> = d.raw.iter().map(|r| (1000.0 - r) / 1000.0 / 1e-6).collect();
-        let sys = PpeSystem::assemble(&p, &nl, &k, &d, &surface, &source, 1000.0, &gravity::<D>());
+        let sys = PpeSystem::assemble(&p, &nl, &k, &d, &surface, &source, 1000.0, &gravity::<D>(), PpeRows::Unknowns);
         assert!(sys.n() > 50 && sys.n() < p.n_fluid, "some surface particles are eliminated");
         let (sums, scale) = check_symmetric(&sys);
         let mut surface_rows = 0;
@@ -497,6 +540,35 @@ mod tests {
     }
 
     #[test]
+    fn kept_dirichlet_rows_are_decoupled_and_leave_the_rest_alone() {
+        let (p, nl, k, d) = block::<2>();
+        let surface = rows(&p, &nl, &k, &d, SurfaceCondition::Dirichlet);
+        let source: Vec<f64> = d.raw.iter().map(|r| (1000.0 - r) / 1000.0 / 1e-6).collect();
+        let compact = PpeSystem::assemble(&p, &nl, &k, &d, &surface, &source, 1000.0, &gravity::<2>(), PpeRows::Unknowns);
+        let full = PpeSystem::assemble(&p, &nl, &k, &d, &surface, &source, 1000.0, &gravity::<2>(), PpeRows::EveryFluidParticle);
+        assert_eq!(full.n(), p.n_fluid);
+        assert!(compact.n() < full.n(), "the block has P = 0 particles");
+        check_symmetric(&full);
+        let (dc, df) = (dense(&compact), dense(&full));
+        let (nc, nfull) = (compact.n(), full.n());
+        for (i, row) in surface.iter().enumerate().take(p.n_fluid) {
+            let r = full.unknown_of[i] as usize;
+            if *row == SurfaceRow::Dirichlet {
+                assert_eq!(full.rhs[r], 0.0);
+                assert!((0..nfull).all(|c| (c == r) == (df[r * nfull + c] != 0.0)), "row {r} is its diagonal alone");
+            } else {
+                let rc = compact.unknown_of[i] as usize;
+                assert_eq!(full.rhs[r], compact.rhs[rc]);
+                for j in 0..p.n_fluid {
+                    if let (c, Ok(cc)) = (full.unknown_of[j] as usize, usize::try_from(compact.unknown_of[j])) {
+                        assert_eq!(df[r * nfull + c], dc[rc * nc + cc], "({i}, {j})");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
     fn robin_rows_keep_symmetry_and_vanish_linearly_at_the_surface() {
         robin_rows::<2>();
         robin_rows::<3>();
@@ -508,7 +580,7 @@ mod tests {
         let robin = surface.iter().filter(|r| matches!(r, SurfaceRow::Robin { .. })).count();
         assert!(robin > 20, "the top rows are Robin rows ({robin})");
         let source = vec![0.0; p.n_fluid];
-        let sys = PpeSystem::assemble(&p, &nl, &k, &d, &surface, &source, 1000.0, &gravity::<D>());
+        let sys = PpeSystem::assemble(&p, &nl, &k, &d, &surface, &source, 1000.0, &gravity::<D>(), PpeRows::Unknowns);
         let (sums, scale) = check_symmetric(&sys);
         for (r, sum) in sums.iter().enumerate() {
             let i = sys.particle_of[r] as usize;
