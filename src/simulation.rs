@@ -136,7 +136,7 @@ impl<const D: usize> Simulation<D> {
             return Err(SimError::Setup("the scene has no fluid particles".into()));
         }
         let gravity = Vector::<D>::from_fn(|a, _| scene.gravity[a]);
-        let g = gravity.iter().map(|c| c.powi(2)).sum::<f64>().sqrt();
+        let g = gravity.norm();
         let mut forces: Vec<Box<dyn Force<D>>> = vec![Box::new(Gravity(gravity))];
         if particles.n_wall() > 0 && scene.walls_spec.repulsion {
             // Energy scale of the flow: its deepest column. (The whole vertical extent

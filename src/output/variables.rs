@@ -293,11 +293,6 @@ pub fn of_shape<const D: usize>(shape: Shape) -> impl Iterator<Item = &'static O
     variables::<D>().filter(move |v| v.shape == shape)
 }
 
-/// The entry for `name` (a name the table declares).
-pub fn named<const D: usize>(name: &str) -> &'static OutputVar<D> {
-    variables::<D>().find(|v| v.name == name).unwrap_or_else(|| panic!("no output variable {name} in the table"))
-}
-
 /// The Markdown table of the frame variables, as docs/OUTPUT.md carries it.
 pub fn markdown_table() -> String {
     let mut out = String::from("| variable | dimensions | units | meaning | read by `--restart` |\n|---|---|---|---|---|\n");

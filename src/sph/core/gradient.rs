@@ -19,14 +19,11 @@ impl<const D: usize> Default for Moment<D> {
 }
 
 impl<const D: usize> Moment<D> {
-    /// Adds neighbour j with volume v, separation r = x_i - x_j and g = grad_i W_ij.
+    /// Adds neighbour j with volume v, separation r = x_i - x_j and g = grad_i W_ij:
+    /// M += V_j (x_j - x_i) (x) g.
     #[inline]
     pub fn add(&mut self, v: f64, r: &Vector<D>, g: &Vector<D>) {
-        for a in 0..D {
-            for b in 0..D {
-                self.m[(a, b)] -= v * r[a] * g[b];
-            }
-        }
+        add_outer(&mut self.m, -v, r, g);
     }
 
     /// M^-T s. M ~ I in a full support. When M is near-singular (too few neighbours, or
@@ -78,6 +75,17 @@ impl<const D: usize> Moment<D> {
             }
         }
         out
+    }
+}
+
+/// S_ab += v f_a g_b: one neighbour's share of a moment matrix or of the sum a vector
+/// field's corrected gradient is solved from (`Moment::solve_rows`).
+#[inline]
+pub fn add_outer<const D: usize>(s: &mut Matrix<D>, v: f64, f: &Vector<D>, g: &Vector<D>) {
+    for a in 0..D {
+        for b in 0..D {
+            s[(a, b)] += v * f[a] * g[b];
+        }
     }
 }
 

@@ -10,7 +10,7 @@
 //! step with the kernel-gradient-corrected velocity gradient. A shift never exceeds
 //! `MAX_SHIFT` h.
 
-use crate::sph::core::gradient::Moment;
+use crate::sph::core::gradient::{add_outer, Moment};
 use crate::sph::core::kernel::CubicSpline;
 use crate::sph::core::neighbours::NeighbourList;
 use crate::sph::core::particles::Particles;
@@ -109,11 +109,7 @@ impl Shifting {
                     grad_c += g * v * boost;
                     moment.add(v, &pair.r, &g);
                     let dv = p.v[j] - p.v[i];
-                    for a in 0..D {
-                        for b in 0..D {
-                            su[(a, b)] += v * dv[a] * g[b];
-                        }
-                    }
+                    add_outer(&mut su, v, &dv, &g);
                 }
                 if c < 0.5 * full {
                     return none;

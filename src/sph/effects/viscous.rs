@@ -13,7 +13,7 @@
 use crate::petsc::{Ksp, KspDefaults, Mat, SolveStats, Vector as PetscVector};
 use crate::rheology::{shear_rate, Rheology};
 use crate::sph::core::csr::Csr;
-use crate::sph::core::gradient::Moment;
+use crate::sph::core::gradient::{add_outer, Moment};
 use crate::sph::core::kernel::CubicSpline;
 use crate::sph::core::neighbours::NeighbourList;
 use crate::sph::core::particles::{Pair, Particles};
@@ -45,11 +45,7 @@ pub fn shear_rates<const D: usize>(p: &Particles<D>, nl: &NeighbourList, k: &Cub
                 let g = pair.grad();
                 moment.add(v, &pair.r, &g);
                 let dv = if j < nf { p.v[j] - p.v[i] } else { p.no_slip_factor(i, j).component_mul(&(p.v[j] - p.v[i])) };
-                for a in 0..D {
-                    for b in 0..D {
-                        s[(a, b)] += v * dv[a] * g[b];
-                    }
-                }
+                add_outer(&mut s, v, &dv, &g);
             }
             shear_rate(&moment.solve_rows(&s))
         })
