@@ -37,13 +37,13 @@ fn main() {
             "Vec(Create|Load|CreateSeq|Destroy|GetArray|RestoreArray|GetArrayRead|RestoreArrayRead|Norm|GetSize|Duplicate|AXPY|View|Set)",
         )
         .allowlist_function(
-            "KSP(Create|Destroy|SetOperators|SetType|GetType|GetPC|SetTolerances|GetTolerances|SetInitialGuessNonzero|SetFromOptions|SetOptionsPrefix|Solve|GetIterationNumber|GetConvergedReason|GetConvergedReasonString|GetResidualNorm|SetReusePreconditioner|SetUp)",
+            "KSP(Create|Destroy|SetOperators|SetType|GetType|GetPC|SetTolerances|GetTolerances|SetInitialGuessNonzero|SetFromOptions|SetOptionsPrefix|Solve|GetIterationNumber|GetConvergedReason|GetConvergedReasonString|GetResidualNorm|SetReusePreconditioner|SetUp|SetNormType|GetNormType)",
         )
         .allowlist_function("PC(SetType|GetType|HYPRESetType|HYPREGetType|FactorSetMatSolverType)")
         .allowlist_var("ompi_mpi_comm_self|PetscTrFree")
         .allowlist_var("PETSC_DECIDE|PETSC_DEFAULT")
-        .allowlist_type("NormType|KSPConvergedReason|MatOption|PetscFileMode|PetscBool|InsertMode")
-        .rustified_enum("NormType|KSPConvergedReason|MatOption|PetscFileMode|PetscBool|InsertMode")
+        .allowlist_type("NormType|KSPNormType|KSPConvergedReason|MatOption|PetscFileMode|PetscBool|InsertMode")
+        .rustified_enum("NormType|KSPNormType|KSPConvergedReason|MatOption|PetscFileMode|PetscBool|InsertMode")
         .derive_default(true)
         .layout_tests(false)
         .generate_comments(false);

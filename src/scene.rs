@@ -340,6 +340,10 @@ pub struct Viscous {
     /// Relative tolerance of the viscous solve (overridden by -visc_ksp_rtol).
     #[serde(default)]
     pub rtol: Option<f64>,
+    /// Build each component's preconditioner anew every this many steps (default from
+    /// `params`).
+    #[serde(default)]
+    pub rebuild_preconditioner_every: Option<u32>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -412,6 +416,14 @@ pub struct Solver {
     /// fails with a kept preconditioner is repeated with a fresh one.
     #[serde(default = "default_rebuild")]
     pub rebuild_preconditioner_every: u32,
+    /// The largest rms density change the pressure solve's residual may leave per step
+    /// (0: stop on rtol/atol alone).
+    #[serde(default = "default_compression")]
+    pub compression: f64,
+}
+
+fn default_compression() -> f64 {
+    default_of("solver.compression")
 }
 
 fn default_rebuild() -> u32 {
@@ -448,10 +460,8 @@ impl Solver {
             atol: self.atol,
             dtol: None,
             max_it: self.max_it as i32,
-            options: vec![(
-                "pc_hypre_boomeramg_strong_threshold".into(),
-                crate::sph::pressure::shao_lo::ppe::PPE_AMG_STRONG_THRESHOLD.into(),
-            )],
+            options: crate::sph::pressure::shao_lo::ppe::PPE_AMG_OPTIONS.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect(),
+            unpreconditioned_norm: self.compression > 0.0,
         }
     }
 }
@@ -466,6 +476,7 @@ impl Default for Solver {
             atol: default_atol(),
             max_it: default_max_it(),
             rebuild_preconditioner_every: default_rebuild(),
+            compression: default_compression(),
         }
     }
 }

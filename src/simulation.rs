@@ -158,7 +158,12 @@ impl<const D: usize> Simulation<D> {
             (model, scheme) => {
                 let implicit = match scheme {
                     ViscousScheme::Implicit => {
-                        Some(ImplicitViscosity::new(scene.viscous.rtol.unwrap_or_else(|| crate::params::number("viscous.rtol")))?)
+                        let rtol = scene.viscous.rtol.unwrap_or_else(|| crate::params::number("viscous.rtol"));
+                        let every = scene
+                            .viscous
+                            .rebuild_preconditioner_every
+                            .unwrap_or_else(|| crate::params::number("viscous.rebuild_preconditioner_every") as u32);
+                        Some(ImplicitViscosity::new(rtol, every, D)?)
                     }
                     ViscousScheme::Explicit => {
                         explicit_limit = Some(0.125 * rho0 * h * h / model.eta_max());
@@ -180,8 +185,7 @@ impl<const D: usize> Simulation<D> {
         stepper.check_fixed(g).map_err(SimError::Setup)?;
         let pressure: Box<dyn PressureScheme<D>> = match scene.pressure.scheme {
             PressureSchemeKind::ShaoLo => Box::new(ShaoLo::new(
-                &scene.solver.ppe_ksp_defaults(),
-                scene.solver.rebuild_preconditioner_every,
+                &scene.solver,
                 SourceTerm { kind: scene.pressure.source, relaxation: scene.pressure.relaxation },
                 scene.pressure.gradient,
                 scene.free_surface.threshold,

@@ -145,6 +145,7 @@ pub fn compare_saved(files: &[std::path::PathBuf], tries: &[String]) -> Result<V
         };
         let (mut its, mut setup, mut solve, mut res_max, mut its_max, mut error) = (0u64, 0.0, 0.0, 0.0f64, 0u64, None);
         for (sys, file) in systems.iter_mut().zip(files) {
+            solver.set_atol(sys.info.atol);
             match solver.solve_mat(&mut sys.matrix, sys.rhs.clone(), &sys.guess, sys.info.singular) {
                 Ok(sol) => {
                     its += sol.stats.iterations as u64;

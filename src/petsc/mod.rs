@@ -433,6 +433,16 @@ impl Drop for Vector {
     }
 }
 
+/// Whether the options database names `-{prefix}{name}`.
+fn has_option(prefix: &str, name: &str) -> Result<bool> {
+    let full = cstring(&format!("-{name}"), "PetscOptionsHasName")?;
+    let p = cstring(prefix, "PetscOptionsHasName")?;
+    let mut given = ffi::PetscBool::PETSC_FALSE;
+    // SAFETY: NUL-terminated strings that outlive the call; plain out-parameter.
+    check(unsafe { ffi::PetscOptionsHasName(ptr::null_mut(), p.as_ptr(), full.as_ptr(), &mut given) }, "PetscOptionsHasName")?;
+    Ok(given == ffi::PetscBool::PETSC_TRUE)
+}
+
 /// Defaults a solver starts from; PETSc options (command line, PETSC_OPTIONS) override them.
 #[derive(Debug, Clone)]
 pub struct KspDefaults {
@@ -449,6 +459,10 @@ pub struct KspDefaults {
     /// given, e.g. a BoomerAMG tuning; cleared again when its preconditioner does not
     /// read them, so that a user's -pc_type gamg draws no "unused option" warning.
     pub options: Vec<(String, String)>,
+    /// Measure convergence on the true residual ||b - A x|| (CG's unpreconditioned
+    /// norm) unless the options name -ksp_norm_type: what an absolute tolerance in the
+    /// system's own units needs. Only Krylov types that support it take it.
+    pub unpreconditioned_norm: bool,
 }
 
 /// The outcome of one linear solve.
@@ -472,6 +486,10 @@ pub struct Ksp {
     size: Option<usize>,
     prefix: String,
     defaults: KspDefaults,
+    /// The options give -ksp_atol: `set_atol` leaves it alone.
+    atol_given: bool,
+    /// The residual norm is the true (unpreconditioned) one.
+    true_norm: bool,
 }
 
 fn cstring(s: &str, call: &'static str) -> Result<CString> {
@@ -486,7 +504,8 @@ impl Ksp {
         // SAFETY: creates a KSP owned by the returned value; strings outlive the calls.
         unsafe {
             check(ffi::KSPCreate(comm_self(), &mut raw), "KSPCreate")?;
-            let ksp = Ksp { raw, size: None, prefix: prefix.to_string(), defaults: defaults.clone() };
+            let mut ksp =
+                Ksp { raw, size: None, prefix: prefix.to_string(), defaults: defaults.clone(), atol_given: false, true_norm: false };
             if !prefix.is_empty() {
                 let p = cstring(prefix, "KSPSetOptionsPrefix")?;
                 check(ffi::KSPSetOptionsPrefix(ksp.raw, p.as_ptr()), "KSPSetOptionsPrefix")?;
@@ -529,6 +548,17 @@ impl Ksp {
                 }
             }
             check(ffi::KSPSetFromOptions(ksp.raw), "KSPSetFromOptions")?;
+            ksp.atol_given = has_option(prefix, "ksp_atol")?;
+            let norm_given = has_option(prefix, "ksp_norm_type")?;
+            // CG computes the true residual's norm at no extra cost; GMRES with a left
+            // preconditioner cannot, so other types keep their own norm.
+            let cg = matches!(ksp.ksp_type()?.as_str(), "cg" | "pipecg" | "fcg" | "cr");
+            if defaults.unpreconditioned_norm && !norm_given && cg {
+                check(ffi::KSPSetNormType(ksp.raw, ffi::KSPNormType::KSP_NORM_UNPRECONDITIONED), "KSPSetNormType")?;
+            }
+            let mut norm = ffi::KSPNormType::KSP_NORM_DEFAULT;
+            check(ffi::KSPGetNormType(ksp.raw, &mut norm), "KSPGetNormType")?;
+            ksp.true_norm = norm == ffi::KSPNormType::KSP_NORM_UNPRECONDITIONED;
             for full in &set_here {
                 let mut used = ffi::PetscBool::PETSC_FALSE;
                 // PetscOptionsUsed takes the name without its dash.
@@ -562,6 +592,25 @@ impl Ksp {
     pub fn renew(&mut self) -> Result<()> {
         *self = Ksp::new(&self.prefix, &self.defaults)?;
         Ok(())
+    }
+
+    /// Sets the absolute tolerance of the next solves on the true residual, unless the
+    /// options give -ksp_atol or the solver's norm is not the true residual's. Returns
+    /// whether it was set.
+    pub fn set_atol(&mut self, atol: f64) -> Result<bool> {
+        if !self.stops_on_true_residual() {
+            return Ok(false);
+        }
+        let (rtol, _, dtol, max_it) = self.tolerances()?;
+        // SAFETY: valid KSP; plain values.
+        check(unsafe { ffi::KSPSetTolerances(self.raw, rtol, atol, dtol, max_it as ffi::PetscInt) }, "KSPSetTolerances")?;
+        Ok(true)
+    }
+
+    /// Whether `set_atol` governs this solver's stopping test (no -ksp_atol given, and
+    /// the norm is the true residual's).
+    pub fn stops_on_true_residual(&self) -> bool {
+        !self.atol_given && self.true_norm
     }
 
     /// Keep the preconditioner of the previous operator (skips the AMG setup).

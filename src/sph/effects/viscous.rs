@@ -20,13 +20,17 @@ use crate::sph::core::particles::{Pair, Particles};
 use crate::sph::core::space::{Matrix, Vector};
 use rayon::prelude::*;
 
-use crate::params::{p, Param, Range::Positive};
+use crate::params::{
+    p, Param,
+    Range::{AtLeast, Positive},
+};
 
 /// The scene keys this module reads, declared once (`params` gathers every module's).
 #[rustfmt::skip]
 pub const PARAMS: &[Param] = &[
     p("viscous.scheme", "implicit | explicit", "-", None, "", "viscous step: implicit (backward Euler on PETSc, options prefix -visc_) or explicit; absent: explicit for Newtonian fluids, implicit for yield-stress models"),
     p("viscous.rtol", "number", "1e-8", Some(Positive), "1", "relative tolerance of the implicit viscous solve (overridden by -visc_ksp_rtol)"),
+    p("viscous.rebuild_preconditioner_every", "integer", "5", Some(AtLeast(1)), "steps", "build each velocity component's preconditioner every N steps and keep it in between (a solve that fails with a kept one is repeated with a fresh one)"),
 ];
 
 /// Shear rate of every fluid particle from the kernel-gradient-corrected velocity
@@ -98,13 +102,19 @@ pub struct ViscousStats {
     pub components: Vec<SolveStats>,
 }
 
-/// The implicit viscous solve: one KSP (prefix `visc_`) for the run.
+/// The implicit viscous solve: one KSP (prefix `visc_`) per velocity component for the
+/// run, each keeping its own preconditioner for `rebuild_every` steps. (The components'
+/// matrices differ only near walls, but there eta' ~ 1e8 makes the walls' share
+/// dominate: one hierarchy for both took the Wenjia gully from 11 to 27 iterations.)
 pub struct ImplicitViscosity {
-    ksp: Ksp,
+    ksps: Vec<Ksp>,
+    rebuild_every: u32,
+    /// Steps since the preconditioners were built (0: none yet).
+    age: u32,
 }
 
 impl ImplicitViscosity {
-    pub fn new(rtol: f64) -> crate::petsc::Result<ImplicitViscosity> {
+    pub fn new(rtol: f64, rebuild_every: u32, dim: usize) -> crate::petsc::Result<ImplicitViscosity> {
         let defaults = KspDefaults {
             ksp_type: "cg".into(),
             pc_type: "hypre".into(),
@@ -115,17 +125,21 @@ impl ImplicitViscosity {
             // without diverging: only NaN or the iteration limit should stop the solve.
             dtol: Some(1e300),
             max_it: 1000,
-            options: Vec::new(),
+            // The PPE's BoomerAMG settings serve here too (see `PPE_AMG_OPTIONS`); on the
+            // Wenjia gully's first 60 steps they take the viscous solves from 3.9 s to 2.65 s.
+            options: crate::sph::pressure::shao_lo::ppe::PPE_AMG_OPTIONS.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect(),
+            unpreconditioned_norm: false,
         };
-        Ok(ImplicitViscosity { ksp: Ksp::new("visc_", &defaults)? })
+        let ksps = (0..dim).map(|_| Ksp::new("visc_", &defaults)).collect::<crate::petsc::Result<Vec<_>>>()?;
+        Ok(ImplicitViscosity { ksps, rebuild_every: rebuild_every.max(1), age: 0 })
     }
 
     pub fn ksp_type(&self) -> String {
-        self.ksp.ksp_type().unwrap_or_default()
+        self.ksps[0].ksp_type().unwrap_or_default()
     }
 
     pub fn pc_type(&self) -> String {
-        self.ksp.pc_type().unwrap_or_default()
+        self.ksps[0].pc_type().unwrap_or_default()
     }
 
     /// Replaces the fluid velocities by the backward-Euler solution of
@@ -199,25 +213,48 @@ impl ImplicitViscosity {
         let mut mat = Mat::from_csr(nf, &row_ptr, &cols, &vals)?;
         drop((row_ptr, cols, vals));
         let mut components = Vec::with_capacity(D);
+        let keep = self.age > 0 && self.age < self.rebuild_every;
+        let mut rebuilt = !keep;
         for comp in 0..D {
             if comp > 0 {
                 let shift: Vec<f64> = wall_diag.iter().map(|d| d[comp] - d[comp - 1]).collect();
                 mat.add_to_diagonal(&shift)?;
             }
-            self.ksp.set_operator(&mat)?;
-            let mut v: Vec<f64> = p.v[..nf].iter().map(|v| v[comp]).collect();
-            let rhs: Vec<f64> = v.iter().zip(&wall_rhs).map(|(x, wr)| x / dt + wr[comp]).collect();
+            let ksp = &mut self.ksps[comp];
+            ksp.set_operator(&mat)?;
+            let u: Vec<f64> = p.v[..nf].iter().map(|v| v[comp]).collect();
+            let rhs: Vec<f64> = u.iter().zip(&wall_rhs).map(|(x, wr)| x / dt + wr[comp]).collect();
             let b = PetscVector::from_slice(&rhs)?;
-            let mut x = PetscVector::from_slice(&v)?;
-            let stats = self.ksp.solve(&b, &mut x)?;
+            let mut reuse = keep;
+            let (stats, x) = loop {
+                ksp.set_reuse_preconditioner(reuse)?;
+                let mut x = PetscVector::from_slice(&u)?;
+                let stats = ksp.solve(&b, &mut x)?;
+                if reuse && !stats.converged() {
+                    // A kept hierarchy that no longer serves: build it for this matrix.
+                    reuse = false;
+                    rebuilt = true;
+                    continue;
+                }
+                break (stats, x);
+            };
+            let mut v = u;
             x.copy_to(&mut v)?;
             for (pv, vi) in p.v[..nf].iter_mut().zip(&v) {
                 pv[comp] = *vi;
             }
             components.push(stats);
         }
-        // Free the matrix and the AMG hierarchy before the pressure solve's memory peak.
-        self.ksp.renew()?;
+        // The components age together: a rebuild of either (a kept one that failed)
+        // restarts the count.
+        self.age = if rebuilt { 1 } else { self.age + 1 };
+        if self.rebuild_every == 1 {
+            // Nothing carries to the next step: free the matrix and the AMG hierarchies
+            // before the pressure solve's memory peak.
+            for ksp in &mut self.ksps {
+                ksp.renew()?;
+            }
+        }
         Ok(ViscousStats { iterations: components.iter().map(|s| s.iterations).sum(), components })
     }
 }

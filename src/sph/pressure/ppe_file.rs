@@ -19,6 +19,10 @@ pub struct PpeFileInfo {
     pub nonzeros: usize,
     /// Constants span the null space (closed domain): the solve projects the rhs.
     pub singular: bool,
+    /// The absolute tolerance on the true residual the run's solve stopped at
+    /// (`solver.compression`); `runout solvers --load` solves to it. Absent: none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub atol: Option<f64>,
 }
 
 /// A saved system read back.
@@ -45,7 +49,7 @@ impl PpeDump {
     }
 
     /// Writes `DIR/ppe_step{step:06}.petsc` and its `.json` sidecar.
-    pub fn write(&mut self, sys: &PpeSystem, guess: &[f64], step: u64, time: f64, scene: &str) -> Result<(), String> {
+    pub fn write(&mut self, sys: &PpeSystem, guess: &[f64], atol: Option<f64>, step: u64, time: f64, scene: &str) -> Result<(), String> {
         let path = self.dir.join(format!("ppe_step{step:06}.petsc"));
         let fail = |e: &dyn std::fmt::Display| format!("cannot save the PPE system of step {step} to {}: {e}", path.display());
         let mat = Mat::from_csr(sys.n(), &sys.row_ptr, &sys.cols, &sys.vals).map_err(|e| fail(&e))?;
@@ -77,6 +81,7 @@ impl PpeDump {
             unknowns: sys.n(),
             nonzeros: sys.vals.len(),
             singular: sys.singular,
+            atol,
         };
         let json = serde_json::to_string_pretty(&info).map_err(|e| fail(&e))?;
         crate::output::files::write_atomic(&path.with_extension("json"), (json + "\n").as_bytes()).map_err(|e| fail(&e))?;

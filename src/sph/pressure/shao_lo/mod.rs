@@ -10,7 +10,6 @@ pub mod source;
 pub mod walls;
 
 use super::{PressureScheme, ProjectionReport, ProjectionStep, SchemeTimes};
-use crate::petsc::KspDefaults;
 use crate::sph::error::SimError;
 use free_surface::{DeficiencyTable, SurfaceCondition};
 use ppe::{pressure_acceleration, pressure_acceleration_corrected, PpeSystem, PressureSolver};
@@ -46,19 +45,29 @@ pub struct ShaoLo {
     surface_threshold: f64,
     surface_condition: SurfaceCondition,
     deficiency: DeficiencyTable,
+    /// `solver.compression`: the rms density change the solve's residual may leave.
+    compression: f64,
 }
 
 impl ShaoLo {
+    /// The projection with the scene's `[solver]` (PETSc options override it).
     pub fn new(
-        ksp: &KspDefaults,
-        rebuild_every: u32,
+        solver: &crate::scene::Solver,
         source: SourceTerm,
         gradient: GradientKind,
         surface_threshold: f64,
         surface_condition: SurfaceCondition,
         deficiency: DeficiencyTable,
     ) -> crate::petsc::Result<ShaoLo> {
-        Ok(ShaoLo { solver: PressureSolver::new(ksp, rebuild_every)?, source, gradient, surface_threshold, surface_condition, deficiency })
+        Ok(ShaoLo {
+            solver: PressureSolver::new(&solver.ppe_ksp_defaults(), solver.rebuild_preconditioner_every)?,
+            source,
+            gradient,
+            surface_threshold,
+            surface_condition,
+            deficiency,
+            compression: solver.compression,
+        })
     }
 
     /// The PPE system at x* and its warm start (the previous pressures).
@@ -91,16 +100,19 @@ impl ShaoLo {
     ) -> Result<(), SimError> {
         let nf = s.particles.n_fluid;
         s.particles.pressure[..nf].iter_mut().for_each(|v| *v = 0.0);
+        // A residual r leaves a divergence dt r, which changes the density by dt^2 r
+        // over the step: stop at the compression target's rms.
+        let atol = (self.compression > 0.0).then(|| self.compression * (sys.n() as f64).sqrt() / (s.dt * s.dt));
         if let Some(dump) = s.dump.as_mut() {
             if dump.steps.contains(&s.step) {
-                dump.write(&sys, guess, s.step, s.time + s.dt, s.scene_name).map_err(SimError::Setup)?;
+                dump.write(&sys, guess, atol, s.step, s.time + s.dt, s.scene_name).map_err(SimError::Setup)?;
             }
         }
         report.unknowns = sys.n();
         if sys.n() == 0 {
             return Ok(());
         }
-        let sol = self.solver.solve(&mut sys, guess)?;
+        let sol = self.solver.solve(&mut sys, guess, atol)?;
         report.times.setup_s = sol.setup_s;
         SimError::check_solve("pressure", &sol.stats, s.step, s.time + s.dt)?;
         for (k, &i) in sys.particle_of.iter().enumerate() {

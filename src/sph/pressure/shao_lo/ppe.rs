@@ -39,6 +39,7 @@ pub const PARAMS: &[Param] = &[
     p("solver.rtol", "number", "1e-8", Some(Positive), "1", "relative tolerance (overridden by -ksp_rtol)"),
     p("solver.atol", "number", "1e-50", Some(NonNegative), "1", "absolute tolerance (overridden by -ksp_atol)"),
     p("solver.max_it", "integer", "1000", Some(AtLeast(1)), "1", "iteration limit (overridden by -ksp_max_it)"),
+    p("solver.compression", "number", "1e-6", Some(NonNegative), "1", "stop the pressure solve once its true residual r leaves an rms density change dt^2 |r|_rms below this per step (0: rtol and atol alone; -ksp_atol overrides; CG-type solvers only)"),
     p("solver.rebuild_preconditioner_every", "integer", "1", Some(AtLeast(1)), "steps", "build the preconditioner every N steps and keep it in between (with N > 1 the PPE keeps a decoupled row for every P = 0 particle, so its size holds from step to step)"),
 ];
 
@@ -216,6 +217,17 @@ pub struct PpeSolution {
 /// 10^5-particle dam-break systems: 6.3 -> 5.0 iterations, setup 320 -> 157 ms).
 pub const PPE_AMG_STRONG_THRESHOLD: &str = "0.5";
 
+/// BoomerAMG settings of the pressure solve, set unless the options give them: the
+/// strong threshold above, and Jacobi sweeps down and up the V-cycle (the coarsest
+/// level keeps Gaussian elimination). hypre's default hybrid symmetric Gauss-Seidel
+/// costs 1.7x per cycle for the same iterations (a saved 19,879-unknown dam-break
+/// system: 7 iterations either way, 93 -> 57 ms).
+pub const PPE_AMG_OPTIONS: &[(&str, &str)] = &[
+    ("pc_hypre_boomeramg_strong_threshold", PPE_AMG_STRONG_THRESHOLD),
+    ("pc_hypre_boomeramg_relax_type_down", "Jacobi"),
+    ("pc_hypre_boomeramg_relax_type_up", "Jacobi"),
+];
+
 /// The PETSc side of the pressure solve: one KSP for the whole run.
 pub struct PressureSolver {
     ksp: Ksp,
@@ -224,6 +236,8 @@ pub struct PressureSolver {
     /// Solves since the preconditioner was built, and the size it was built for.
     age: u32,
     built_for: usize,
+    /// This solve's absolute tolerance on the true residual, if any.
+    atol: Option<f64>,
 }
 
 impl PressureSolver {
@@ -233,7 +247,7 @@ impl PressureSolver {
 
     /// A solver reading PETSc options with `prefix` (e.g. "try0_" for `-try0_ksp_type`).
     pub fn with_prefix(prefix: &str, defaults: &KspDefaults, rebuild_every: u32) -> crate::petsc::Result<PressureSolver> {
-        Ok(PressureSolver { ksp: Ksp::new(prefix, defaults)?, rebuild_every: rebuild_every.max(1), age: 0, built_for: 0 })
+        Ok(PressureSolver { ksp: Ksp::new(prefix, defaults)?, rebuild_every: rebuild_every.max(1), age: 0, built_for: 0, atol: None })
     }
 
     pub fn ksp_type(&self) -> String {
@@ -271,8 +285,11 @@ impl PressureSolver {
     /// Solves the system, warm-started from `guess` (one value per unknown). The CSR
     /// arrays are freed once PETSc holds its copy: the AMG setup is the step's memory
     /// peak, and a third copy of the matrix there costs ~600 bytes per particle.
-    pub fn solve(&mut self, sys: &mut PpeSystem, guess: &[f64]) -> crate::petsc::Result<PpeSolution> {
+    /// `atol`, when given, is the absolute tolerance on the true residual for this solve
+    /// (see `Ksp::set_atol`).
+    pub fn solve(&mut self, sys: &mut PpeSystem, guess: &[f64], atol: Option<f64>) -> crate::petsc::Result<PpeSolution> {
         let started = Instant::now();
+        self.atol = atol;
         let mut mat = Mat::from_csr(sys.n(), &sys.row_ptr, &sys.cols, &sys.vals)?;
         sys.cols = Vec::new();
         sys.vals = Vec::new();
@@ -280,6 +297,11 @@ impl PressureSolver {
         let mut sol = self.solve_mat(&mut mat, sys.rhs.clone(), guess, sys.singular)?;
         sol.setup_s += copy_s;
         Ok(sol)
+    }
+
+    /// The absolute tolerance of the next `solve_mat` calls (a saved system's).
+    pub fn set_atol(&mut self, atol: Option<f64>) {
+        self.atol = atol;
     }
 
     /// Solves with a PETSc matrix (assembled or loaded from a saved system). A singular
@@ -294,12 +316,37 @@ impl PressureSolver {
             rhs.iter_mut().for_each(|b| *b -= mean);
         }
         let b = PetscVector::from_slice(&rhs)?;
+        // A warm start already within the absolute tolerance needs no preconditioner
+        // (at rest, most steps of a settled flow).
+        if let Some(atol) = self.atol.filter(|_| self.ksp.stops_on_true_residual()) {
+            let x = PetscVector::from_slice(guess)?;
+            let mut ax = PetscVector::new(n)?;
+            mat.mult(&x, &mut ax)?;
+            let ax = ax.to_vec()?;
+            let rr: f64 = rhs.iter().zip(&ax).map(|(b, a)| (b - a).powi(2)).sum();
+            if rr.sqrt() <= atol {
+                let bb: f64 = rhs.iter().map(|b| b * b).sum();
+                let residual = if bb > 0.0 { (rr / bb).sqrt() } else { rr.sqrt() };
+                let stats =
+                    SolveStats { iterations: 0, residual_norm: rr.sqrt(), reason: 3, reason_text: "CONVERGED_ATOL (warm start)".into() };
+                let mut pressure = guess.to_vec();
+                if singular {
+                    let min = pressure.iter().cloned().fold(f64::INFINITY, f64::min);
+                    pressure.iter_mut().for_each(|v| *v -= min);
+                }
+                return Ok(PpeSolution { pressure, stats, residual, setup_s: 0.0, solve_s: 0.0, reused_preconditioner: false });
+            }
+        }
         let mut reuse = self.age > 0 && self.age < self.rebuild_every && self.built_for == n;
         // Summed over both tries when a kept preconditioner fails and is rebuilt.
         let (mut setup_s, mut solve_s) = (0.0, 0.0);
         loop {
             let t0 = Instant::now();
             self.ksp.set_operator(mat)?;
+            // After set_operator: a new size renews the KSP from its defaults.
+            if let Some(atol) = self.atol {
+                self.ksp.set_atol(atol)?;
+            }
             self.ksp.set_reuse_preconditioner(reuse)?;
             self.ksp.set_up()?;
             let t1 = Instant::now();
