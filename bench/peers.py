@@ -12,8 +12,11 @@ density). Scenes:
   --param, which the 2D scene ignores for the radius);
 - PySPH: `pysph run dam_break_2d --openmp --scheme iisph` (a 1 m x 2 m column), --dx
   set for the count (its IISPH diverged here at every spacing tried, see BENCHMARKS.md);
-- runout: the SPlisHSPlasH geometry with runout's defaults (CG + BoomerAMG, CFL 0.1),
-  and again at CFL 0.25.
+- runout: the SPlisHSPlasH geometry with runout's defaults (`runout`), and with the
+  defaults before issue 14 (`runout_before`: CFL 0.1, mixed-source relaxation 0.05, PPE
+  to rtol 1e-8 with no compression target, BoomerAMG with hybrid symmetric Gauss-Seidel
+  sweeps), set through --set and PETSc options on the same binary, so one run compares
+  them back to back.
 
 Run it through bench/peers.sh, which installs the peers into .venv-peers.
 """
@@ -122,7 +125,12 @@ def cubic(r, h):
     return 15.0 / (7.0 * math.pi * h * h) * w
 
 
-def runout(n_target, t_end, work, cfl=0.1):
+# The defaults before issue 14, as scene keys and PETSc options.
+BEFORE_SETS = ["time.cfl=0.1", "pressure.relaxation=0.05", "solver.compression=0"]
+BEFORE_PETSC = ["-pc_hypre_boomeramg_relax_type_down", "symmetric-SOR/Jacobi", "-pc_hypre_boomeramg_relax_type_up", "symmetric-SOR/Jacobi"]
+
+
+def runout(n_target, t_end, work, sets=(), petsc=(), label="defaults"):
     import netCDF4
     side = round(math.sqrt(n_target))
     dx = 1.5 / side
@@ -138,7 +146,6 @@ dx = {dx!r}
 h_factor = 2.0
 [time]
 end = {t_end}
-cfl = {cfl}
 [output]
 interval = {t_end}
 [[fluid_block]]
@@ -150,7 +157,12 @@ max = [4.0, 4.0]
 sides = ["left", "right", "bottom"]
 """)
     out = work / "out.nc"
-    wall = timed([RUNOUT, "run", scene, "--force", "--quiet", "--out", out, "--summary", work / "summary.json"], work, log=work / "log.txt")
+    cmd = [RUNOUT, "run", scene, "--force", "--quiet", "--out", out, "--summary", work / "summary.json"]
+    for kv in sets:
+        cmd += ["--set", kv]
+    if petsc:
+        cmd += ["--", *petsc]
+    wall = timed(cmd, work, log=work / "log.txt")
     summary = json.loads((work / "summary.json").read_text())
     with netCDF4.Dataset(out) as f:
         x, z, kind = f["x"][-1, :].data, f["z"][-1, :].data, f["kind"][:].data
@@ -168,19 +180,21 @@ sides = ["left", "right", "bottom"]
     step_s = sum(v for k, v in t.items() if k not in ("output", "forces"))
     return {"code": f"runout {summary['petsc_options']['ksp_type']} + {summary['petsc_options']['pc_type']}",
             "fluid": int(len(fluid)), "sim_time_s": t_end, "wall_s": wall, "step_s": step_s, **errors(rho, rho0),
-            "settings": f"CFL {cfl}, PPE rtol 1e-8, {summary['steps']} steps, {summary['ppe']['iterations_mean']:.1f} PPE iterations per step"}
+            "settings": f"{label}, {summary['steps']} steps, {summary['ppe']['iterations_mean']:.1f} PPE iterations per step",
+            "ppe_iterations_mean": summary["ppe"]["iterations_mean"], "steps": summary["steps"],
+            "stages_s": {k: v for k, v in t.items() if k != "forces"}}
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", default="5000,20000")
     ap.add_argument("--time", type=float, default=0.5, help="simulated seconds")
-    ap.add_argument("--codes", default="splishsplash,pysph,runout,runout_cfl0.25")
+    ap.add_argument("--codes", default="splishsplash,pysph,runout,runout_before")
     ap.add_argument("--work", default=str(ROOT / "target" / "peers"))
     ap.add_argument("--json", help="also write the rows here")
     a = ap.parse_args()
-    # runout at its default CFL 0.1 and at 0.25, a step nearer DFSPH's.
-    runners = {"splishsplash": splash, "pysph": pysph, "runout": runout, "runout_cfl0.25": lambda n, t, w: runout(n, t, w, cfl=0.25)}
+    runners = {"splishsplash": splash, "pysph": pysph, "runout": runout,
+               "runout_before": lambda n, t, w: runout(n, t, w, BEFORE_SETS, BEFORE_PETSC, "defaults before issue 14")}
     rows = []
     for n in map(int, a.sizes.split(",")):
         for code in a.codes.split(","):

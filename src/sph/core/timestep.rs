@@ -8,7 +8,7 @@ use crate::params::{p, Param, Range, Range::Positive};
 pub const PARAMS: &[Param] = &[
     p("time.end", "number", "", Some(Positive), "s", "simulated end time"),
     p("time.dt", "number", "-", Some(Positive), "s", "fixed time step; absent: adaptive (CFL and force limits)"),
-    p("time.cfl", "number", "0.1", Some(Range::left_open(0.0, 1.0)), "1", "CFL number of the adaptive step, dt <= cfl h / u_max"),
+    p("time.cfl", "number", "0.25", Some(Range::left_open(0.0, 1.0)), "1", "CFL number of the adaptive step, dt <= cfl h / u_max"),
     p("time.force", "number", "0.25", Some(Range::left_open(0.0, 1.0)), "1", "force number of the adaptive step, dt <= force sqrt(h / a_max)"),
     p("time.dt_max", "number", "-", Some(Positive), "s", "largest adaptive step; absent: output.interval"),
     p("time.stop_at_rest", "bool", "false", None, "", "end the run at the first frame after the kinetic-energy peak where the bulk KE is below 1e-3 of it"),

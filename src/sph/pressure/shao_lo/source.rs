@@ -58,10 +58,26 @@ impl SourceTerm {
             SourceKind::DensityInvariant => (0..p.n_fluid).into_par_iter().map(density_term).collect(),
             SourceKind::DivergenceFree => (0..p.n_fluid).into_par_iter().map(|i| divergence(p, nl, k, wall_velocity, i) / dt).collect(),
             SourceKind::Mixed => {
-                let a = self.relaxation;
+                let a = self.relaxation_of_step(p, k.h, dt);
                 (0..p.n_fluid).into_par_iter().map(|i| divergence(p, nl, k, wall_velocity, i) / dt + a * density_term(i)).collect()
             }
         }
+    }
+}
+
+impl SourceTerm {
+    /// The Courant number alpha was calibrated at (the paper's CFL 0.1).
+    const CALIBRATED_COURANT: f64 = 0.1;
+
+    /// alpha for this step: the scene's, scaled with the step's Courant number
+    /// u_max dt / h above 0.1. The density error a step makes grows with how far the
+    /// particles move in it, so the share of it corrected per step grows alike: the
+    /// correction per distance travelled holds, whatever the CFL. At rest (Courant number
+    /// below 0.1) alpha is the scene's: a larger one makes a resting 3D tank jitter
+    /// (alpha = 0.1 at dt = 2 ms: max |u| 1.6e-3 sqrt(gH) against 4.4e-4).
+    fn relaxation_of_step<const D: usize>(&self, p: &Particles<D>, h: f64, dt: f64) -> f64 {
+        let u_max = p.v[..p.n_fluid].par_iter().map(|v| v.norm()).reduce(|| 0.0, f64::max);
+        (self.relaxation * (u_max * dt / h / Self::CALIBRATED_COURANT).max(1.0)).min(1.0)
     }
 }
 
@@ -75,4 +91,40 @@ fn divergence<const D: usize>(p: &Particles<D>, nl: &NeighbourList, k: &CubicSpl
         d += p.mass / p.density[j] * (vj - p.v[i]).dot(&pair.grad());
     }
     d
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn moving<const D: usize>(speed: f64) -> Particles<D> {
+        let mut u = Vector::<D>::zeros();
+        u[0] = speed;
+        Particles {
+            x: vec![Vector::zeros(); 2],
+            v: vec![u, Vector::zeros()],
+            pressure: vec![0.0; 2],
+            density: vec![1000.0; 2],
+            n_fluid: 2,
+            mass: 1.0,
+            spacing: 0.01,
+            periods: [None; D],
+            wall_surface: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn relaxation_follows_the_steps_courant_number_above_the_calibrated_one() {
+        let s = SourceTerm { kind: SourceKind::Mixed, relaxation: 0.05 };
+        let (h, dt) = (0.02, 1e-3);
+        // Courant numbers 0, 0.05, 0.1: the scene's alpha.
+        for speed in [0.0, 1.0, 2.0] {
+            assert!((s.relaxation_of_step(&moving::<2>(speed), h, dt) - 0.05).abs() < 1e-15, "u = {speed}");
+        }
+        // 0.25: 2.5 alpha; 3 in 3D alike.
+        assert!((s.relaxation_of_step(&moving::<2>(5.0), h, dt) - 0.125).abs() < 1e-12);
+        assert!((s.relaxation_of_step(&moving::<3>(6.0), h, dt) - 0.15).abs() < 1e-12);
+        // Never past the whole density error.
+        assert_eq!(s.relaxation_of_step(&moving::<2>(1000.0), h, dt), 1.0);
+    }
 }
