@@ -1,5 +1,5 @@
-//! `runout study SCENE --dx A,B,C [--rtol ...] [--h-factor ...]`: what accuracy costs in
-//! time. Runs the scene at every combination of the settings (in this process, one after
+//! `runout study SCENE --dx A,B,C [--rtol ...] [--h-factor ...] [--cfl ...] [--source ...]`:
+//! what accuracy costs in time. Runs the scene at every combination of the settings (in this process, one after
 //! another, so the wall times compare), measures the error against the reference the
 //! scene names in `[reference]` (see `reference`), and writes a table (`study.csv`) and a
 //! log-log plot of error against wall time (`study.png`). The settings on the Pareto
@@ -20,6 +20,10 @@ pub struct StudyRow {
     pub dx: f64,
     pub h_factor: f64,
     pub rtol: f64,
+    /// time.cfl of the adaptive step.
+    pub cfl: f64,
+    /// pressure.source of the PPE (the paper's: density_invariant).
+    pub source: String,
     pub fluid: usize,
     pub steps: u64,
     pub ppe_iterations_mean: f64,
@@ -36,7 +40,17 @@ pub struct Study {
     pub rows: Vec<StudyRow>,
 }
 
-/// Runs every combination; `dxs`, `rtols`, `h_factors` empty means the scene's value.
+/// The settings a study varies; an empty list means the scene's value.
+#[derive(Debug, Clone, Default)]
+pub struct Axes {
+    pub dx: Vec<f64>,
+    pub rtol: Vec<f64>,
+    pub h_factor: Vec<f64>,
+    pub cfl: Vec<f64>,
+    pub source: Vec<String>,
+}
+
+/// Runs every combination of `axes`.
 /// Refuses a scene without a `[reference]`: there is nothing to measure the error against.
 pub fn require_reference(path: &Path, scene: &Scene) -> Result<crate::scene::ReferenceSpec> {
     match &scene.reference {
@@ -45,7 +59,7 @@ pub fn require_reference(path: &Path, scene: &Scene) -> Result<crate::scene::Ref
     }
 }
 
-pub fn run(path: &Path, dxs: &[f64], rtols: &[f64], h_factors: &[f64], progress: bool) -> Result<Study> {
+pub fn run(path: &Path, axes: &Axes, progress: bool) -> Result<Study> {
     let base = Scene::from_file(path)?;
     let spec = require_reference(path, &base)?;
     let data = match &spec.data_path {
@@ -53,38 +67,61 @@ pub fn run(path: &Path, dxs: &[f64], rtols: &[f64], h_factors: &[f64], progress:
         None => None,
     };
     let or_scene = |v: &[f64], s: f64| if v.is_empty() { vec![s] } else { v.to_vec() };
-    let (dxs, rtols, hfs) =
-        (or_scene(dxs, base.resolution.dx), or_scene(rtols, base.solver.rtol), or_scene(h_factors, base.resolution.h_factor));
-    let mut rows = Vec::new();
-    let mut what = String::new();
-    for &h in &hfs {
-        for &rtol in &rtols {
-            for &dx in &dxs {
-                let sets = [format!("resolution.dx={dx:e}"), format!("resolution.h_factor={h:e}"), format!("solver.rtol={rtol:e}")];
-                let (scene, _) = Scene::from_file_with(path, &sets)?;
-                if progress {
-                    crate::errln!("study: dx = {dx}, h/dx = {h}, rtol = {rtol:e}");
+    let (dxs, rtols, hfs, cfls) = (
+        or_scene(&axes.dx, base.resolution.dx),
+        or_scene(&axes.rtol, base.solver.rtol),
+        or_scene(&axes.h_factor, base.resolution.h_factor),
+        or_scene(&axes.cfl, base.time.cfl),
+    );
+    let scene_source = serde_json::to_value(base.pressure.source)?.as_str().unwrap_or_default().to_string();
+    let sources = if axes.source.is_empty() { vec![scene_source] } else { axes.source.clone() };
+    let mut combinations = Vec::new();
+    for source in &sources {
+        for &cfl in &cfls {
+            for &h in &hfs {
+                for &rtol in &rtols {
+                    for &dx in &dxs {
+                        combinations.push((source.clone(), cfl, h, rtol, dx));
+                    }
                 }
-                let started = Instant::now();
-                let mut sim = Simulation::<2>::new(scene)?;
-                let Measured { error, what: w, .. } = reference::measure(&mut sim, spec.kind, data.as_deref())
-                    .with_context(|| format!("the run at dx = {dx}, h/dx = {h}, rtol = {rtol:e}"))?;
-                let wall_s = started.elapsed().as_secs_f64();
-                what = w;
-                let its = sim.ppe_iterations_total as f64 / sim.step.max(1) as f64;
-                rows.push(StudyRow {
-                    dx,
-                    h_factor: h,
-                    rtol,
-                    fluid: sim.particles.n_fluid,
-                    steps: sim.step,
-                    ppe_iterations_mean: its,
-                    wall_s,
-                    error,
-                    best: false,
-                });
             }
         }
+    }
+    let mut rows = Vec::new();
+    let mut what = String::new();
+    for (source, cfl, h, rtol, dx) in combinations {
+        let sets = [
+            format!("resolution.dx={dx:e}"),
+            format!("resolution.h_factor={h:e}"),
+            format!("solver.rtol={rtol:e}"),
+            format!("time.cfl={cfl:e}"),
+            format!("pressure.source={:?}", source),
+        ];
+        let (scene, _) = Scene::from_file_with(path, &sets)?;
+        let label = format!("dx = {dx}, h/dx = {h}, rtol = {rtol:e}, cfl = {cfl}, source = {source}");
+        if progress {
+            crate::errln!("study: {label}");
+        }
+        let started = Instant::now();
+        let mut sim = Simulation::<2>::new(scene)?;
+        let Measured { error, what: w, .. } =
+            reference::measure(&mut sim, spec.kind, data.as_deref()).with_context(|| format!("the run at {label}"))?;
+        let wall_s = started.elapsed().as_secs_f64();
+        what = w;
+        let its = sim.ppe_iterations_total as f64 / sim.step.max(1) as f64;
+        rows.push(StudyRow {
+            dx,
+            h_factor: h,
+            rtol,
+            cfl,
+            source,
+            fluid: sim.particles.n_fluid,
+            steps: sim.step,
+            ppe_iterations_mean: its,
+            wall_s,
+            error,
+            best: false,
+        });
     }
     mark_pareto(&mut rows);
     Ok(Study { scene: base.name, measure: what, rows })
@@ -106,15 +143,17 @@ fn mark_pareto(rows: &mut [StudyRow]) {
 pub fn table(study: &Study) -> String {
     let mut out = format!("{}: error = {}; * = Pareto front (no faster run is more accurate)\n", study.scene, study.measure);
     out.push_str(&format!(
-        "{:>10} {:>5} {:>8} {:>7} {:>6} {:>7} {:>9} {:>9}\n",
-        "dx (m)", "h/dx", "rtol", "fluid", "steps", "PPE it", "wall (s)", "error"
+        "{:>10} {:>5} {:>8} {:>5} {:>17} {:>7} {:>6} {:>7} {:>9} {:>9}\n",
+        "dx (m)", "h/dx", "rtol", "cfl", "source", "fluid", "steps", "PPE it", "wall (s)", "error"
     ));
     for r in &study.rows {
         out.push_str(&format!(
-            "{:>10} {:>5} {:>8.0e} {:>7} {:>6} {:>7.1} {:>9.2} {:>8.2}%{}\n",
+            "{:>10} {:>5} {:>8.0e} {:>5} {:>17} {:>7} {:>6} {:>7.1} {:>9.2} {:>8.2}%{}\n",
             r.dx,
             r.h_factor,
             r.rtol,
+            r.cfl,
+            r.source,
             r.fluid,
             r.steps,
             r.ppe_iterations_mean,
@@ -135,13 +174,13 @@ pub fn write(study: &Study, dir: &Path) -> Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let csv = dir.join("study.csv");
     let mut text = format!(
-        "# runout study of {}: error = {}\ndx_m,h_factor,rtol,fluid,steps,ppe_iterations_mean,wall_s,error,pareto\n",
+        "# runout study of {}: error = {}\ndx_m,h_factor,rtol,fluid,steps,ppe_iterations_mean,wall_s,error,pareto,cfl,source\n",
         study.scene, study.measure
     );
     for r in &study.rows {
         text.push_str(&format!(
-            "{},{},{:e},{},{},{:.2},{:.3},{:.5},{}\n",
-            r.dx, r.h_factor, r.rtol, r.fluid, r.steps, r.ppe_iterations_mean, r.wall_s, r.error, r.best
+            "{},{},{:e},{},{},{:.2},{:.3},{:.5},{},{},{}\n",
+            r.dx, r.h_factor, r.rtol, r.fluid, r.steps, r.ppe_iterations_mean, r.wall_s, r.error, r.best, r.cfl, r.source
         ));
     }
     crate::output::files::write_atomic(&csv, text.as_bytes()).with_context(|| format!("cannot write {}", csv.display()))?;
@@ -164,18 +203,22 @@ fn draw(study: &Study, path: &Path) -> Result<(), Box<dyn std::error::Error>> {
         .y_label_area_size(70)
         .build_cartesian_2d((t0 / 1.5..t1 * 1.5).log_scale(), (e0 / 1.5..e1 * 1.5).log_scale())?;
     chart.configure_mesh().x_desc("wall time (s)").y_desc(study.measure.as_str()).label_style(("sans-serif", 13)).draw()?;
-    // One line per (h/dx, rtol), through its dx values.
-    let mut series: Vec<(f64, f64)> = rows.iter().map(|r| (r.h_factor, r.rtol)).collect();
-    series.dedup_by(|a, b| a == b);
-    series.sort_by(|a, b| a.partial_cmp(b).unwrap());
-    series.dedup();
-    for (k, &(h, rtol)) in series.iter().enumerate() {
+    // One line per setting other than dx, through its dx values, in the order run.
+    let key = |r: &StudyRow| (r.h_factor, r.rtol, r.cfl, r.source.clone());
+    let mut series: Vec<(f64, f64, f64, String)> = Vec::new();
+    for r in rows {
+        if !series.contains(&key(r)) {
+            series.push(key(r));
+        }
+    }
+    for (k, s) in series.iter().enumerate() {
         let colour = Palette99::pick(k).to_rgba();
-        let mut pts: Vec<&StudyRow> = rows.iter().filter(|r| r.h_factor == h && r.rtol == rtol && r.error > 0.0).collect();
+        let mut pts: Vec<&StudyRow> = rows.iter().filter(|r| key(r) == *s && r.error > 0.0).collect();
         pts.sort_by(|a, b| b.dx.total_cmp(&a.dx));
+        let (h, rtol, cfl, source) = s;
         chart
             .draw_series(LineSeries::new(pts.iter().map(|r| (r.wall_s, r.error)), colour.stroke_width(2)))?
-            .label(format!("h/dx = {h}, rtol = {rtol:.0e}"))
+            .label(format!("h/dx = {h}, rtol = {rtol:.0e}, cfl = {cfl}, {source}"))
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2)));
         chart.draw_series(pts.iter().map(|r| {
             let style = if r.best { colour.filled() } else { colour.stroke_width(2) };
@@ -209,6 +252,13 @@ pub struct StudyArgs {
     /// Smoothing lengths h/dx.
     #[arg(long = "h-factor", value_delimiter = ',')]
     pub h_factor: Vec<f64>,
+    /// CFL numbers of the adaptive step (time.cfl).
+    #[arg(long, value_delimiter = ',')]
+    pub cfl: Vec<f64>,
+    /// PPE source terms (pressure.source): density_invariant (the paper's),
+    /// divergence_free, mixed.
+    #[arg(long, value_delimiter = ',')]
+    pub source: Vec<String>,
     /// Folder for study.csv and study.png (default: study_<scene name>, made a safe
     /// file name).
     #[arg(long, value_name = "DIR")]
@@ -224,14 +274,14 @@ pub struct StudyArgs {
 /// `runout study`: runs the command; the exit code says whether it succeeded.
 pub fn command(args: StudyArgs) -> anyhow::Result<std::process::ExitCode> {
     use std::process::ExitCode;
-    let StudyArgs { scene, dx, rtol, h_factor, dir, force, petsc } = args;
+    let StudyArgs { scene, dx, rtol, h_factor, cfl, source, dir, force, petsc } = args;
     // The folder is claimed before any run: a name from the scene is made safe.
     let base = Scene::from_file(&scene)?;
     require_reference(&scene, &base)?;
     let dir = dir.unwrap_or_else(|| PathBuf::from(format!("study_{}", crate::output::files::safe_file_name(&base.name))));
     let claim = crate::output::files::OutputDir::claim(&dir, "study folder", &FILES, &[], force)?;
     crate::petsc::initialize(&petsc)?;
-    let study = run(&scene, &dx, &rtol, &h_factor, true);
+    let study = run(&scene, &Axes { dx, rtol, h_factor, cfl, source }, true);
     crate::petsc::finalize()?;
     let study = study?;
     crate::out!("{}", table(&study));

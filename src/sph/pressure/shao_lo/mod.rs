@@ -22,7 +22,7 @@ use crate::params::{p, Param, Range};
 #[rustfmt::skip]
 pub const PARAMS: &[Param] = &[
     p("pressure.source", "density_invariant | divergence_free | mixed", "\"mixed\"", None, "", "PPE source term (the paper: density_invariant)"),
-    p("pressure.relaxation", "number", "0.05", Some(Range::left_open(0.0, 1.0)), "1", "weight alpha of the density-invariant term in the mixed source, at Courant numbers u_max dt / h up to 0.1; above, alpha grows with it (capped at 1)"),
+    p("pressure.relaxation", "number", "0.05", Some(Range::left_open(0.0, 1.0)), "1", "weight alpha of the density-invariant term in the mixed source, at Courant numbers C = u_max dt / h up to 0.1; above, alpha (C / 0.1)^2, at most 0.25 (or alpha if larger)"),
     p("pressure.gradient", "corrected | symmetric", "\"corrected\"", None, "", "corrector gradient: Bonet & Lok corrected, or the paper's symmetric form"),
 ];
 

@@ -68,16 +68,22 @@ impl SourceTerm {
 impl SourceTerm {
     /// The Courant number alpha was calibrated at (the paper's CFL 0.1).
     const CALIBRATED_COURANT: f64 = 0.1;
+    /// The largest scaled alpha (a scene's own larger alpha stands): a quarter of the
+    /// density error per step. With none, a thin sheet falling down a cliff
+    /// (tests/hard_cases.rs) drove a particle 4 dx into the cliff at alpha 0.31.
+    const MAX_RELAXATION: f64 = 0.25;
 
-    /// alpha for this step: the scene's, scaled with the step's Courant number
-    /// u_max dt / h above 0.1. The density error a step makes grows with how far the
-    /// particles move in it, so the share of it corrected per step grows alike: the
-    /// correction per distance travelled holds, whatever the CFL. At rest (Courant number
-    /// below 0.1) alpha is the scene's: a larger one makes a resting 3D tank jitter
-    /// (alpha = 0.1 at dt = 2 ms: max |u| 1.6e-3 sqrt(gH) against 4.4e-4).
+    /// alpha for this step: the scene's, times (C / 0.1)^2 for a step whose Courant
+    /// number C = u_max dt / h is above 0.1, capped at `MAX_RELAXATION`. The
+    /// first-order projection's density error per step grows as C^2, and the error that stays is what a step makes
+    /// over the share alpha that a step removes: alpha ~ C^2 holds it at the calibrated
+    /// level whatever the CFL. (Linear in C it rose: SPlisHSPlasH's dam break at 5,041
+    /// particles, CFL 0.25, mean compression 0.090 % against 0.066 % with C^2 and 0.068 %
+    /// at CFL 0.1.) At rest alpha stays the scene's: a larger one makes a resting 3D tank
+    /// jitter (alpha = 0.1 at dt = 2 ms: max |u| 1.6e-3 sqrt(gH) against 4.4e-4).
     fn relaxation_of_step<const D: usize>(&self, p: &Particles<D>, h: f64, dt: f64) -> f64 {
         let u_max = p.v[..p.n_fluid].par_iter().map(|v| v.norm()).reduce(|| 0.0, f64::max);
-        (self.relaxation * (u_max * dt / h / Self::CALIBRATED_COURANT).max(1.0)).min(1.0)
+        (self.relaxation * (u_max * dt / h / Self::CALIBRATED_COURANT).max(1.0).powi(2)).min(Self::MAX_RELAXATION.max(self.relaxation))
     }
 }
 
@@ -121,10 +127,12 @@ mod tests {
         for speed in [0.0, 1.0, 2.0] {
             assert!((s.relaxation_of_step(&moving::<2>(speed), h, dt) - 0.05).abs() < 1e-15, "u = {speed}");
         }
-        // 0.25: 2.5 alpha; 3 in 3D alike.
-        assert!((s.relaxation_of_step(&moving::<2>(5.0), h, dt) - 0.125).abs() < 1e-12);
-        assert!((s.relaxation_of_step(&moving::<3>(6.0), h, dt) - 0.15).abs() < 1e-12);
-        // Never past the whole density error.
-        assert_eq!(s.relaxation_of_step(&moving::<2>(1000.0), h, dt), 1.0);
+        // 0.2: 4 alpha, in 2D and 3D alike.
+        assert!((s.relaxation_of_step(&moving::<2>(4.0), h, dt) - 0.2).abs() < 1e-12);
+        assert!((s.relaxation_of_step(&moving::<3>(4.0), h, dt) - 0.2).abs() < 1e-12);
+        // Capped at a quarter of the density error per step; a scene's larger alpha stands.
+        assert_eq!(s.relaxation_of_step(&moving::<2>(1000.0), h, dt), 0.25);
+        let strong = SourceTerm { kind: SourceKind::Mixed, relaxation: 0.5 };
+        assert_eq!(strong.relaxation_of_step(&moving::<2>(1000.0), h, dt), 0.5);
     }
 }
