@@ -368,9 +368,10 @@ pub struct Time {
     /// Fixed time step in s. When absent the step is adaptive (CFL and force limits).
     #[serde(default)]
     pub dt: Option<f64>,
-    /// CFL number for the adaptive step: dt <= cfl * h / u_max.
-    #[serde(default = "default_cfl")]
-    pub cfl: f64,
+    /// CFL number for the adaptive step: dt <= cfl * h / u_max (absent: see
+    /// `Scene::cfl`).
+    #[serde(default)]
+    pub cfl: Option<f64>,
     /// Force number for the adaptive step: dt <= force * sqrt(h / |a|_max).
     #[serde(default = "default_force")]
     pub force: f64,
@@ -383,9 +384,6 @@ pub struct Time {
     pub stop_at_rest: bool,
 }
 
-fn default_cfl() -> f64 {
-    default_of("time.cfl")
-}
 fn default_force() -> f64 {
     default_of("time.force")
 }
@@ -1033,6 +1031,11 @@ impl Scene {
         self.resolution.dx * self.resolution.h_factor
     }
 
+    /// The adaptive step's CFL number: `time.cfl`, or the default for the material.
+    pub fn cfl(&self) -> f64 {
+        self.time.cfl.unwrap_or_else(|| crate::sph::core::timestep::default_cfl(self.fluid.model().is_newtonian()))
+    }
+
     fn validate(&self, origin: &str) -> Result<(), SceneError> {
         let bad = |key: &str, message: String| {
             Err(SceneError::Invalid { path: origin.to_string(), key: key.to_string(), message, at: String::new() })
@@ -1255,6 +1258,18 @@ mod tests {
     fn default_scene_parses() {
         let s = Scene::default_scene();
         assert!(s.fluid_blocks.len() == 1);
+    }
+
+    #[test]
+    fn the_cfl_default_follows_the_material_and_a_given_one_stands() {
+        let water = Scene::from_str(DEFAULT_SCENE, "x.toml").unwrap();
+        assert_eq!(water.time.cfl, None);
+        assert_eq!(water.cfl(), 0.25);
+        let mud =
+            DEFAULT_SCENE.replace("[fluid]\n", "[fluid.rheology]\nmodel = \"bingham\"\nviscosity = 5.0\nyield_stress = 20.0\n[fluid]\n");
+        assert_eq!(Scene::from_str(&mud, "x.toml").unwrap().cfl(), 0.1);
+        let given = DEFAULT_SCENE.replace("[time]\n", "[time]\ncfl = 0.3\n");
+        assert_eq!(Scene::from_str(&given, "x.toml").unwrap().cfl(), 0.3);
     }
 
     #[test]

@@ -176,7 +176,7 @@ impl<const D: usize> Simulation<D> {
         let explicit_limit = forces.iter().filter_map(|f| f.dt_limit(h, rho0)).chain(explicit_limit).reduce(f64::min);
         let stepper = TimeStepper {
             fixed: scene.time.dt,
-            cfl: scene.time.cfl,
+            cfl: scene.cfl(),
             force: scene.time.force,
             dt_max: scene.time.dt_max.unwrap_or(scene.output.interval),
             explicit_limit,

@@ -71,7 +71,7 @@ pub fn run(path: &Path, axes: &Axes, progress: bool) -> Result<Study> {
         or_scene(&axes.dx, base.resolution.dx),
         or_scene(&axes.rtol, base.solver.rtol),
         or_scene(&axes.h_factor, base.resolution.h_factor),
-        or_scene(&axes.cfl, base.time.cfl),
+        or_scene(&axes.cfl, base.cfl()),
     );
     let scene_source = serde_json::to_value(base.pressure.source)?.as_str().unwrap_or_default().to_string();
     let sources = if axes.source.is_empty() { vec![scene_source] } else { axes.source.clone() };

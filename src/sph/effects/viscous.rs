@@ -30,7 +30,7 @@ use crate::params::{
 pub const PARAMS: &[Param] = &[
     p("viscous.scheme", "implicit | explicit", "-", None, "", "viscous step: implicit (backward Euler on PETSc, options prefix -visc_) or explicit; absent: explicit for Newtonian fluids, implicit for yield-stress models"),
     p("viscous.rtol", "number", "1e-8", Some(Positive), "1", "relative tolerance of the implicit viscous solve (overridden by -visc_ksp_rtol)"),
-    p("viscous.rebuild_preconditioner_every", "integer", "5", Some(AtLeast(1)), "steps", "build each velocity component's preconditioner every N steps and keep it in between (a solve that fails with a kept one is repeated with a fresh one)"),
+    p("viscous.rebuild_preconditioner_every", "integer", "1", Some(AtLeast(1)), "steps", "build each velocity component's preconditioner every N steps and keep it in between (a solve that fails with a kept one is repeated with a fresh one); pays on the Wenjia gully (5: viscous time -23 %), not on the Laigle case (5: 11 -> 64 iterations, +38 %)"),
 ];
 
 /// Shear rate of every fluid particle from the kernel-gradient-corrected velocity
