@@ -6,6 +6,10 @@
 //! `runout solvers --load FILE...`: the same table from PPE systems saved by
 //! `runout run --dump-ppe`, all in this process: option set k is given to PETSc under
 //! the prefix `try{k}_`, so each set configures its own KSP.
+//!
+//! Every set stops on its rtol alone (`solver.compression = 0`): the compression target
+//! measures the true residual, which only CG-type solvers can stop on, so with it the
+//! sets would not be compared on equal terms.
 
 use crate::run::{child_run, read_summary};
 use crate::scene::Scene;
@@ -67,9 +71,8 @@ pub fn compare(scene_path: &Path, scene: &Scene, steps: u64, tries: &[String]) -
     for (k, set) in sets.iter().enumerate() {
         let summary = dir.join(format!("set{k}.json"));
         let petsc: Vec<String> = set.split_whitespace().map(String::from).collect();
-        let out = child_run(scene_path, &summary, &["--max-steps".into(), steps.to_string()], &petsc)?
-            .output()
-            .context("cannot start a solver run")?;
+        let args = ["--max-steps".into(), steps.to_string(), "--set".into(), "solver.compression=0".into()];
+        let out = child_run(scene_path, &summary, &args, &petsc)?.output().context("cannot start a solver run")?;
         let Some(s) = read_summary(&summary) else {
             let err = String::from_utf8_lossy(&out.stderr).lines().last().unwrap_or("failed").to_string();
             rows.push(SolverRow::failed(set, err));
@@ -131,7 +134,8 @@ pub fn compare_saved(files: &[std::path::PathBuf], tries: &[String]) -> Result<V
     let mut systems = files.iter().map(|f| SavedPpe::load(f).map_err(anyhow::Error::msg)).collect::<Result<Vec<_>>>()?;
     let largest = systems.iter().map(|s| s.info.unknowns).max().unwrap_or(0);
     let sets = option_sets(tries, largest as f64);
-    let defaults = crate::scene::Solver::default().ppe_ksp_defaults();
+    // Each set in its natural norm, stopping on rtol (see the module's note).
+    let defaults = crate::scene::Solver { compression: 0.0, ..Default::default() }.ppe_ksp_defaults();
     let mut rows = Vec::new();
     for (k, set) in sets.iter().enumerate() {
         let prefix = format!("try{k}_");
@@ -145,7 +149,6 @@ pub fn compare_saved(files: &[std::path::PathBuf], tries: &[String]) -> Result<V
         };
         let (mut its, mut setup, mut solve, mut res_max, mut its_max, mut error) = (0u64, 0.0, 0.0, 0.0f64, 0u64, None);
         for (sys, file) in systems.iter_mut().zip(files) {
-            solver.set_atol(sys.info.atol);
             match solver.solve_mat(&mut sys.matrix, sys.rhs.clone(), &sys.guess, sys.info.singular) {
                 Ok(sol) => {
                     its += sol.stats.iterations as u64;

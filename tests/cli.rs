@@ -464,6 +464,9 @@ fn a_dumped_ppe_system_solves_offline_as_it_did_in_the_run() {
             "-q",
             "--max-steps",
             "2",
+            // runout solvers compares every option set at its rtol, so the run does too.
+            "--set",
+            "solver.compression=0",
             "--dump-ppe",
             dir.to_str().unwrap(),
             "--dump-steps",

@@ -20,7 +20,8 @@ pub struct PpeFileInfo {
     /// Constants span the null space (closed domain): the solve projects the rhs.
     pub singular: bool,
     /// The absolute tolerance on the true residual the run's solve stopped at
-    /// (`solver.compression`); `runout solvers --load` solves to it. Absent: none.
+    /// (`solver.compression`), for the record: `runout solvers --load` compares every
+    /// option set at its rtol. Absent: none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub atol: Option<f64>,
 }

@@ -299,11 +299,6 @@ impl PressureSolver {
         Ok(sol)
     }
 
-    /// The absolute tolerance of the next `solve_mat` calls (a saved system's).
-    pub fn set_atol(&mut self, atol: Option<f64>) {
-        self.atol = atol;
-    }
-
     /// Solves with a PETSc matrix (assembled or loaded from a saved system). A singular
     /// system gets the constant null space, its right-hand side projected onto the
     /// range, and its pressure level fixed so that the lowest fluid pressure is zero.
