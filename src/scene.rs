@@ -458,7 +458,7 @@ impl Solver {
             atol: self.atol,
             dtol: None,
             max_it: self.max_it as i32,
-            options: crate::sph::pressure::shao_lo::ppe::PPE_AMG_OPTIONS.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect(),
+            options: crate::sph::pressure::shao_lo::ppe::amg_options(),
             unpreconditioned_norm: self.compression > 0.0,
         }
     }

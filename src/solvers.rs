@@ -149,7 +149,7 @@ pub fn compare_saved(files: &[std::path::PathBuf], tries: &[String]) -> Result<V
         };
         let (mut its, mut setup, mut solve, mut res_max, mut its_max, mut error) = (0u64, 0.0, 0.0, 0.0f64, 0u64, None);
         for (sys, file) in systems.iter_mut().zip(files) {
-            match solver.solve_mat(&mut sys.matrix, sys.rhs.clone(), &sys.guess, sys.info.singular) {
+            match solver.solve_mat(&mut sys.matrix, sys.rhs.clone(), &sys.guess, sys.info.singular, None) {
                 Ok(sol) => {
                     its += sol.stats.iterations as u64;
                     its_max = its_max.max(sol.stats.iterations as u64);

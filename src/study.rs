@@ -1,6 +1,6 @@
 //! `runout study SCENE --dx A,B,C [--rtol ...] [--h-factor ...] [--cfl ...] [--source ...]`:
-//! what accuracy costs in time. Runs the scene at every combination of the settings (in this process, one after
-//! another, so the wall times compare), measures the error against the reference the
+//! what accuracy costs in time. Runs the scene at every combination of the settings (in
+//! this process, one after another, so the wall times compare), measures the error against the reference the
 //! scene names in `[reference]` (see `reference`), and writes a table (`study.csv`) and a
 //! log-log plot of error against wall time (`study.png`). The settings on the Pareto
 //! front (no faster run is more accurate) are marked: they give the best accuracy per
@@ -50,7 +50,6 @@ pub struct Axes {
     pub source: Vec<String>,
 }
 
-/// Runs every combination of `axes`.
 /// Refuses a scene without a `[reference]`: there is nothing to measure the error against.
 pub fn require_reference(path: &Path, scene: &Scene) -> Result<crate::scene::ReferenceSpec> {
     match &scene.reference {
@@ -59,6 +58,7 @@ pub fn require_reference(path: &Path, scene: &Scene) -> Result<crate::scene::Ref
     }
 }
 
+/// Runs every combination of `axes`.
 pub fn run(path: &Path, axes: &Axes, progress: bool) -> Result<Study> {
     let base = Scene::from_file(path)?;
     let spec = require_reference(path, &base)?;

@@ -518,10 +518,8 @@ impl Ksp {
             check(ffi::PCSetType(pc, pt.as_ptr()), "PCSetType")?;
             // PCHYPRESetType installs the sub-type's own option reader, after which
             // -pc_hypre_type is never read: leave the choice to the options when given.
-            let mut given = ffi::PetscBool::PETSC_FALSE;
-            let p = cstring(prefix, "PetscOptionsHasName")?;
-            check(ffi::PetscOptionsHasName(ptr::null_mut(), p.as_ptr(), c"-pc_hypre_type".as_ptr(), &mut given), "PetscOptionsHasName")?;
-            if let Some(h) = defaults.hypre_type.as_ref().filter(|_| given == ffi::PetscBool::PETSC_FALSE) {
+            let hypre_type_given = has_option(prefix, "pc_hypre_type")?;
+            if let Some(h) = defaults.hypre_type.as_ref().filter(|_| !hypre_type_given) {
                 let ht = cstring(h, "PCHYPRESetType")?;
                 check(ffi::PCHYPRESetType(pc, ht.as_ptr()), "PCHYPRESetType")?;
             }
@@ -539,9 +537,7 @@ impl Ksp {
             let mut set_here = Vec::new();
             for (name, value) in &defaults.options {
                 let full = cstring(&format!("-{prefix}{name}"), "PetscOptionsSetValue")?;
-                let mut given = ffi::PetscBool::PETSC_FALSE;
-                check(ffi::PetscOptionsHasName(ptr::null_mut(), ptr::null(), full.as_ptr(), &mut given), "PetscOptionsHasName")?;
-                if given == ffi::PetscBool::PETSC_FALSE {
+                if !has_option(prefix, name)? {
                     let v = cstring(value, "PetscOptionsSetValue")?;
                     check(ffi::PetscOptionsSetValue(ptr::null_mut(), full.as_ptr(), v.as_ptr()), "PetscOptionsSetValue")?;
                     set_here.push(full);
@@ -595,16 +591,14 @@ impl Ksp {
     }
 
     /// Sets the absolute tolerance of the next solves on the true residual, unless the
-    /// options give -ksp_atol or the solver's norm is not the true residual's. Returns
-    /// whether it was set.
-    pub fn set_atol(&mut self, atol: f64) -> Result<bool> {
+    /// options give -ksp_atol or the solver's norm is not the true residual's.
+    pub fn set_atol(&mut self, atol: f64) -> Result<()> {
         if !self.stops_on_true_residual() {
-            return Ok(false);
+            return Ok(());
         }
         let (rtol, _, dtol, max_it) = self.tolerances()?;
         // SAFETY: valid KSP; plain values.
-        check(unsafe { ffi::KSPSetTolerances(self.raw, rtol, atol, dtol, max_it as ffi::PetscInt) }, "KSPSetTolerances")?;
-        Ok(true)
+        check(unsafe { ffi::KSPSetTolerances(self.raw, rtol, atol, dtol, max_it as ffi::PetscInt) }, "KSPSetTolerances")
     }
 
     /// Whether `set_atol` governs this solver's stopping test (no -ksp_atol given, and

@@ -127,7 +127,7 @@ impl ImplicitViscosity {
             max_it: 1000,
             // The PPE's BoomerAMG settings serve here too (see `PPE_AMG_OPTIONS`); on the
             // Wenjia gully's first 60 steps they take the viscous solves from 3.9 s to 2.65 s.
-            options: crate::sph::pressure::shao_lo::ppe::PPE_AMG_OPTIONS.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect(),
+            options: crate::sph::pressure::shao_lo::ppe::amg_options(),
             unpreconditioned_norm: false,
         };
         let ksps = (0..dim).map(|_| Ksp::new("visc_", &defaults)).collect::<crate::petsc::Result<Vec<_>>>()?;

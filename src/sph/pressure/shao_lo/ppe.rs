@@ -228,6 +228,37 @@ pub const PPE_AMG_OPTIONS: &[(&str, &str)] = &[
     ("pc_hypre_boomeramg_relax_type_up", "Jacobi"),
 ];
 
+/// ||b - A x||^2 and ||b||^2.
+fn residual_squares(mat: &Mat, x: &PetscVector, rhs: &[f64]) -> crate::petsc::Result<(f64, f64)> {
+    let mut ax = PetscVector::new(rhs.len())?;
+    mat.mult(x, &mut ax)?;
+    let ax = ax.to_vec()?;
+    Ok(rhs.iter().zip(&ax).fold((0.0, 0.0), |(rr, bb), (b, a)| (rr + (b - a).powi(2), bb + b * b)))
+}
+
+/// The residual relative to ||b|| (absolute when b = 0).
+fn relative(rr: f64, bb: f64) -> f64 {
+    if bb > 0.0 {
+        (rr / bb).sqrt()
+    } else {
+        rr.sqrt()
+    }
+}
+
+/// A singular system's pressures are defined up to a constant: the lowest is made zero.
+fn pressure_level(mut pressure: Vec<f64>, singular: bool) -> Vec<f64> {
+    if singular {
+        let min = pressure.iter().cloned().fold(f64::INFINITY, f64::min);
+        pressure.iter_mut().for_each(|v| *v -= min);
+    }
+    pressure
+}
+
+/// The BoomerAMG settings above as `KspDefaults::options`.
+pub fn amg_options() -> Vec<(String, String)> {
+    PPE_AMG_OPTIONS.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect()
+}
+
 /// The PETSc side of the pressure solve: one KSP for the whole run.
 pub struct PressureSolver {
     ksp: Ksp,
@@ -236,8 +267,6 @@ pub struct PressureSolver {
     /// Solves since the preconditioner was built, and the size it was built for.
     age: u32,
     built_for: usize,
-    /// This solve's absolute tolerance on the true residual, if any.
-    atol: Option<f64>,
 }
 
 impl PressureSolver {
@@ -247,7 +276,7 @@ impl PressureSolver {
 
     /// A solver reading PETSc options with `prefix` (e.g. "try0_" for `-try0_ksp_type`).
     pub fn with_prefix(prefix: &str, defaults: &KspDefaults, rebuild_every: u32) -> crate::petsc::Result<PressureSolver> {
-        Ok(PressureSolver { ksp: Ksp::new(prefix, defaults)?, rebuild_every: rebuild_every.max(1), age: 0, built_for: 0, atol: None })
+        Ok(PressureSolver { ksp: Ksp::new(prefix, defaults)?, rebuild_every: rebuild_every.max(1), age: 0, built_for: 0 })
     }
 
     pub fn ksp_type(&self) -> String {
@@ -289,12 +318,11 @@ impl PressureSolver {
     /// (see `Ksp::set_atol`).
     pub fn solve(&mut self, sys: &mut PpeSystem, guess: &[f64], atol: Option<f64>) -> crate::petsc::Result<PpeSolution> {
         let started = Instant::now();
-        self.atol = atol;
         let mut mat = Mat::from_csr(sys.n(), &sys.row_ptr, &sys.cols, &sys.vals)?;
         sys.cols = Vec::new();
         sys.vals = Vec::new();
         let copy_s = started.elapsed().as_secs_f64();
-        let mut sol = self.solve_mat(&mut mat, sys.rhs.clone(), guess, sys.singular)?;
+        let mut sol = self.solve_mat(&mut mat, sys.rhs.clone(), guess, sys.singular, atol)?;
         sol.setup_s += copy_s;
         Ok(sol)
     }
@@ -303,7 +331,15 @@ impl PressureSolver {
     /// system gets the constant null space, its right-hand side projected onto the
     /// range, and its pressure level fixed so that the lowest fluid pressure is zero.
     /// A solve that fails with a kept preconditioner is repeated with a fresh one.
-    pub fn solve_mat(&mut self, mat: &mut Mat, mut rhs: Vec<f64>, guess: &[f64], singular: bool) -> crate::petsc::Result<PpeSolution> {
+    /// `atol`: as for `solve`.
+    pub fn solve_mat(
+        &mut self,
+        mat: &mut Mat,
+        mut rhs: Vec<f64>,
+        guess: &[f64],
+        singular: bool,
+        atol: Option<f64>,
+    ) -> crate::petsc::Result<PpeSolution> {
         let n = mat.size();
         if singular {
             mat.set_constant_null_space()?;
@@ -313,22 +349,14 @@ impl PressureSolver {
         let b = PetscVector::from_slice(&rhs)?;
         // A warm start already within the absolute tolerance needs no preconditioner
         // (at rest, most steps of a settled flow).
-        if let Some(atol) = self.atol.filter(|_| self.ksp.stops_on_true_residual()) {
+        if let Some(atol) = atol.filter(|_| self.ksp.stops_on_true_residual()) {
             let x = PetscVector::from_slice(guess)?;
-            let mut ax = PetscVector::new(n)?;
-            mat.mult(&x, &mut ax)?;
-            let ax = ax.to_vec()?;
-            let rr: f64 = rhs.iter().zip(&ax).map(|(b, a)| (b - a).powi(2)).sum();
+            let (rr, bb) = residual_squares(mat, &x, &rhs)?;
             if rr.sqrt() <= atol {
-                let bb: f64 = rhs.iter().map(|b| b * b).sum();
-                let residual = if bb > 0.0 { (rr / bb).sqrt() } else { rr.sqrt() };
                 let stats =
                     SolveStats { iterations: 0, residual_norm: rr.sqrt(), reason: 3, reason_text: "CONVERGED_ATOL (warm start)".into() };
-                let mut pressure = guess.to_vec();
-                if singular {
-                    let min = pressure.iter().cloned().fold(f64::INFINITY, f64::min);
-                    pressure.iter_mut().for_each(|v| *v -= min);
-                }
+                let pressure = pressure_level(guess.to_vec(), singular);
+                let residual = relative(rr, bb);
                 return Ok(PpeSolution { pressure, stats, residual, setup_s: 0.0, solve_s: 0.0, reused_preconditioner: false });
             }
         }
@@ -339,7 +367,7 @@ impl PressureSolver {
             let t0 = Instant::now();
             self.ksp.set_operator(mat)?;
             // After set_operator: a new size renews the KSP from its defaults.
-            if let Some(atol) = self.atol {
+            if let Some(atol) = atol {
                 self.ksp.set_atol(atol)?;
             }
             self.ksp.set_reuse_preconditioner(reuse)?;
@@ -361,20 +389,9 @@ impl PressureSolver {
                 // AMG hierarchy now rather than at the next step's memory peak.
                 self.ksp.renew()?;
             }
-            let mut pressure = x.to_vec()?;
-            let mut ax = PetscVector::new(n)?;
-            mat.mult(&x, &mut ax)?;
-            let ax = ax.to_vec()?;
-            let (mut rr, mut bb) = (0.0, 0.0);
-            for k in 0..n {
-                rr += (rhs[k] - ax[k]).powi(2);
-                bb += rhs[k] * rhs[k];
-            }
-            let residual = if bb > 0.0 { (rr / bb).sqrt() } else { rr.sqrt() };
-            if singular {
-                let min = pressure.iter().cloned().fold(f64::INFINITY, f64::min);
-                pressure.iter_mut().for_each(|v| *v -= min);
-            }
+            let (rr, bb) = residual_squares(mat, &x, &rhs)?;
+            let pressure = pressure_level(x.to_vec()?, singular);
+            let residual = relative(rr, bb);
             return Ok(PpeSolution { pressure, stats, residual, setup_s, solve_s, reused_preconditioner: reuse });
         }
     }

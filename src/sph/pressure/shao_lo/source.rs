@@ -63,9 +63,7 @@ impl SourceTerm {
             }
         }
     }
-}
 
-impl SourceTerm {
     /// The Courant number alpha was calibrated at (the paper's CFL 0.1).
     const CALIBRATED_COURANT: f64 = 0.1;
     /// The largest scaled alpha (a scene's own larger alpha stands): a quarter of the
@@ -75,8 +73,8 @@ impl SourceTerm {
 
     /// alpha for this step: the scene's, times (C / 0.1)^2 for a step whose Courant
     /// number C = u_max dt / h is above 0.1, capped at `MAX_RELAXATION`. The
-    /// first-order projection's density error per step grows as C^2, and the error that stays is what a step makes
-    /// over the share alpha that a step removes: alpha ~ C^2 holds it at the calibrated
+    /// first-order projection's density error per step grows as C^2, and the error that
+    /// stays is what a step makes over the share alpha that a step removes: alpha ~ C^2 holds it at the calibrated
     /// level whatever the CFL. (Linear in C it rose: SPlisHSPlasH's dam break at 5,041
     /// particles, CFL 0.25, mean compression 0.090 % against 0.066 % with C^2 and 0.068 %
     /// at CFL 0.1.) At rest alpha stays the scene's: a larger one makes a resting 3D tank
