@@ -31,7 +31,7 @@ fn main() {
             "Petsc(Initialize|Finalize|Initialized|PushErrorHandler|ReturnErrorHandler|ErrorMessage|OptionsSetValue|OptionsClearValue|OptionsUsed|OptionsHasName|OptionsLeft|OptionsAllUsed|OptionsLeftGet|OptionsLeftRestore|OptionsGetAll|OptionsInsertString|Free|ViewerBinaryOpen|ViewerDestroy)",
         )
         .allowlist_function(
-            "Mat(Create|SetType|Load|DiagonalSet|CreateSeqAIJ|SeqAIJSetPreallocationCSR|Destroy|SetNullSpace|NullSpaceCreate|NullSpaceDestroy|NullSpaceRemove|Mult|View|GetSize|IsSymmetric|SetOption)",
+            "Mat(Create|SetType|Load|DiagonalSet|CreateSeqAIJ|CreateSeqAIJWithArrays|Duplicate|SeqAIJSetPreallocationCSR|Destroy|SetNullSpace|NullSpaceCreate|NullSpaceDestroy|NullSpaceRemove|Mult|View|GetSize|IsSymmetric|SetOption)",
         )
         .allowlist_function(
             "Vec(Create|Load|CreateSeq|Destroy|GetArray|RestoreArray|GetArrayRead|RestoreArrayRead|Norm|GetSize|Duplicate|AXPY|View|Set)",
@@ -42,8 +42,8 @@ fn main() {
         .allowlist_function("PC(SetType|GetType|HYPRESetType|HYPREGetType|FactorSetMatSolverType)")
         .allowlist_var("ompi_mpi_comm_self|PetscTrFree")
         .allowlist_var("PETSC_DECIDE|PETSC_DEFAULT")
-        .allowlist_type("NormType|KSPNormType|KSPConvergedReason|MatOption|PetscFileMode|PetscBool|InsertMode")
-        .rustified_enum("NormType|KSPNormType|KSPConvergedReason|MatOption|PetscFileMode|PetscBool|InsertMode")
+        .allowlist_type("NormType|KSPNormType|KSPConvergedReason|MatOption|PetscFileMode|PetscBool|InsertMode|MatDuplicateOption")
+        .rustified_enum("NormType|KSPNormType|KSPConvergedReason|MatOption|PetscFileMode|PetscBool|InsertMode|MatDuplicateOption")
         .derive_default(true)
         .layout_tests(false)
         .generate_comments(false);

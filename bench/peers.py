@@ -14,9 +14,12 @@ density). Scenes:
   set for the count (its IISPH diverged here at every spacing tried, see BENCHMARKS.md);
 - runout: the SPlisHSPlasH geometry with runout's defaults (`runout`), and with the
   defaults before issue 14 (`runout_before`: CFL 0.1, mixed-source relaxation 0.05, PPE
-  to rtol 1e-8 with no compression target, BoomerAMG with hybrid symmetric Gauss-Seidel
-  sweeps), set through --set and PETSc options on the same binary, so one run compares
-  them back to back.
+  to rtol 1e-8 with no compression target, BoomerAMG rebuilt every step with Falgout
+  coarsening, classical interpolation and hybrid symmetric Gauss-Seidel sweeps), set
+  through --set and PETSc options on the same binary, so one run compares them back to
+  back. What no setting reverts: the matrix now goes to PETSc without a copy (13 ms a
+  step at 20,000 unknowns before), so `runout_before` is that much faster than the old
+  binary was.
 
 Run it through bench/peers.sh, which installs the peers into .venv-peers.
 """
@@ -126,8 +129,10 @@ def cubic(r, h):
 
 
 # The defaults before issue 14, as scene keys and PETSc options.
-BEFORE_SETS = ["time.cfl=0.1", "pressure.relaxation=0.05", "solver.compression=0"]
-BEFORE_PETSC = ["-pc_hypre_boomeramg_relax_type_down", "symmetric-SOR/Jacobi", "-pc_hypre_boomeramg_relax_type_up", "symmetric-SOR/Jacobi"]
+BEFORE_SETS = ["time.cfl=0.1", "pressure.relaxation=0.05", "solver.compression=0", "solver.rebuild_preconditioner_every=1"]
+BEFORE_PETSC = ["-pc_hypre_boomeramg_relax_type_down", "symmetric-SOR/Jacobi", "-pc_hypre_boomeramg_relax_type_up", "symmetric-SOR/Jacobi",
+                "-pc_hypre_boomeramg_coarsen_type", "Falgout", "-pc_hypre_boomeramg_interp_type", "classical",
+                "-pc_hypre_boomeramg_agg_nl", "0", "-pc_hypre_boomeramg_P_max", "0"]
 
 
 def runout(n_target, t_end, work, sets=(), petsc=(), label="defaults"):

@@ -328,6 +328,7 @@ fn run_in<const D: usize>(scene: Scene, opts: &RunOptions) -> Result<(Summary, O
         // Envelopes every step: peaks between frames count.
         products.frame(&sim);
         if sim.time >= target - 1e-6 * rep.dt {
+            sim.start_afresh();
             front.push([sim.time, sim.front()]);
             energy.push([sim.time, sim.kinetic_energy()]);
             bulk.push([sim.time, sim.kinetic_energy_bulk()]);

@@ -409,9 +409,10 @@ pub struct Solver {
     /// Iteration limit (overridden by -ksp_max_it).
     #[serde(default = "default_max_it")]
     pub max_it: u32,
-    /// Build the preconditioner (BoomerAMG's hierarchy) anew every this many steps, and
-    /// keep it in between while the number of unknowns holds (1: every step). A solve that
-    /// fails with a kept preconditioner is repeated with a fresh one.
+    /// Keep the preconditioner (BoomerAMG's hierarchy) for at most this many steps while
+    /// the number of unknowns holds, rebuilt sooner by `KeptPreconditioner`'s rule
+    /// (1: every step). A solve that fails with a kept preconditioner is repeated with a
+    /// fresh one.
     #[serde(default = "default_rebuild")]
     pub rebuild_preconditioner_every: u32,
     /// The largest rms density change the pressure solve's residual may leave per step

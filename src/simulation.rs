@@ -316,6 +316,16 @@ impl<const D: usize> Simulation<D> {
         self.a_max
     }
 
+    /// Drops what the solvers keep from step to step (kept preconditioners): called at
+    /// every output frame, so that a run restarted from a frame goes on exactly as the
+    /// uninterrupted run did.
+    pub fn start_afresh(&mut self) {
+        self.pressure.start_afresh();
+        if let Some(v) = self.rheology.as_mut().and_then(|r| r.implicit.as_mut()) {
+            v.expire_preconditioners();
+        }
+    }
+
     /// Puts the simulation in a saved state (a restart from an output frame): the fluid
     /// particles' positions, velocities, pressure and density, the time, the step count
     /// and the last step's largest acceleration. The neighbour list is rebuilt at the

@@ -464,9 +464,12 @@ fn a_dumped_ppe_system_solves_offline_as_it_did_in_the_run() {
             "-q",
             "--max-steps",
             "2",
-            // runout solvers compares every option set at its rtol, so the run does too.
+            // runout solvers compares every option set at its rtol, with a preconditioner
+            // built for the saved system, so the run does too.
             "--set",
             "solver.compression=0",
+            "--set",
+            "solver.rebuild_preconditioner_every=1",
             "--dump-ppe",
             dir.to_str().unwrap(),
             "--dump-steps",
@@ -533,7 +536,17 @@ fn a_kept_preconditioner_gives_the_same_flow() {
     let scene = short_dam_break();
     let (a, b) = (tmp("rebuild1.json"), tmp("rebuild5.json"));
     let s1 = succeeds_with_summary(
-        runout().args(["run", scene.to_str().unwrap(), "-q", "--max-steps", "20", "--summary", a.to_str().unwrap()]),
+        runout().args([
+            "run",
+            scene.to_str().unwrap(),
+            "-q",
+            "--max-steps",
+            "20",
+            "--set",
+            "solver.rebuild_preconditioner_every=1",
+            "--summary",
+            a.to_str().unwrap(),
+        ]),
         &a,
     );
     let s5 = succeeds_with_summary(

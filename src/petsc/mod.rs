@@ -210,31 +210,48 @@ pub fn all_options() -> String {
     }
 }
 
-/// A sequential AIJ (CSR) matrix.
+/// A sequential AIJ (CSR) matrix, its arrays PETSc's own.
 pub struct Mat {
     raw: ffi::Mat,
     n: usize,
 }
 
 impl Mat {
-    /// Builds an n x n matrix from CSR arrays (rows sorted, each row's columns sorted)
-    /// in one call: PETSc preallocates exactly from the row pointer and copies the values.
+    /// An n x n matrix with the CSR arrays given (rows sorted, each row's columns sorted,
+    /// every row holding its diagonal), copied into PETSc's own arrays in one pass:
+    /// wrapped in place (MatCreateSeqAIJWithArrays), then duplicated, which copies the
+    /// three arrays whole. PETSc keeps references to an operator that outlive any Rust
+    /// owner (a kept GAMG hierarchy's smoothers hold the matrix it was built for), so it
+    /// must own what it reads. MatSeqAIJSetPreallocationCSR, which inserts row by row,
+    /// took 13 ms a step for a 20,000-unknown PPE, as long as its AMG setup with a kept
+    /// hierarchy; this takes 1-2 ms.
     pub fn from_csr(n: usize, row_ptr: &[i32], cols: &[i32], vals: &[f64]) -> Result<Mat> {
         assert_eq!(row_ptr.len(), n + 1, "CSR row pointer length");
         assert_eq!(cols.len(), vals.len(), "CSR columns and values");
         assert_eq!(*row_ptr.last().unwrap() as usize, cols.len(), "CSR row pointer end");
-        let nnz: Vec<i32> = row_ptr.windows(2).map(|w| w[1] - w[0]).collect();
+        let mut view: ffi::Mat = ptr::null_mut();
         let mut raw: ffi::Mat = ptr::null_mut();
-        // SAFETY: the arrays have the lengths asserted above; PETSc copies them.
+        // SAFETY: the arrays have the lengths asserted above and outlive `view`, which is
+        // destroyed before returning and handed to nothing but MatDuplicate; PETSc only
+        // reads them (the pointers are *mut in its signature alone).
         unsafe {
-            check(ffi::MatCreateSeqAIJ(comm_self(), n as i32, n as i32, 0, nnz.as_ptr(), &mut raw), "MatCreateSeqAIJ")?;
-            let m = Mat { raw, n };
             check(
-                ffi::MatSeqAIJSetPreallocationCSR(m.raw, row_ptr.as_ptr(), cols.as_ptr(), vals.as_ptr()),
-                "MatSeqAIJSetPreallocationCSR",
+                ffi::MatCreateSeqAIJWithArrays(
+                    comm_self(),
+                    n as i32,
+                    n as i32,
+                    row_ptr.as_ptr() as *mut i32,
+                    cols.as_ptr() as *mut i32,
+                    vals.as_ptr() as *mut f64,
+                    &mut view,
+                ),
+                "MatCreateSeqAIJWithArrays",
             )?;
-            Ok(m)
+            let copied = check(ffi::MatDuplicate(view, ffi::MatDuplicateOption::MAT_COPY_VALUES, &mut raw), "MatDuplicate");
+            ffi::MatDestroy(&mut view);
+            copied?;
         }
+        Ok(Mat { raw, n })
     }
 
     pub fn size(&self) -> usize {
@@ -270,7 +287,7 @@ impl Mat {
 
 impl Drop for Mat {
     fn drop(&mut self) {
-        // SAFETY: raw was created by MatCreateSeqAIJ and is destroyed once.
+        // SAFETY: raw was created by MatDuplicate or MatLoad and is destroyed once.
         unsafe { ffi::MatDestroy(&mut self.raw) };
     }
 }

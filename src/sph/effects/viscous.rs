@@ -14,6 +14,7 @@ use crate::petsc::{Ksp, KspDefaults, Mat, SolveStats, Vector as PetscVector};
 use crate::rheology::{shear_rate, Rheology};
 use crate::sph::core::csr::Csr;
 use crate::sph::core::gradient::{add_outer, Moment};
+use crate::sph::core::kept_preconditioner::{KeptPreconditioner, AMG_SETUP_IN_ITERATIONS};
 use crate::sph::core::kernel::CubicSpline;
 use crate::sph::core::neighbours::NeighbourList;
 use crate::sph::core::particles::{Pair, Particles};
@@ -30,7 +31,7 @@ use crate::params::{
 pub const PARAMS: &[Param] = &[
     p("viscous.scheme", "implicit | explicit", "-", None, "", "viscous step: implicit (backward Euler on PETSc, options prefix -visc_) or explicit; absent: explicit for Newtonian fluids, implicit for yield-stress models"),
     p("viscous.rtol", "number", "1e-8", Some(Positive), "1", "relative tolerance of the implicit viscous solve (overridden by -visc_ksp_rtol)"),
-    p("viscous.rebuild_preconditioner_every", "integer", "1", Some(AtLeast(1)), "steps", "build each velocity component's preconditioner every N steps and keep it in between (a solve that fails with a kept one is repeated with a fresh one); pays on the Wenjia gully (5: viscous time -23 %), not on the Laigle case (5: 11 -> 64 iterations, +38 %)"),
+    p("viscous.rebuild_preconditioner_every", "integer", "1", Some(AtLeast(1)), "steps", "keep the velocity components' preconditioners for at most N steps, and rebuild them sooner once the extra iterations they have cost add up to their setup time (a solve that fails with a kept one is repeated with a fresh one); 10 against 1: the Wenjia gully's first 150 steps 4.55 -> 3.67 s, the Laigle case's first 300 steps 8.4 -> 11.4 s (20 -> 49 iterations, at most 198: one kept solve can cost ten setups)"),
 ];
 
 /// Shear rate of every fluid particle from the kernel-gradient-corrected velocity
@@ -108,9 +109,8 @@ pub struct ViscousStats {
 /// dominate: one hierarchy for both took the Wenjia gully from 11 to 27 iterations.)
 pub struct ImplicitViscosity {
     ksps: Vec<Ksp>,
-    rebuild_every: u32,
-    /// Steps since the preconditioners were built (0: none yet).
-    age: u32,
+    /// When the components' preconditioners are rebuilt (together).
+    kept: KeptPreconditioner,
 }
 
 impl ImplicitViscosity {
@@ -131,11 +131,16 @@ impl ImplicitViscosity {
             unpreconditioned_norm: false,
         };
         let ksps = (0..dim).map(|_| Ksp::new("visc_", &defaults)).collect::<crate::petsc::Result<Vec<_>>>()?;
-        Ok(ImplicitViscosity { ksps, rebuild_every: rebuild_every.max(1), age: 0 })
+        Ok(ImplicitViscosity { ksps, kept: KeptPreconditioner::new(rebuild_every, AMG_SETUP_IN_ITERATIONS) })
     }
 
     pub fn ksp_type(&self) -> String {
         self.ksps[0].ksp_type().unwrap_or_default()
+    }
+
+    /// The next solve builds its preconditioners afresh (see `KeptPreconditioner::expire`).
+    pub fn expire_preconditioners(&mut self) {
+        self.kept.expire();
     }
 
     pub fn pc_type(&self) -> String {
@@ -213,7 +218,7 @@ impl ImplicitViscosity {
         let mut mat = Mat::from_csr(nf, &row_ptr, &cols, &vals)?;
         drop((row_ptr, cols, vals));
         let mut components = Vec::with_capacity(D);
-        let keep = self.age > 0 && self.age < self.rebuild_every;
+        let keep = self.kept.reuse_for(nf);
         let mut rebuilt = !keep;
         for comp in 0..D {
             if comp > 0 {
@@ -247,14 +252,19 @@ impl ImplicitViscosity {
         }
         // The components age together: a rebuild of either (a kept one that failed)
         // restarts the count.
-        self.age = if rebuilt { 1 } else { self.age + 1 };
-        if self.rebuild_every == 1 {
+        let iterations = components.iter().map(|s| s.iterations).sum();
+        if rebuilt {
+            self.kept.built(nf, iterations);
+        } else {
+            self.kept.reused(iterations);
+        }
+        if !self.kept.keeps() {
             // Nothing carries to the next step: free the matrix and the AMG hierarchies
             // before the pressure solve's memory peak.
             for ksp in &mut self.ksps {
                 ksp.renew()?;
             }
         }
-        Ok(ViscousStats { iterations: components.iter().map(|s| s.iterations).sum(), components })
+        Ok(ViscousStats { iterations, components })
     }
 }

@@ -81,6 +81,9 @@ pub trait PressureScheme<const D: usize> {
     fn ksp_type(&self) -> String;
     fn pc_type(&self) -> String;
     fn settings(&self) -> String;
+    /// Drops what the solver keeps between steps (a kept preconditioner), so that the
+    /// next step starts as a restart from this state would.
+    fn start_afresh(&mut self) {}
 }
 
 /// The schemes a scene can name in `[pressure] scheme`.

@@ -101,8 +101,10 @@ impl ShaoLo {
         let nf = s.particles.n_fluid;
         s.particles.pressure[..nf].iter_mut().for_each(|v| *v = 0.0);
         // A residual r leaves a divergence dt r, which changes the density by dt^2 r
-        // over the step: stop at the compression target's rms.
-        let atol = (self.compression > 0.0).then(|| self.compression * (sys.n() as f64).sqrt() / (s.dt * s.dt));
+        // over the step: stop at the compression target's rms (over the coupled rows:
+        // kept P = 0 rows are not unknowns).
+        let coupled = sys.n() - sys.zero.iter().filter(|&&z| z).count();
+        let atol = (self.compression > 0.0).then(|| self.compression * (coupled as f64).sqrt() / (s.dt * s.dt));
         if let Some(dump) = s.dump.as_mut() {
             if dump.steps.contains(&s.step) {
                 dump.write(&sys, guess, atol, s.step, s.time + s.dt, s.scene_name).map_err(SimError::Setup)?;
@@ -183,5 +185,8 @@ impl<const D: usize> PressureScheme<D> for ShaoLo {
     }
     fn settings(&self) -> String {
         self.solver.settings()
+    }
+    fn start_afresh(&mut self) {
+        self.solver.expire_preconditioner();
     }
 }

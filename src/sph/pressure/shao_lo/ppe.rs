@@ -17,6 +17,7 @@ use crate::petsc::{Ksp, KspDefaults, Mat, SolveStats, Vector as PetscVector};
 use crate::sph::core::csr::Csr;
 use crate::sph::core::density::DensityField;
 use crate::sph::core::gradient::Moment;
+use crate::sph::core::kept_preconditioner::{KeptPreconditioner, AMG_SETUP_IN_ITERATIONS};
 use crate::sph::core::kernel::CubicSpline;
 use crate::sph::core::neighbours::NeighbourList;
 use crate::sph::core::particles::Particles;
@@ -40,7 +41,7 @@ pub const PARAMS: &[Param] = &[
     p("solver.atol", "number", "1e-50", Some(NonNegative), "1", "absolute tolerance (overridden by -ksp_atol)"),
     p("solver.max_it", "integer", "1000", Some(AtLeast(1)), "1", "iteration limit (overridden by -ksp_max_it)"),
     p("solver.compression", "number", "1e-6", Some(NonNegative), "1", "stop the pressure solve once its true residual r leaves an rms density change dt^2 |r|_rms below this per step (0: rtol and atol alone; -ksp_atol overrides; CG-type solvers only)"),
-    p("solver.rebuild_preconditioner_every", "integer", "1", Some(AtLeast(1)), "steps", "build the preconditioner every N steps and keep it in between (with N > 1 the PPE keeps a decoupled row for every P = 0 particle, so its size holds from step to step)"),
+    p("solver.rebuild_preconditioner_every", "integer", "10", Some(AtLeast(1)), "steps", "keep the PPE's preconditioner for at most N steps, and rebuild it sooner once the extra iterations it has cost add up to its setup time (1: build it every step; with N > 1 the PPE keeps a decoupled row for every P = 0 particle, so its size holds from step to step). 10 against 1: the 20,000-particle dam break's first 0.2 s 7.0 -> 5.7 s, Laigle's first 300 steps 13.8 -> 13.4 s"),
 ];
 
 /// Which fluid particles the PPE has rows for.
@@ -221,11 +222,22 @@ pub const PPE_AMG_STRONG_THRESHOLD: &str = "0.5";
 /// strong threshold above, and Jacobi sweeps down and up the V-cycle (the coarsest
 /// level keeps Gaussian elimination). hypre's default hybrid symmetric Gauss-Seidel
 /// costs 1.7x per cycle for the same iterations (a saved 19,879-unknown dam-break
-/// system: 7 iterations either way, 93 -> 57 ms).
+/// system: 7 iterations either way, 93 -> 57 ms). Coarsening is HMIS with one level of
+/// aggressive coarsening and ext+i interpolation truncated to 4 entries a row: a
+/// cheaper hierarchy for more, cheaper cycles. At 19,881 fluid particles (the
+/// SPlisHSPlasH dam break, first 0.2 s): setup 4.95 -> 3.08 s, 2.6 -> 4.0 iterations,
+/// PPE 6.8 -> 5.1 s; on the Wenjia gully's viscous solve (first 150 steps) 6.81 ->
+/// 4.46 s at 10.5 -> 19.3 iterations; Laigle's first 300 steps 21.7 -> 14.2 s.
+/// Falgout coarsening with classical interpolation, hypre's default, builds the
+/// fewest-iteration hierarchy at the highest setup cost; PMIS alone cost more.
 pub const PPE_AMG_OPTIONS: &[(&str, &str)] = &[
     ("pc_hypre_boomeramg_strong_threshold", PPE_AMG_STRONG_THRESHOLD),
     ("pc_hypre_boomeramg_relax_type_down", "Jacobi"),
     ("pc_hypre_boomeramg_relax_type_up", "Jacobi"),
+    ("pc_hypre_boomeramg_coarsen_type", "HMIS"),
+    ("pc_hypre_boomeramg_agg_nl", "1"),
+    ("pc_hypre_boomeramg_interp_type", "ext+i"),
+    ("pc_hypre_boomeramg_P_max", "4"),
 ];
 
 /// ||b - A x||^2 and ||b||^2.
@@ -262,11 +274,8 @@ pub fn amg_options() -> Vec<(String, String)> {
 /// The PETSc side of the pressure solve: one KSP for the whole run.
 pub struct PressureSolver {
     ksp: Ksp,
-    /// Build the preconditioner anew every this many solves (1: every solve).
-    rebuild_every: u32,
-    /// Solves since the preconditioner was built, and the size it was built for.
-    age: u32,
-    built_for: usize,
+    /// When the preconditioner is rebuilt.
+    kept: KeptPreconditioner,
 }
 
 impl PressureSolver {
@@ -276,11 +285,16 @@ impl PressureSolver {
 
     /// A solver reading PETSc options with `prefix` (e.g. "try0_" for `-try0_ksp_type`).
     pub fn with_prefix(prefix: &str, defaults: &KspDefaults, rebuild_every: u32) -> crate::petsc::Result<PressureSolver> {
-        Ok(PressureSolver { ksp: Ksp::new(prefix, defaults)?, rebuild_every: rebuild_every.max(1), age: 0, built_for: 0 })
+        Ok(PressureSolver { ksp: Ksp::new(prefix, defaults)?, kept: KeptPreconditioner::new(rebuild_every, AMG_SETUP_IN_ITERATIONS) })
     }
 
     pub fn ksp_type(&self) -> String {
         self.ksp.ksp_type().unwrap_or_default()
+    }
+
+    /// The next solve builds its preconditioner afresh (see `KeptPreconditioner::expire`).
+    pub fn expire_preconditioner(&mut self) {
+        self.kept.expire();
     }
 
     pub fn pc_type(&self) -> String {
@@ -289,7 +303,7 @@ impl PressureSolver {
 
     /// The rows the systems need: a kept preconditioner needs a size that holds.
     pub fn rows(&self) -> PpeRows {
-        if self.rebuild_every > 1 {
+        if self.kept.keeps() {
             PpeRows::EveryFluidParticle
         } else {
             PpeRows::Unknowns
@@ -360,7 +374,7 @@ impl PressureSolver {
                 return Ok(PpeSolution { pressure, stats, residual, setup_s: 0.0, solve_s: 0.0, reused_preconditioner: false });
             }
         }
-        let mut reuse = self.age > 0 && self.age < self.rebuild_every && self.built_for == n;
+        let mut reuse = self.kept.reuse_for(n);
         // Summed over both tries when a kept preconditioner fails and is rebuilt.
         let (mut setup_s, mut solve_s) = (0.0, 0.0);
         loop {
@@ -382,9 +396,12 @@ impl PressureSolver {
                 reuse = false;
                 continue;
             }
-            self.age = if reuse { self.age + 1 } else { 1 };
-            self.built_for = n;
-            if self.rebuild_every == 1 {
+            if reuse {
+                self.kept.reused(stats.iterations);
+            } else {
+                self.kept.built(n, stats.iterations);
+            }
+            if !self.kept.keeps() {
                 // Nothing carries to the next solve: free the matrix reference and the
                 // AMG hierarchy now rather than at the next step's memory peak.
                 self.ksp.renew()?;
