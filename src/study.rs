@@ -202,7 +202,16 @@ fn draw(study: &Study, path: &Path) -> Result<(), Box<dyn std::error::Error>> {
         .x_label_area_size(45)
         .y_label_area_size(70)
         .build_cartesian_2d((t0 / 1.5..t1 * 1.5).log_scale(), (e0 / 1.5..e1 * 1.5).log_scale())?;
-    chart.configure_mesh().x_desc("wall time (s)").y_desc(study.measure.as_str()).label_style(("sans-serif", 13)).draw()?;
+    // Log-axis ticks are products like 0.1 * 3 = 0.30000000000000004: print them short.
+    let tick = |v: &f64| format!("{}", (v * 1e6).round() / 1e6);
+    chart
+        .configure_mesh()
+        .x_desc("wall time (s)")
+        .y_desc(study.measure.as_str())
+        .x_label_formatter(&tick)
+        .y_label_formatter(&tick)
+        .label_style(("sans-serif", 13))
+        .draw()?;
     // One line per setting other than dx, through its dx values, in the order run.
     let key = |r: &StudyRow| (r.h_factor, r.rtol, r.cfl, r.source.clone());
     let mut series: Vec<(f64, f64, f64, String)> = Vec::new();
