@@ -31,7 +31,6 @@ use crate::sph::pressure::shao_lo::free_surface::DeficiencyTable;
 use crate::sph::pressure::shao_lo::source::SourceTerm;
 use crate::sph::pressure::shao_lo::ShaoLo;
 use crate::sph::pressure::{PressureScheme, PressureSchemeKind, ProjectionReport, ProjectionStep, StepStart};
-use rayon::prelude::*;
 use std::time::Instant;
 
 pub use crate::sph::error::SimError;
@@ -296,8 +295,7 @@ impl<const D: usize> Simulation<D> {
 
     /// Largest fluid speed.
     pub fn u_max(&self) -> f64 {
-        let p = &self.particles;
-        p.v[..p.n_fluid].par_iter().map(|v| v.norm()).reduce(|| 0.0, f64::max)
+        self.particles.max_speed()
     }
 
     /// Largest x of a fluid particle still in the domain.

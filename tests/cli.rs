@@ -534,35 +534,26 @@ fn a_dumped_ppe_system_solves_offline_as_it_did_in_the_run() {
 #[test]
 fn a_kept_preconditioner_gives_the_same_flow() {
     let scene = short_dam_break();
-    let (a, b) = (tmp("rebuild1.json"), tmp("rebuild5.json"));
-    let s1 = succeeds_with_summary(
-        runout().args([
-            "run",
-            scene.to_str().unwrap(),
-            "-q",
-            "--max-steps",
-            "20",
-            "--set",
-            "solver.rebuild_preconditioner_every=1",
-            "--summary",
-            a.to_str().unwrap(),
-        ]),
-        &a,
-    );
-    let s5 = succeeds_with_summary(
-        runout().args([
-            "run",
-            scene.to_str().unwrap(),
-            "-q",
-            "--max-steps",
-            "20",
-            "--set",
-            "solver.rebuild_preconditioner_every=5",
-            "--summary",
-            b.to_str().unwrap(),
-        ]),
-        &b,
-    );
+    // 20 steps with the preconditioner kept for at most `every` steps.
+    let run = |every: u32| {
+        let summary = tmp(&format!("rebuild{every}.json"));
+        let set = format!("solver.rebuild_preconditioner_every={every}");
+        succeeds_with_summary(
+            runout().args([
+                "run",
+                scene.to_str().unwrap(),
+                "-q",
+                "--max-steps",
+                "20",
+                "--set",
+                &set,
+                "--summary",
+                summary.to_str().unwrap(),
+            ]),
+            &summary,
+        )
+    };
+    let (s1, s5) = (run(1), run(5));
     assert_eq!(s1["ppe"]["reused_preconditioner_steps"], 0);
     let reused = s5["ppe"]["reused_preconditioner_steps"].as_u64().unwrap();
     assert!((8..=16).contains(&reused), "4 of every 5 steps keep it while the size holds: {reused}");

@@ -5,6 +5,7 @@
 use super::kernel::CubicSpline;
 use super::neighbours::NeighbourList;
 use super::space::{separation, Periods, Vector};
+use rayon::prelude::*;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[repr(u8)]
@@ -75,6 +76,11 @@ impl<const D: usize> Particles<D> {
 
     pub fn n_wall(&self) -> usize {
         self.len() - self.n_fluid
+    }
+
+    /// Largest fluid speed.
+    pub fn max_speed(&self) -> f64 {
+        self.v[..self.n_fluid].par_iter().map(|v| v.norm()).reduce(|| 0.0, f64::max)
     }
 
     /// Separation x_i - x_j, the nearest periodic image on periodic axes.
