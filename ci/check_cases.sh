@@ -15,6 +15,17 @@ for scene in cases/*.toml; do
   .venv/bin/python ci/check_output.py "$dir/$name.nc" "$dir/$name.json"
   # The docs' xarray recipe drops a frame cut short by a kill.
   if [ "$name" = dam_break ]; then .venv/bin/python ci/check_torn.py "$dir/$name.nc"; fi
+  # A DEM run's maps as GeoTIFFs: gdalinfo places each on the DEM's grid and CRS.
+  if grep -q '^dem = ' "$scene"; then
+    target/release/runout export "$dir/$name.nc" --geotiff "$dir/$name-tif" > /dev/null
+    dem=$(sed -n 's/^dem = "\(.*\)"/\1/p' "$scene")
+    want=$(gdalinfo -json "cases/$dem" | python3 -c 'import json,sys; d=json.load(sys.stdin); print(d["geoTransform"], d["size"], d["coordinateSystem"]["wkt"].split("ID[")[-1])')
+    for tif in "$dir/$name-tif"/*.tif; do
+      got=$(gdalinfo -json "$tif" | python3 -c 'import json,sys; d=json.load(sys.stdin); print(d["geoTransform"], d["size"], d["coordinateSystem"]["wkt"].split("ID[")[-1])')
+      [ "$got" = "$want" ] || { echo "check_cases: $tif is placed at $got, the DEM at $want"; exit 1; }
+    done
+    echo "check_cases: $name: $(ls "$dir/$name-tif" | wc -l) GeoTIFFs on the DEM's grid and CRS ($want)"
+  fi
   # Every solver option set of `runout solvers` runs on every case (2 steps each).
   target/release/runout solvers "$scene" --steps 2 --json > "$dir/$name-solvers.json"
   python3 - "$dir/$name-solvers.json" "$name" <<'PY'

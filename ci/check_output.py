@@ -35,7 +35,8 @@ def main(nc, summary_path):
         fail(f"Conventions = {ds.attrs['Conventions']}")
     if "git" not in ds.attrs["source"]:
         fail(f"source has no git revision: {ds.attrs['source']}")
-    for dim in ["time", "particle", "distance"]:
+    maps = "easting" in ds.sizes
+    for dim in ["time", "particle"] + (["northing", "easting"] if maps else ["distance"]):
         if dim not in ds.sizes:
             fail(f"dimension {dim} missing")
     # `time` is the coordinate of the frames: seconds since the start of the run.
@@ -60,8 +61,9 @@ def main(nc, summary_path):
     for name, units in expected.items():
         if ds[name].attrs.get("units") != units:
             fail(f"{name} units {ds[name].attrs.get('units')!r}, expected {units!r}")
-    if ds["x"].dims != ("time", "particle") or ds["flow_depth"].dims != ("time", "distance"):
-        fail("frame variables are not on (time, particle) / (time, distance)")
+    grid_dims = ("time", "northing", "easting") if maps else ("time", "distance")
+    if ds["x"].dims != ("time", "particle") or ds["flow_depth"].dims != grid_dims:
+        fail(f"frame variables are not on (time, particle) / {grid_dims}")
     if ds["x"].encoding.get("zlib") is not True or ds["x"].encoding.get("shuffle") is not True:
         fail(f"x is not deflate+shuffle compressed: {ds['x'].encoding}")
 
@@ -80,6 +82,13 @@ def main(nc, summary_path):
     front = x[in_domain].max()
     if abs(front - summary["runout_m"]) > 1e-9:
         fail(f"front from the data {front} != summary runout_m {summary['runout_m']}")
+    if not np.all(np.isfinite(x)) or np.abs(np.hypot(u, w)).max() > 1e3:
+        fail("non-finite or absurd fluid state in the last frame")
+    if maps:
+        check_maps(ds, summary, nc)
+        print(f"check_output: OK: {nc}: {ds.sizes['time']} frames, {int(fluid.sum())} fluid particles, "
+              f"front {front:.4f} m equals the summary's; maps {ds.sizes['easting']} x {ds.sizes['northing']} on the DEM's grid")
+        return
     depth = last["flow_depth"].values
     thick = np.nonzero(depth >= 2.0 * ds.attrs["dx_m"] - 1e-9)[0]
     spacing = float(ds["distance"][1] - ds["distance"][0])
@@ -90,6 +99,35 @@ def main(nc, summary_path):
         fail("non-finite or absurd fluid state in the last frame")
     print(f"check_output: OK: {nc}: {ds.sizes['time']} frames, {int(fluid.sum())} fluid particles, "
           f"front {front:.4f} m and deposit toe {toe:.4f} m equal the summary's")
+
+
+def check_maps(ds, summary, nc):
+    """A DEM run's maps: CF grid mapping, volume balance, and GDAL's georeferencing
+    equal to the DEM's (the DEM named by the `dem` attribute, relative to cases/)."""
+    import os
+    import subprocess
+    for name in ["max_flow_depth", "max_speed", "max_pressure", "arrival_time", "deposit_thickness", "bed_elevation"]:
+        var = ds[name]
+        if var.dims != ("northing", "easting") or var.attrs.get("grid_mapping") != "crs":
+            fail(f"map {name} is on {var.dims} with grid_mapping {var.attrs.get('grid_mapping')!r}")
+    if "crs_wkt" not in ds["crs"].attrs or ds["easting"].attrs.get("standard_name") != "projection_x_coordinate":
+        fail("the maps have no CF grid mapping (crs_wkt, projection_x_coordinate)")
+    area = abs(float(ds["easting"][1] - ds["easting"][0]) * float(ds["northing"][1] - ds["northing"][0]))
+    on_map = float(ds["flow_depth"].isel(time=-1).sum()) * area
+    v = summary["volume"]
+    if abs(on_map - v["on_map_m3"]) > 1e-6 * v["released_m3"]:
+        fail(f"the last flow depth integrates to {on_map} m^3, the summary says {v['on_map_m3']}")
+    if abs(v["relative_error"]) > 0.02:
+        fail(f"volume balance off by {100 * v['relative_error']:.2f} %: {v}")
+    info = lambda path: json.loads(subprocess.run(["gdalinfo", "-json", path], capture_output=True, text=True, check=True).stdout)
+    dem = info(os.path.join("cases", ds.attrs["dem"]))
+    for name in ["max_flow_depth", "deposit_thickness", "arrival_time"]:
+        got = info(f'NETCDF:"{nc}":{name}')
+        if not np.allclose(got["geoTransform"], dem["geoTransform"], rtol=0, atol=1e-6) or got["size"] != dem["size"]:
+            fail(f"gdalinfo places {name} at {got['geoTransform']} ({got['size']}), the DEM at {dem['geoTransform']} ({dem['size']})")
+        srs = lambda i: i["coordinateSystem"]["wkt"]
+        if "ID[\"EPSG\"" in srs(dem) and srs(dem).split("ID[")[-1] != srs(got).split("ID[")[-1]:
+            fail(f"gdalinfo gives {name} another CRS than the DEM's")
 
 
 if __name__ == "__main__":

@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # Installs what runout needs on Debian 12: PETSc 3.18 (with hypre, MUMPS, OpenMPI),
-# netCDF, libclang for bindgen, pkg-config, and a font for `runout plot` labels.
+# netCDF, GDAL (the gdal crate, and gdal-bin for the CI's gdalinfo checks), libclang for
+# bindgen, pkg-config, and a font for `runout plot` labels.
 # Idempotent and quick when already installed.
 set -euo pipefail
-PACKAGES=(libpetsc-real3.18-dev libnetcdf-dev netcdf-bin libclang-dev pkg-config fonts-dejavu-core)
+PACKAGES=(libpetsc-real3.18-dev libnetcdf-dev netcdf-bin libgdal-dev gdal-bin libclang-dev pkg-config fonts-dejavu-core)
 missing=()
 for p in "${PACKAGES[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -1,7 +1,8 @@
 //! The particle layout of a scene: the step from the scene (data) to the numerics'
 //! particles, above both so that neither imports the other. One source for 2D and 3D:
 //! blocks, boxes and wall cuboids are filled on the dx lattice along every axis; the
-//! terrain profile and release polygons are 2D (checked when the scene is read).
+//! terrain profile and release polygons are 2D, the DEM and its polygon-file releases
+//! 3D (checked when the scene is read).
 
 use crate::scene::{Coords, Scene};
 use crate::sph::core::particles::{Particles, WallSurface};
@@ -36,6 +37,12 @@ fn from_xz<const D: usize>((x, z): (f64, f64)) -> Vector<D> {
     Vector::from_fn(|a, _| if a == 0 { x } else { z })
 }
 
+/// A 3D site (x, y, z) as a D-vector; only 3D scenes have a DEM.
+fn from_xyz<const D: usize>(x: [f64; 3]) -> Vector<D> {
+    assert_eq!(D, 3, "DEM terrain and releases are 3D");
+    Vector::from_fn(|a, _| x[a])
+}
+
 /// Lays out the scene on a square (cubic) lattice of spacing dx. Fluid blocks are filled
 /// at cell centres; each box gets ceil(2h/dx) wall layers outside its interior so a
 /// fluid particle at the wall sees a full kernel support; wall cuboids are filled.
@@ -48,7 +55,10 @@ pub fn particles<const D: usize>(scene: &Scene, mass: f64) -> Particles<D> {
         fill_box(&vector(&r.min), &vector(&r.max), dx, &mut fluid);
     }
     for r in &scene.releases {
-        fluid.extend(r.sites(dx, scene.profile.as_ref()).into_iter().map(from_xz));
+        match &scene.dem {
+            Some(dem) => fluid.extend(r.sites_3d(dx, &dem.surface).into_iter().map(from_xyz)),
+            None => fluid.extend(r.sites(dx, scene.profile.as_ref()).into_iter().map(from_xz)),
+        }
     }
     let mut wall: Vec<Vector<D>> = Vec::new();
     let mut surface: Vec<WallSurface<D>> = Vec::new();
@@ -81,6 +91,13 @@ pub fn particles<const D: usize>(scene: &Scene, mass: f64) -> Particles<D> {
         for (site, (sx, sz, nx, nz)) in profile.wall_sites(dx, layers as f64 * dx) {
             wall.push(from_xz(site));
             surface.push(WallSurface { point: from_xz((sx, sz)), normal: from_xz((nx, nz)) });
+            velocity.push(Vector::zeros());
+        }
+    }
+    if let Some(dem) = &scene.dem {
+        for (site, point, normal) in dem.surface.wall_sites(dx, layers) {
+            wall.push(from_xyz(site));
+            surface.push(WallSurface { point: from_xyz(point), normal: from_xyz(normal) });
             velocity.push(Vector::zeros());
         }
     }

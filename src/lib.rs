@@ -34,10 +34,14 @@ macro_rules! errln {
 
 pub mod bench;
 pub mod check;
+pub mod dem;
+pub mod export;
+pub mod gis;
 pub mod layout;
 pub mod output;
 pub mod params;
 pub mod petsc;
+pub mod profile;
 pub mod reference;
 pub mod rheology;
 pub mod run;

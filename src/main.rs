@@ -37,6 +37,12 @@ enum Command {
     /// terrain coloured by speed, and the final deposit against the pre- and
     /// post-failure profiles.
     Plot(runout::output::plot::PlotArgs),
+    /// Write the maps of a run over a DEM (max flow depth, speed, pressure, arrival time,
+    /// deposit, terrain) as GeoTIFFs with the DEM's grid and CRS, from its NetCDF output.
+    Export(runout::export::ExportArgs),
+    /// Sample a DEM along a polyline (a thalweg) into the terrain CSV a 2D scene reads,
+    /// with the [georeference] that maps the 2D run back onto the map.
+    Profile(runout::profile::ProfileArgs),
     /// Run a scene (the built-in small dam break when SCENE is omitted).
     Run(runout::run::RunArgs),
 }
@@ -77,6 +83,8 @@ fn real_main() -> Result<ExitCode> {
         Command::Bench(args) => runout::bench::command(args),
         Command::Study(args) => runout::study::command(args),
         Command::Plot(args) => runout::output::plot::command(args),
+        Command::Export(args) => runout::export::command(args),
+        Command::Profile(args) => runout::profile::command(args),
         Command::Check(args) => {
             runout::check::check(&args)?;
             Ok(ExitCode::SUCCESS)

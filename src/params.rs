@@ -92,6 +92,7 @@ pub const fn p(
 /// `PARAMS`), and this list gathers them in the order docs/SCENE.md shows them.
 pub const GROUPS: &[&[Param]] = &[
     crate::scene::PARAMS,
+    crate::output::maps::PARAMS,
     crate::rheology::PARAMS,
     crate::sph::effects::viscous::PARAMS,
     crate::sph::core::timestep::PARAMS,

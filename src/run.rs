@@ -1,6 +1,7 @@
 //! Drives a simulation to its end time: output frames, progress, the summary, restarts
 //! and interruption.
 
+use crate::output::maps::Maps;
 use crate::output::netcdf::{read_restart, rewrite, Format, FrameDiagnostics, FrameWriter, OutputMeta};
 use crate::output::products::ProfileProducts;
 use crate::output::summary::{stop_time, ParticleCounts, PetscOptions, PpeSummary, Summary, ViscousSummary};
@@ -225,6 +226,7 @@ fn run_in<const D: usize>(scene: Scene, opts: &RunOptions) -> Result<(Summary, O
         sim.dump = Some(PpeDump::new(dir.clone(), steps.clone()).with_context(|| format!("cannot create {}", dir.display()))?);
     }
     let mut products = ProfileProducts::new(&sim);
+    let mut maps = Maps::new(&sim);
     let end = sim.scene.time.end;
     let interval = sim.scene.output.interval;
     let (mut front, mut energy, mut bulk);
@@ -238,7 +240,14 @@ fn run_in<const D: usize>(scene: Scene, opts: &RunOptions) -> Result<(Summary, O
             }
             sim.restore(&r.state)?;
             products.frame(&sim);
-            products.restore(&r.max_flow_depth, &r.max_speed, &r.max_pressure, r.initial_toe_x);
+            match maps.as_mut() {
+                Some(m) => {
+                    m.update(&sim);
+                    m.restore(&r.max_flow_depth, &r.max_speed, &r.max_pressure, &r.arrival_time);
+                    products.restore(&[], &[], &[], r.initial_toe_x);
+                }
+                None => products.restore(&r.max_flow_depth, &r.max_speed, &r.max_pressure, r.initial_toe_x),
+            }
             front = r.front;
             energy = r.energy;
             bulk = r.energy_bulk;
@@ -270,6 +279,9 @@ fn run_in<const D: usize>(scene: Scene, opts: &RunOptions) -> Result<(Summary, O
         }
         None => {
             products.frame(&sim);
+            if let Some(m) = maps.as_mut() {
+                m.update(&sim);
+            }
             front = vec![[0.0, sim.front()]];
             energy = vec![[0.0, sim.kinetic_energy()]];
             bulk = vec![[0.0, sim.kinetic_energy_bulk()]];
@@ -277,9 +289,9 @@ fn run_in<const D: usize>(scene: Scene, opts: &RunOptions) -> Result<(Summary, O
                 Some(path) => {
                     let petsc_options = crate::petsc::all_options();
                     let meta = OutputMeta { scene_text: &opts.scene_text, command: &opts.command, petsc_options: &petsc_options };
-                    let mut w = FrameWriter::create(path, &sim, &products, &meta)
+                    let mut w = FrameWriter::create(path, &sim, &products, maps.as_ref(), &meta)
                         .with_context(|| format!("cannot create NetCDF output {}", path.display()))?;
-                    w.write_frame(&sim, &products, &FrameDiagnostics::default()).context("writing NetCDF frame")?;
+                    w.write_frame(&sim, &products, maps.as_ref(), &FrameDiagnostics::default()).context("writing NetCDF frame")?;
                     Some(w)
                 }
                 None => None,
@@ -327,6 +339,9 @@ fn run_in<const D: usize>(scene: Scene, opts: &RunOptions) -> Result<(Summary, O
         since_frame.add(&rep, wall_s);
         // Envelopes every step: peaks between frames count.
         products.frame(&sim);
+        if let Some(m) = maps.as_mut() {
+            m.update(&sim);
+        }
         if sim.time >= target - 1e-6 * rep.dt {
             sim.start_afresh();
             front.push([sim.time, sim.front()]);
@@ -335,7 +350,7 @@ fn run_in<const D: usize>(scene: Scene, opts: &RunOptions) -> Result<(Summary, O
             if let Some(w) = writer.as_mut() {
                 let diag = since_frame.frame_diagnostics(rep.dt);
                 let tw = Instant::now();
-                w.write_frame(&sim, &products, &diag).context("writing NetCDF frame")?;
+                w.write_frame(&sim, &products, maps.as_ref(), &diag).context("writing NetCDF frame")?;
                 sim.timings.output += tw.elapsed().as_secs_f64();
             }
             since_frame = StepTotals::default();
@@ -383,12 +398,14 @@ fn run_in<const D: usize>(scene: Scene, opts: &RunOptions) -> Result<(Summary, O
         dt_max_s: totals.dt_max,
         runout_m: front.last().map(|f| f[1]).unwrap_or(0.0),
         travel_m: front.last().map(|f| f[1] - front[0][1]).unwrap_or(0.0),
-        deposit_toe_m: along.deposit_toe_x,
-        toe_travel_m: along.deposit_toe_x - along.initial_toe_x,
+        // Over a DEM the toe along x across y is no measure: the maps are.
+        deposit_toe_m: if maps.is_some() { f64::NAN } else { along.deposit_toe_x },
+        toe_travel_m: if maps.is_some() { f64::NAN } else { along.deposit_toe_x - along.initial_toe_x },
         front,
         stopped_at_s: stop_time(&bulk),
         kinetic_energy: energy,
         along_x: along,
+        volume: maps.as_ref().map(|m| m.balance(sim.lost_particles() as f64 * sim.scene.resolution.dx.powi(D as i32))),
         ppe: PpeSummary {
             iterations_mean: sim.ppe_iterations_total as f64 / steps as f64,
             iterations_max: totals.ppe_iterations_max,

@@ -283,6 +283,9 @@ pub struct Scene {
     /// The loaded terrain profile (from `terrain`, resolved when the scene is read).
     #[serde(skip)]
     pub profile: Option<Profile>,
+    /// The loaded DEM and its CRS (3D, from `terrain.dem`).
+    #[serde(skip)]
+    pub dem: Option<DemTerrain>,
     /// Release zones: polygons filled with fluid where they lie above the terrain.
     #[serde(default, rename = "release")]
     pub releases: Vec<Release>,
@@ -562,6 +565,9 @@ pub struct Output {
     /// Spacing (m) of the gridded products along x (default: dx).
     #[serde(default)]
     pub grid_spacing: Option<f64>,
+    /// DEM runs: the flow depth at which a cell counts as reached (default dx / 2).
+    #[serde(default)]
+    pub arrival_depth: Option<f64>,
 }
 
 fn default_interval() -> f64 {
@@ -570,7 +576,7 @@ fn default_interval() -> f64 {
 
 impl Default for Output {
     fn default() -> Self {
-        Output { interval: default_interval(), grid_spacing: None }
+        Output { interval: default_interval(), grid_spacing: None, arrival_depth: None }
     }
 }
 
@@ -583,6 +589,32 @@ pub struct TerrainSpec {
     /// Inline (x, z) points.
     #[serde(default, deserialize_with = "points")]
     pub points: Option<Vec<[f64; 2]>>,
+    /// 3D: an elevation raster GDAL reads (GeoTIFF, ESRI ASCII grid, ...), relative to
+    /// the scene file, in a projected CRS in metres.
+    #[serde(default)]
+    pub dem: Option<String>,
+    /// 3D: the map window [xmin, ymin, xmax, ymax] of the DEM to keep.
+    #[serde(default)]
+    pub clip: Option<[f64; 4]>,
+}
+
+/// A DEM terrain as the scene loaded it.
+#[derive(Debug, Clone)]
+pub struct DemTerrain {
+    pub surface: crate::dem::Dem,
+    pub crs: crate::gis::Crs,
+    /// The file, as the scene named it.
+    pub file: String,
+}
+
+/// How a uniform release depth is measured.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DepthAlong {
+    /// Straight up from the terrain.
+    Vertical,
+    /// Along the terrain's normal (perpendicular to the slope).
+    Normal,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -601,6 +633,26 @@ pub struct Release {
     /// The loaded pre-failure profile (resolved when the scene is read).
     #[serde(skip)]
     pub pre_failure_profile: Option<Profile>,
+    /// 3D: a polygon file OGR reads (GeoJSON, Shapefile, GeoPackage, ...), relative to
+    /// the scene file; reprojected into the DEM's CRS.
+    #[serde(default)]
+    pub polygon_file: Option<String>,
+    /// 3D: a uniform release depth, m.
+    #[serde(default)]
+    pub depth: Option<f64>,
+    /// 3D: how `depth` is measured.
+    #[serde(default)]
+    pub depth_along: Option<DepthAlong>,
+    /// 3D: a pre-failure elevation raster: the fluid is the mass between it and the DEM
+    /// inside the polygons.
+    #[serde(default)]
+    pub pre_failure_dem: Option<String>,
+    /// The loaded polygons, in the DEM's CRS.
+    #[serde(skip)]
+    pub polygons: Vec<crate::gis::Polygon>,
+    /// The loaded pre-failure surface.
+    #[serde(skip)]
+    pub pre_failure_surface: Option<crate::dem::Dem>,
 }
 
 impl Release {
@@ -611,6 +663,21 @@ impl Release {
             (None, Some(pre), Some(bed)) => release_between(pre, bed, dx),
             _ => Vec::new(),
         }
+    }
+
+    /// Fluid sites of this 3D release over `dem` on the dx lattice: a uniform depth or
+    /// the mass under the pre-failure surface, inside the polygons.
+    pub fn sites_3d(&self, dx: f64, dem: &crate::dem::Dem) -> Vec<[f64; 3]> {
+        let mut out = Vec::new();
+        for poly in &self.polygons {
+            out.extend(match (&self.pre_failure_surface, self.depth, self.depth_along) {
+                (Some(pre), _, _) => dem.release_sites(poly, dx, |x, y, zt, _| pre.elevation(x, y).filter(|&z| z > zt)),
+                (None, Some(d), Some(DepthAlong::Vertical)) => dem.release_sites(poly, dx, |_, _, zt, _| Some(zt + d)),
+                (None, Some(d), Some(DepthAlong::Normal)) => dem.release_sites(poly, dx, |_, _, zt, cos| Some(zt + d / cos)),
+                _ => Vec::new(),
+            });
+        }
+        out
     }
 }
 
@@ -633,47 +700,87 @@ impl Default for WallsSpec {
     }
 }
 
-#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Georeference {
-    /// Map coordinates (easting, northing) in m of the point x = 0 of the profile.
-    #[serde(deserialize_with = "pair")]
-    pub origin: [f64; 2],
+    /// Map coordinates (easting, northing) in m of the point x = 0 of a straight profile.
+    #[serde(default)]
+    pub origin: Option<[f64; 2]>,
     /// Direction of +x on the map, degrees clockwise from grid north.
-    pub azimuth_deg: f64,
+    #[serde(default)]
+    pub azimuth_deg: Option<f64>,
+    /// Or the map polyline the profile follows (a thalweg, as `runout profile` writes
+    /// it): x is the horizontal distance along it from its first vertex.
+    #[serde(default, deserialize_with = "points")]
+    pub path: Option<Vec<[f64; 2]>>,
     /// EPSG code of the map projection: WGS 84 / UTM, 32601-32660 (north) or
     /// 32701-32760 (south); the Wenchuan area is zone 48N, 32648.
     pub epsg: u32,
 }
 
 impl Georeference {
-    /// Map coordinates of profile distance x.
+    /// Checks that it is one of a straight line (origin, azimuth) or a path.
+    pub fn check(&self) -> Result<(), (&'static str, String)> {
+        match (&self.origin, self.azimuth_deg, &self.path) {
+            (Some(o), Some(a), None) if o.iter().all(|v| v.is_finite()) && a.is_finite() => Ok(()),
+            (Some(_), Some(_), None) => Err(("georeference", "origin and azimuth_deg must be finite".into())),
+            (None, None, Some(path)) => {
+                if path.len() < 2 || path.iter().flatten().any(|v| !v.is_finite()) {
+                    return Err(("georeference.path", format!("needs at least two finite points, got {}", path.len())));
+                }
+                if path.windows(2).any(|w| w[0] == w[1]) {
+                    return Err(("georeference.path", "has two equal consecutive points".into()));
+                }
+                Ok(())
+            }
+            _ => Err(("georeference", "needs either origin and azimuth_deg (a straight profile) or path (a polyline)".into())),
+        }
+    }
+
+    /// Map coordinates of profile distance x (past the ends of a path, along its end
+    /// segments).
     pub fn map(&self, x: f64) -> (f64, f64) {
-        let a = self.azimuth_deg.to_radians();
-        (self.origin[0] + x * a.sin(), self.origin[1] + x * a.cos())
+        if let Some(path) = &self.path {
+            let mut start = 0.0;
+            for (k, w) in path.windows(2).enumerate() {
+                let l = ((w[1][0] - w[0][0]).powi(2) + (w[1][1] - w[0][1]).powi(2)).sqrt();
+                if x <= start + l || k + 2 == path.len() {
+                    let t = (x - start) / l;
+                    return (w[0][0] + t * (w[1][0] - w[0][0]), w[0][1] + t * (w[1][1] - w[0][1]));
+                }
+                start += l;
+            }
+        }
+        let (o, a) = (self.origin.unwrap_or_default(), self.azimuth_deg.unwrap_or_default().to_radians());
+        (o[0] + x * a.sin(), o[1] + x * a.cos())
     }
 
     /// CF grid_mapping attributes for the EPSG code.
     pub fn grid_mapping(&self) -> Result<Vec<(&'static str, GridMappingValue)>, String> {
-        let (zone, south) = match self.epsg {
-            32601..=32660 => (self.epsg - 32600, false),
-            32701..=32760 => (self.epsg - 32700, true),
-            e => return Err(format!("EPSG:{e} is not supported: give a WGS 84 / UTM code, 32601-32660 (north) or 32701-32760 (south)")),
-        };
-        use GridMappingValue::{Number, Text};
-        Ok(vec![
-            ("grid_mapping_name", Text("transverse_mercator".into())),
-            ("longitude_of_central_meridian", Number(-183.0 + 6.0 * zone as f64)),
-            ("latitude_of_projection_origin", Number(0.0)),
-            ("scale_factor_at_central_meridian", Number(0.9996)),
-            ("false_easting", Number(500000.0)),
-            ("false_northing", Number(if south { 10000000.0 } else { 0.0 })),
-            ("semi_major_axis", Number(6378137.0)),
-            ("inverse_flattening", Number(298.257223563)),
-            ("epsg_code", Text(format!("EPSG:{}", self.epsg))),
-            ("long_name", Text(format!("WGS 84 / UTM zone {zone}{}", if south { "S" } else { "N" }))),
-        ])
+        utm_grid_mapping(self.epsg)
     }
+}
+
+/// CF grid_mapping attributes of a WGS 84 / UTM EPSG code; an error for any other.
+pub fn utm_grid_mapping(epsg: u32) -> Result<Vec<(&'static str, GridMappingValue)>, String> {
+    let (zone, south) = match epsg {
+        32601..=32660 => (epsg - 32600, false),
+        32701..=32760 => (epsg - 32700, true),
+        e => return Err(format!("EPSG:{e} is not supported: give a WGS 84 / UTM code, 32601-32660 (north) or 32701-32760 (south)")),
+    };
+    use GridMappingValue::{Number, Text};
+    Ok(vec![
+        ("grid_mapping_name", Text("transverse_mercator".into())),
+        ("longitude_of_central_meridian", Number(-183.0 + 6.0 * zone as f64)),
+        ("latitude_of_projection_origin", Number(0.0)),
+        ("scale_factor_at_central_meridian", Number(0.9996)),
+        ("false_easting", Number(500000.0)),
+        ("false_northing", Number(if south { 10000000.0 } else { 0.0 })),
+        ("semi_major_axis", Number(6378137.0)),
+        ("inverse_flattening", Number(298.257223563)),
+        ("epsg_code", Text(format!("EPSG:{}", epsg))),
+        ("long_name", Text(format!("WGS 84 / UTM zone {zone}{}", if south { "S" } else { "N" }))),
+    ])
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -893,11 +1000,32 @@ impl Scene {
         if let Some(t) = &scene.terrain {
             let invalid =
                 |key: &str, message: String| SceneError::Invalid { path: origin.to_string(), key: key.into(), message, at: String::new() };
-            scene.profile = Some(match (&t.profile, &t.points) {
-                (Some(file), None) => Profile::from_csv(&base.join(file)).map_err(|m| invalid("terrain.profile", m))?,
-                (None, Some(points)) => Profile::new(points, "terrain.points").map_err(|m| invalid("terrain.points", m))?,
-                _ => return Err(invalid("terrain", "needs exactly one of `profile` (a CSV file) or `points`".into())),
-            });
+            match (&t.profile, &t.points, &t.dem) {
+                (Some(file), None, None) => {
+                    scene.profile = Some(Profile::from_csv(&base.join(file)).map_err(|m| invalid("terrain.profile", m))?)
+                }
+                (None, Some(points), None) => {
+                    scene.profile = Some(Profile::new(points, "terrain.points").map_err(|m| invalid("terrain.points", m))?)
+                }
+                (None, None, Some(file)) => {
+                    if let Some(c) = t.clip {
+                        if !(c.iter().all(|v| v.is_finite()) && c[2] > c[0] && c[3] > c[1]) {
+                            return Err(invalid("terrain.clip", format!("must be [xmin, ymin, xmax, ymax] with max > min, got {c:?}")));
+                        }
+                    }
+                    let (grid, crs) = crate::gis::read_dem(&base.join(file), t.clip).map_err(|m| invalid("terrain.dem", m))?;
+                    scene.dem = Some(DemTerrain { surface: crate::dem::Dem::new(grid), crs, file: file.clone() });
+                }
+                _ => {
+                    return Err(invalid(
+                        "terrain",
+                        "needs exactly one of `profile` (a CSV file), `points` (2D) or `dem` (a raster, 3D)".into(),
+                    ))
+                }
+            }
+            if t.clip.is_some() && t.dem.is_none() {
+                return Err(invalid("terrain.clip", "clips a DEM: give terrain.dem".into()));
+            }
         }
         for (k, r) in scene.releases.iter_mut().enumerate() {
             let invalid = |what: &str, message: String| SceneError::Invalid {
@@ -906,6 +1034,51 @@ impl Scene {
                 message,
                 at: String::new(),
             };
+            if r.polygon_file.is_some() || r.pre_failure_dem.is_some() || r.depth.is_some() || r.depth_along.is_some() {
+                let Some(dem) = &scene.dem else {
+                    return Err(invalid(
+                        "",
+                        "a polygon-file release (polygon_file, depth, pre_failure_dem) needs a DEM: terrain.dem (dim = 3)".into(),
+                    ));
+                };
+                if r.polygon.is_some() || r.pre_failure.is_some() || r.pre_failure_points.is_some() {
+                    return Err(invalid("", "over a DEM a release is a polygon_file with a depth or a pre_failure_dem; polygon, pre_failure and pre_failure_points are 2D".into()));
+                }
+                let Some(file) = &r.polygon_file else {
+                    return Err(invalid(
+                        ".polygon_file",
+                        "a release over a DEM needs its outline: polygon_file (GeoJSON, Shapefile, GeoPackage)".into(),
+                    ));
+                };
+                match (r.depth, r.depth_along, &r.pre_failure_dem) {
+                    (Some(d), Some(_), None) if d.is_finite() && d > 0.0 => {}
+                    (Some(d), Some(_), None) => return Err(invalid(".depth", format!("must be a positive depth in m, got {d}"))),
+                    (Some(_), None, None) => {
+                        return Err(invalid(
+                            ".depth_along",
+                            "say how the depth is measured: \"vertical\" or \"normal\" (to the slope)".into(),
+                        ))
+                    }
+                    (None, None, Some(_)) => {}
+                    (None, Some(_), None) => return Err(invalid(".depth_along", "measures a depth: give release depth too".into())),
+                    _ => return Err(invalid("", "needs exactly one of `depth` (with depth_along) or `pre_failure_dem`".into())),
+                }
+                r.polygons = crate::gis::read_polygons(&base.join(file), &dem.crs).map_err(|m| invalid(".polygon_file", m))?;
+                if let Some(pre) = &r.pre_failure_dem {
+                    let grid = crate::gis::read_surface(&base.join(pre), &dem.crs).map_err(|m| invalid(".pre_failure_dem", m))?;
+                    r.pre_failure_surface = Some(crate::dem::Dem::new(grid));
+                }
+                let [x0, y0, x1, y1] = dem.surface.extent();
+                for poly in &r.polygons {
+                    if let Some(v) = poly.outer.iter().find(|v| !(x0..=x1).contains(&v[0]) || !(y0..=y1).contains(&v[1])) {
+                        return Err(invalid(
+                            ".polygon_file",
+                            format!("{file}: vertex ({:.2}, {:.2}) lies off the DEM, whose cell centres span x {x0} to {x1}, y {y0} to {y1} (in {}); is the polygon's CRS the one it declares?", v[0], v[1], dem.crs.name),
+                        ));
+                    }
+                }
+                continue;
+            }
             r.pre_failure_profile = match (&r.polygon, &r.pre_failure, &r.pre_failure_points) {
                 (Some(_), None, None) => None,
                 (None, Some(file), None) => Some(Profile::from_csv(&base.join(file)).map_err(|m| invalid(".pre_failure", m))?),
@@ -968,16 +1141,25 @@ impl Scene {
         }
         if dim == 3 {
             for (key, given) in [
-                ("terrain", self.terrain.is_some()),
-                ("release", !self.releases.is_empty()),
+                ("terrain", self.profile.is_some()),
+                ("release", self.releases.iter().any(|r| r.polygon_file.is_none())),
                 ("georeference", self.georeference.is_some()),
                 ("reference", self.reference.is_some()),
             ] {
                 if given {
-                    return bad(key, "is for 2D scenes only (dim = 2); 3D terrain comes from DEM rasters".into());
+                    return bad(
+                        key,
+                        "is for 2D scenes only (dim = 2); 3D terrain is a DEM raster (terrain.dem), a 3D release a polygon_file, and the DEM's CRS places the run on the map".into(),
+                    );
                 }
             }
         } else {
+            if self.dem.is_some() {
+                return bad(
+                    "terrain.dem",
+                    "a DEM is a 3D terrain: set dim = 3, or take a 2D profile from it along a thalweg with `runout profile`".into(),
+                );
+            }
             for (k, b) in self.boxes.iter().enumerate() {
                 if let Some(side) = b.sides().iter().find(|s| matches!(s, Side::Front | Side::Back)) {
                     return bad(
@@ -1087,8 +1269,8 @@ impl Scene {
             return bad("gravity", "must be finite numbers [gx, gz] (3D: [gx, gy, gz]) in m/s^2".into());
         }
         if let Some(geo) = &self.georeference {
-            if !(geo.origin.iter().all(|v| v.is_finite()) && geo.azimuth_deg.is_finite()) {
-                return bad("georeference", "origin and azimuth_deg must be finite".into());
+            if let Err((key, message)) = geo.check() {
+                return bad(key, message);
             }
             if let Err(e) = geo.grid_mapping() {
                 return bad("georeference.epsg", e);
@@ -1135,6 +1317,21 @@ impl Scene {
                 sites += ((b - a) * dz.max(dx) / (dx * dx)).abs();
             }
         }
+        if let Some(d) = &self.dem {
+            let [x0, y0, x1, y1] = d.surface.extent();
+            sites += (x1 - x0) * (y1 - y0) / (dx * dx) * (2.0 * self.resolution.h_factor).ceil();
+            for r in &self.releases {
+                let depth = match (&r.pre_failure_surface, r.depth) {
+                    (Some(pre), _) => {
+                        pre.grid.values.iter().cloned().fold(0.0, f64::max)
+                            - d.surface.grid.values.iter().cloned().fold(f64::INFINITY, f64::min)
+                    }
+                    (None, Some(depth)) => 4.0 * depth,
+                    _ => 0.0,
+                };
+                sites += r.polygons.iter().map(|p| p.area()).sum::<f64>() * depth.max(dx) / dx.powi(3);
+            }
+        }
         if let Some(t) = &self.profile {
             let (a, b) = t.x_range();
             let dz = t.z.iter().cloned().fold(f64::NEG_INFINITY, f64::max) - t.z.iter().cloned().fold(f64::INFINITY, f64::min);
@@ -1150,6 +1347,15 @@ impl Scene {
             return bad("fluid_block", "at least one [[fluid_block]] or [[release]] is required".into());
         }
         for (k, r) in self.releases.iter().enumerate() {
+            if let Some(dem) = &self.dem {
+                if r.sites_3d(dx, &dem.surface).is_empty() {
+                    return bad(
+                        &format!("release[{k}].polygon_file"),
+                        "holds no particle above the terrain: no dx column centre of the polygons is released (too small for dx, or the pre-failure surface is not above the DEM)".into(),
+                    );
+                }
+                continue;
+            }
             let key = match &r.polygon {
                 Some(poly) => {
                     let key = format!("release[{k}].polygon");

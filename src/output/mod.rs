@@ -1,4 +1,5 @@
 pub mod files;
+pub mod maps;
 pub mod netcdf;
 pub mod plot;
 pub mod products;
@@ -12,7 +13,8 @@ use crate::params::{p, Param, Range::Positive};
 pub const PARAMS: &[Param] = &[
     p("output.interval", "number", "0.05", Some(Positive), "s", "simulated time between output frames (the first is t = 0)"),
     p("output.grid_spacing", "number", "-", Some(Positive), "m", "spacing of the gridded products along x; absent: dx"),
-    p("georeference.origin", "[easting, northing]", "", None, "m", "map position of x = 0 (the table is optional)"),
-    p("georeference.azimuth_deg", "number", "", None, "degree", "direction of +x, clockwise from grid north"),
+    p("georeference.origin", "[easting, northing]", "-", None, "m", "map position of x = 0 of a straight profile, with azimuth_deg (the table is optional)"),
+    p("georeference.azimuth_deg", "number", "-", None, "degree", "direction of +x, clockwise from grid north"),
+    p("georeference.path", "[[easting, northing], ...]", "-", None, "m", "or the map polyline the profile follows (x: distance along it; `runout profile` writes it)"),
     p("georeference.epsg", "integer", "", None, "", "WGS 84 / UTM EPSG code, 32601-32660 or 32701-32760"),
 ];

@@ -24,8 +24,9 @@
 //!
 //! All netcdf calls happen on the calling (main) thread.
 
+use crate::output::maps::Maps;
 use crate::output::products::ProfileProducts;
-use crate::output::variables::{of_shape, variables, FrameSource, OutputVar, Shape, Values};
+use crate::output::variables::{of_shape, written, FrameSource, OutputVar, Shape, Values};
 use crate::scene::GridMappingValue;
 use crate::simulation::{SavedState, Simulation};
 use anyhow::{bail, Context, Result};
@@ -65,6 +66,8 @@ pub struct FrameWriter {
     classic: bool,
     /// Opened to append to (a restart).
     appended: bool,
+    /// A DEM run: maps in place of the products along x.
+    maps: bool,
     /// Lines added to the `history` attribute when the file is closed (restarts).
     history: Vec<String>,
     /// A lock on the live file's inode while frames go in (see `files::hold`).
@@ -78,10 +81,16 @@ fn put_text(v: &mut netcdf::VariableMut, name: &str, value: &str) -> Result<()> 
 
 impl FrameWriter {
     /// Creates the output as classic CDF-5 with every variable defined.
-    pub fn create<const D: usize>(path: &Path, sim: &Simulation<D>, products: &ProfileProducts, meta: &OutputMeta) -> Result<FrameWriter> {
+    pub fn create<const D: usize>(
+        path: &Path,
+        sim: &Simulation<D>,
+        products: &ProfileProducts,
+        maps: Option<&Maps>,
+        meta: &OutputMeta,
+    ) -> Result<FrameWriter> {
         let n = sim.particles.len();
         let tmp = crate::output::files::temp_beside(path, "new");
-        let made = Self::define(&tmp, sim, products, meta, n);
+        let made = Self::define(&tmp, sim, products, maps, meta, n);
         let file = match made {
             Ok(f) => f,
             Err(e) => {
@@ -92,13 +101,24 @@ impl FrameWriter {
         // The open file follows the rename: frames go on into `path`.
         let held = crate::output::files::hold(&tmp).with_context(|| format!("cannot lock {}", tmp.display()))?;
         std::fs::rename(&tmp, path).with_context(|| format!("cannot move {} into place", path.display()))?;
-        Ok(FrameWriter { file, path: path.to_path_buf(), frames: 0, n, classic: true, appended: false, history: Vec::new(), _held: held })
+        Ok(FrameWriter {
+            file,
+            path: path.to_path_buf(),
+            frames: 0,
+            n,
+            classic: true,
+            appended: false,
+            maps: maps.is_some(),
+            history: Vec::new(),
+            _held: held,
+        })
     }
 
     fn define<const D: usize>(
         path: &Path,
         sim: &Simulation<D>,
         products: &ProfileProducts,
+        maps: Option<&Maps>,
         meta: &OutputMeta,
         n: usize,
     ) -> Result<netcdf::FileMut> {
@@ -152,79 +172,18 @@ impl FrameWriter {
         for var in of_shape::<D>(Shape::Particle).chain(of_shape::<D>(Shape::Frame)).filter(|v| rheology || !v.rheology) {
             define(&mut file, var, None)?;
         }
-        // Gridded products along the profile; values that do not change go in once
-        // the definitions are done.
-        let along = products.current();
+        // Values that do not change go in once the definitions are done.
         let mut statics: Vec<(String, Vec<f64>)> = Vec::new();
-        file.add_dimension("distance", along.x.len())?;
-        let georef = sim.scene.georeference;
-        let coords = if georef.is_some() { Some("easting northing") } else { None };
-        {
-            let mut d = file.add_variable::<f64>("distance", &["distance"])?;
-            put_text(&mut d, "long_name", "horizontal distance along the profile (bin centres)")?;
-            put_text(&mut d, "units", "m")?;
-            put_text(&mut d, "axis", "X")?;
-            statics.push(("distance".to_string(), along.x.clone()));
-        }
-        if let Some(geo) = georef {
-            let (e, nn): (Vec<f64>, Vec<f64>) = along.x.iter().map(|&x| geo.map(x)).unzip();
-            for (name, std, data) in [("easting", "projection_x_coordinate", e), ("northing", "projection_y_coordinate", nn)] {
-                let mut v = file.add_variable::<f64>(name, &["distance"])?;
-                put_text(&mut v, "standard_name", std)?;
-                put_text(&mut v, "long_name", &format!("{name} of the profile point (EPSG:{})", geo.epsg))?;
-                put_text(&mut v, "units", "m")?;
-                statics.push((name.to_string(), data));
-            }
-            let mut crs = file.add_variable::<i32>("crs", &[])?;
-            for (k, val) in geo.grid_mapping().map_err(anyhow::Error::msg)? {
-                match val {
-                    GridMappingValue::Number(x) => crs.put_attribute(k, x)?,
-                    GridMappingValue::Text(t) => crs.put_attribute(k, t.as_str())?,
-                };
-            }
-        }
-        let annotate = |v: &mut netcdf::VariableMut| -> Result<()> {
-            if let Some(c) = coords {
-                put_text(v, "coordinates", c)?;
-                put_text(v, "grid_mapping", "crs")?;
-            }
-            Ok(())
-        };
-        {
-            let mut b = file.add_variable::<f64>("bed_elevation", &["distance"])?;
-            put_text(&mut b, "standard_name", "surface_altitude")?;
-            put_text(&mut b, "long_name", "terrain (bed) elevation")?;
-            put_text(&mut b, "units", "m")?;
-            annotate(&mut b)?;
-            statics.push(("bed_elevation".to_string(), along.bed_z.clone()));
-        }
-        for var in of_shape::<D>(Shape::GridFrame).chain(of_shape::<D>(Shape::Grid)) {
-            define(&mut file, var, coords)?;
-        }
-        // The terrain and any pre-failure surface, so plots and GIS users need no scene.
-        let mut profiles = Vec::new();
-        if let Some(t) = &sim.scene.profile {
-            profiles.push(("terrain", "terrain (post-failure) surface", t));
-        }
-        if let Some(pre) = sim.scene.releases.iter().find_map(|r| r.pre_failure_profile.as_ref()) {
-            profiles.push(("pre_failure", "pre-failure surface (terrain plus the failing mass)", pre));
-        }
-        for (name, long, prof) in profiles {
-            let dim = format!("{name}_point");
-            file.add_dimension(&dim, prof.x.len())?;
-            for (axis, data, what) in [("x", &prof.x, "horizontal distance"), ("z", &prof.z, "elevation")] {
-                let mut v = file.add_variable::<f64>(&format!("{name}_{axis}"), &[dim.as_str()])?;
-                put_text(&mut v, "long_name", &format!("{long}: {what}"))?;
-                put_text(&mut v, "units", "m")?;
-                statics.push((format!("{name}_{axis}"), data.clone()));
-            }
+        match maps {
+            Some(m) => define_maps(&mut file, sim, m, &mut statics)?,
+            None => define_products(&mut file, sim, products, &mut statics)?,
         }
         // Classic files take values only once the definitions are done.
         file.enddef()?;
         let kinds: Vec<u8> = (0..n).map(|i| sim.particles.kind(i) as u8).collect();
         file.variable_mut("kind").expect("defined above").put_values(&kinds, ..)?;
-        if georef.is_some() {
-            file.variable_mut("crs").expect("defined above").put_value(0i32, ())?;
+        if let Some(mut crs) = file.variable_mut("crs") {
+            crs.put_value(0i32, ())?;
         }
         for (name, data) in statics {
             file.variable_mut(&name).expect("defined above").put_values(&data, ..)?;
@@ -232,7 +191,161 @@ impl FrameWriter {
         file.sync()?;
         Ok(file)
     }
+}
 
+/// The gridded products along x (runs without a DEM), with easting/northing and a
+/// `crs` when the scene has a georeference.
+fn define_products<const D: usize>(
+    file: &mut netcdf::FileMut,
+    sim: &Simulation<D>,
+    products: &ProfileProducts,
+    statics: &mut Vec<(String, Vec<f64>)>,
+) -> Result<()> {
+    let along = products.current();
+    file.add_dimension("distance", along.x.len())?;
+    let georef = sim.scene.georeference.as_ref();
+    let coords = if georef.is_some() { Some("easting northing") } else { None };
+    {
+        let mut d = file.add_variable::<f64>("distance", &["distance"])?;
+        put_text(&mut d, "long_name", "horizontal distance along the profile (bin centres)")?;
+        put_text(&mut d, "units", "m")?;
+        put_text(&mut d, "axis", "X")?;
+        statics.push(("distance".to_string(), along.x.clone()));
+    }
+    if let Some(geo) = georef {
+        let (e, nn): (Vec<f64>, Vec<f64>) = along.x.iter().map(|&x| geo.map(x)).unzip();
+        for (name, std, data) in [("easting", "projection_x_coordinate", e), ("northing", "projection_y_coordinate", nn)] {
+            let mut v = file.add_variable::<f64>(name, &["distance"])?;
+            put_text(&mut v, "standard_name", std)?;
+            put_text(&mut v, "long_name", &format!("{name} of the profile point (EPSG:{})", geo.epsg))?;
+            put_text(&mut v, "units", "m")?;
+            statics.push((name.to_string(), data));
+        }
+        let mut crs = file.add_variable::<i32>("crs", &[])?;
+        for (k, val) in geo.grid_mapping().map_err(anyhow::Error::msg)? {
+            match val {
+                GridMappingValue::Number(x) => crs.put_attribute(k, x)?,
+                GridMappingValue::Text(t) => crs.put_attribute(k, t.as_str())?,
+            };
+        }
+    }
+    let annotate = |v: &mut netcdf::VariableMut| -> Result<()> {
+        if let Some(c) = coords {
+            put_text(v, "coordinates", c)?;
+            put_text(v, "grid_mapping", "crs")?;
+        }
+        Ok(())
+    };
+    {
+        let mut b = file.add_variable::<f64>("bed_elevation", &["distance"])?;
+        put_text(&mut b, "standard_name", "surface_altitude")?;
+        put_text(&mut b, "long_name", "terrain (bed) elevation")?;
+        put_text(&mut b, "units", "m")?;
+        annotate(&mut b)?;
+        statics.push(("bed_elevation".to_string(), along.bed_z.clone()));
+    }
+    for var in of_shape::<D>(Shape::GridFrame).chain(of_shape::<D>(Shape::Grid)) {
+        define(file, var, coords)?;
+    }
+    // The terrain and any pre-failure surface, so plots and GIS users need no scene.
+    let mut profiles = Vec::new();
+    if let Some(t) = &sim.scene.profile {
+        profiles.push(("terrain", "terrain (post-failure) surface", t));
+    }
+    if let Some(pre) = sim.scene.releases.iter().find_map(|r| r.pre_failure_profile.as_ref()) {
+        profiles.push(("pre_failure", "pre-failure surface (terrain plus the failing mass)", pre));
+    }
+    for (name, long, prof) in profiles {
+        let dim = format!("{name}_point");
+        file.add_dimension(&dim, prof.x.len())?;
+        for (axis, data, what) in [("x", &prof.x, "horizontal distance"), ("z", &prof.z, "elevation")] {
+            let mut v = file.add_variable::<f64>(&format!("{name}_{axis}"), &[dim.as_str()])?;
+            put_text(&mut v, "long_name", &format!("{long}: {what}"))?;
+            put_text(&mut v, "units", "m")?;
+            statics.push((format!("{name}_{axis}"), data.clone()));
+        }
+    }
+    Ok(())
+}
+
+/// The maps of a DEM run on the DEM's grid: `easting` and `northing` coordinates of
+/// the cell centres, the `crs` grid mapping (the DEM's WKT as GDAL writes it, and CF's
+/// transverse Mercator attributes for a UTM zone), the terrain, the release outline.
+fn define_maps<const D: usize>(
+    file: &mut netcdf::FileMut,
+    sim: &Simulation<D>,
+    maps: &Maps,
+    statics: &mut Vec<(String, Vec<f64>)>,
+) -> Result<()> {
+    let dem = sim.scene.dem.as_ref().expect("maps come from a DEM scene");
+    let (xs, ys) = maps.grid.axes();
+    file.add_dimension("northing", ys.len())?;
+    file.add_dimension("easting", xs.len())?;
+    for (name, std, axis, data) in [("easting", "projection_x_coordinate", "X", xs), ("northing", "projection_y_coordinate", "Y", ys)] {
+        let mut v = file.add_variable::<f64>(name, &[name])?;
+        put_text(&mut v, "standard_name", std)?;
+        put_text(&mut v, "long_name", &format!("{name} of the cell centre ({})", dem.crs.name))?;
+        put_text(&mut v, "units", "m")?;
+        put_text(&mut v, "axis", axis)?;
+        statics.push((name.to_string(), data));
+    }
+    {
+        let mut crs = file.add_variable::<i32>("crs", &[])?;
+        if let Some(epsg) = dem.crs.epsg {
+            if let Ok(attrs) = crate::scene::utm_grid_mapping(epsg) {
+                for (k, val) in attrs {
+                    match val {
+                        GridMappingValue::Number(x) => crs.put_attribute(k, x)?,
+                        GridMappingValue::Text(t) => crs.put_attribute(k, t.as_str())?,
+                    };
+                }
+            } else {
+                put_text(&mut crs, "epsg_code", &format!("EPSG:{epsg}"))?;
+            }
+        }
+        put_text(&mut crs, "long_name", &dem.crs.name)?;
+        put_text(&mut crs, "crs_wkt", &dem.crs.wkt)?;
+        // GDAL's own names: its netCDF driver and rioxarray read these.
+        put_text(&mut crs, "spatial_ref", &dem.crs.wkt)?;
+        let t = maps.grid.transform;
+        put_text(&mut crs, "GeoTransform", &t.iter().map(|v| format!("{v}")).collect::<Vec<_>>().join(" "))?;
+    }
+    {
+        let mut b = file.add_variable::<f64>("bed_elevation", &["northing", "easting"])?;
+        put_text(&mut b, "standard_name", "surface_altitude")?;
+        put_text(&mut b, "long_name", &format!("terrain elevation (the DEM {})", dem.file))?;
+        put_text(&mut b, "units", "m")?;
+        put_text(&mut b, "grid_mapping", "crs")?;
+        statics.push(("bed_elevation".to_string(), maps.grid.values.clone()));
+    }
+    for var in of_shape::<D>(Shape::MapFrame).chain(of_shape::<D>(Shape::Map)) {
+        define(file, var, None)?;
+    }
+    file.add_attribute("arrival_depth_m", maps.arrival_depth)?;
+    file.add_attribute("dem", dem.file.as_str())?;
+    // The release outlines, rings one after another, NaN between them.
+    let (mut ex, mut ny) = (Vec::new(), Vec::new());
+    for poly in sim.scene.releases.iter().flat_map(|r| &r.polygons) {
+        if !ex.is_empty() {
+            ex.push(f64::NAN);
+            ny.push(f64::NAN);
+        }
+        ex.extend(poly.outer.iter().map(|v| v[0]));
+        ny.extend(poly.outer.iter().map(|v| v[1]));
+    }
+    if !ex.is_empty() {
+        file.add_dimension("release_outline_point", ex.len())?;
+        for (name, data) in [("release_outline_easting", ex), ("release_outline_northing", ny)] {
+            let mut v = file.add_variable::<f64>(name, &["release_outline_point"])?;
+            put_text(&mut v, "long_name", "release polygon outer rings, one after another, NaN between them")?;
+            put_text(&mut v, "units", "m")?;
+            statics.push((name.to_string(), data));
+        }
+    }
+    Ok(())
+}
+
+impl FrameWriter {
     /// Opens an existing output to append frames after its last complete one (a
     /// restart); `history` is added to the file's history attribute at close.
     pub fn append<const D: usize>(path: &Path, sim: &Simulation<D>, history: Vec<String>) -> Result<FrameWriter> {
@@ -245,15 +358,23 @@ impl FrameWriter {
         }
         // Only NetCDF-4 files have a root group.
         let classic = file.root().is_none();
-        Ok(FrameWriter { file, path: path.to_path_buf(), frames, n, classic, appended: true, history, _held: held })
+        let maps = sim.scene.dem.is_some();
+        Ok(FrameWriter { file, path: path.to_path_buf(), frames, n, classic, appended: true, maps, history, _held: held })
     }
 
-    pub fn write_frame<const D: usize>(&mut self, sim: &Simulation<D>, products: &ProfileProducts, diag: &FrameDiagnostics) -> Result<()> {
+    pub fn write_frame<const D: usize>(
+        &mut self,
+        sim: &Simulation<D>,
+        products: &ProfileProducts,
+        maps: Option<&Maps>,
+        diag: &FrameDiagnostics,
+    ) -> Result<()> {
         let t = self.frames;
         assert_eq!(sim.particles.len(), self.n);
-        let source = FrameSource { sim, along: products.current(), diag };
+        assert_eq!(maps.is_some(), self.maps, "a DEM run writes its maps at every frame");
+        let source = FrameSource { sim, along: products.current(), maps, diag };
         let rheology = sim.rheology_fields().is_some();
-        for var in variables::<D>().filter(|v| rheology || !v.rheology) {
+        for var in written::<D>(self.maps).filter(|v| rheology || !v.rheology) {
             let Some(mut v) = self.file.variable_mut(var.name) else {
                 // A restart appending to an output written before this variable existed.
                 if self.appended {
@@ -262,7 +383,8 @@ impl FrameWriter {
                 bail!("no variable {}", var.name);
             };
             let written = match ((var.value)(&source), var.shape) {
-                (Values::Array(data), Shape::Grid) => v.put_values(&data, ..),
+                (Values::Array(data), Shape::Grid | Shape::Map) => v.put_values(&data, ..),
+                (Values::Array(data), Shape::MapFrame) => v.put_values(&data, (t, .., ..)),
                 (Values::Array(data), _) => v.put_values(&data, (t, ..)),
                 (Values::Scalar(x), _) => v.put_value(x, [t]),
             };
@@ -312,6 +434,13 @@ fn define<const D: usize>(file: &mut netcdf::FileMut, var: &OutputVar<D>, coords
     if var.rheology {
         v.put_attribute("_FillValue", f64::NAN)?;
         put_text(&mut v, "comment", "lagged from the start of the step that produced the frame; NaN on wall particles")?;
+    }
+    if let Some(comment) = var.missing {
+        v.put_attribute("_FillValue", f64::NAN)?;
+        put_text(&mut v, "comment", comment)?;
+    }
+    if matches!(var.shape, Shape::Map | Shape::MapFrame) {
+        put_text(&mut v, "grid_mapping", "crs")?;
     }
     if let (Some(c), Shape::GridFrame | Shape::Grid) = (coords, var.shape) {
         put_text(&mut v, "coordinates", c)?;
@@ -370,8 +499,9 @@ pub fn rewrite(src: &Path, dst: &Path, format: Format, frames: usize, history: &
             1 => out.add_variable::<i32>(&name, &dim_refs)?,
             _ => out.add_variable::<f64>(&name, &dim_refs)?,
         };
-        if format == Format::Compressed && dims.len() == 2 && dims[0] == "time" {
-            o.set_chunking(&[1, len[1].max(1)])?;
+        if format == Format::Compressed && dims.len() >= 2 && dims[0] == "time" {
+            let chunk: Vec<usize> = std::iter::once(1).chain(len[1..].iter().map(|&l| l.max(1))).collect();
+            o.set_chunking(&chunk)?;
             o.set_compression(4, true)?;
         }
         for a in v.attributes() {
@@ -395,6 +525,11 @@ pub fn rewrite(src: &Path, dst: &Path, format: Format, frames: usize, history: &
                 // Frame by frame: the whole array need not fit in memory.
                 for t in 0..frames.min(len[0]) {
                     o.put_values(&v.get_values::<f64, _>((t, ..))?, (t, ..))?;
+                }
+            }
+            _ if timed && dims.len() == 3 => {
+                for t in 0..frames.min(len[0]) {
+                    o.put_values(&v.get_values::<f64, _>((t, .., ..))?, (t, .., ..))?;
                 }
             }
             _ if timed => {
@@ -452,6 +587,8 @@ pub struct Restart<const D: usize> {
     pub max_flow_depth: Vec<f64>,
     pub max_speed: Vec<f64>,
     pub max_pressure: Vec<f64>,
+    /// DEM runs: the arrival-time map (empty otherwise).
+    pub arrival_time: Vec<f64>,
     pub initial_toe_x: f64,
     /// What the scene changed since the file was written (physics keys), one per line.
     pub warnings: Vec<String>,
@@ -520,17 +657,36 @@ pub fn read_restart<const D: usize>(path: &Path, sim: &Simulation<D>, scene_text
             scene_at.join(", ")
         )));
     }
-    let distance = get("distance")?;
-    if distance.len() != grid.len() || distance.iter().zip(grid).any(|(a, b)| (a - b).abs() > tol) {
-        return Err(refuse(format!(
-            "its products' grid has {} bins from {:?} to {:?} m, the scene's {} from {:?} to {:?} m",
-            distance.len(),
-            distance.first(),
-            distance.last(),
-            grid.len(),
-            grid.first(),
-            grid.last()
-        )));
+    if let Some(dem) = &sim.scene.dem {
+        let (xs, ys) = dem.surface.grid.axes();
+        let (fx, fy) = (get("easting")?, get("northing")?);
+        let same = |a: &[f64], b: &[f64]| a.len() == b.len() && a.iter().zip(b).all(|(p, q)| (p - q).abs() <= 1e-6 * q.abs().max(1.0));
+        if !(same(&fx, &xs) && same(&fy, &ys)) {
+            return Err(refuse(format!(
+                "its maps are {} x {} cells from ({:?}, {:?}), the scene's DEM grid {} x {} from ({:?}, {:?})",
+                fx.len(),
+                fy.len(),
+                fx.first(),
+                fy.first(),
+                xs.len(),
+                ys.len(),
+                xs.first(),
+                ys.first()
+            )));
+        }
+    } else {
+        let distance = get("distance")?;
+        if distance.len() != grid.len() || distance.iter().zip(grid).any(|(a, b)| (a - b).abs() > tol) {
+            return Err(refuse(format!(
+                "its products' grid has {} bins from {:?} to {:?} m, the scene's {} from {:?} to {:?} m",
+                distance.len(),
+                distance.first(),
+                distance.last(),
+                grid.len(),
+                grid.first(),
+                grid.last()
+            )));
+        }
     }
     let time = get("time")?;
     let frame = |name: &str| -> Result<Vec<f64>> {
@@ -572,6 +728,7 @@ pub fn read_restart<const D: usize>(path: &Path, sim: &Simulation<D>, scene_text
         max_flow_depth: get("max_flow_depth")?,
         max_speed: get("max_speed")?,
         max_pressure: get("max_pressure")?,
+        arrival_time: if sim.scene.dem.is_some() { get("arrival_time")? } else { Vec::new() },
         initial_toe_x: toe[0],
         warnings,
     })

@@ -94,6 +94,8 @@ pub struct Summary {
     pub stopped_at_s: Option<f64>,
     /// Deposit and envelopes on a grid along x (see `products`).
     pub along_x: AlongProfile,
+    /// DEM runs: the released volume against the volume on the maps and the outflow.
+    pub volume: Option<crate::output::maps::VolumeBalance>,
     pub ppe: PpeSummary,
     /// Present when the viscous step is implicit.
     pub viscous: Option<ViscousSummary>,

@@ -5,6 +5,7 @@
 //! fails when the committed table differs). One table serves 2D and 3D: an entry says
 //! which dimensions write it (y and v only in 3D; per-depth energies only in 2D).
 
+use crate::output::maps::Maps;
 use crate::output::netcdf::FrameDiagnostics;
 use crate::output::products::AlongProfile;
 use crate::rheology::YIELD_SHEAR_RATE;
@@ -22,6 +23,10 @@ pub enum Shape {
     GridFrame,
     /// One value per grid bin, rewritten at every frame: (distance).
     Grid,
+    /// DEM runs: one value per DEM cell per frame: (time, northing, easting).
+    MapFrame,
+    /// DEM runs: one value per DEM cell, rewritten at every frame: (northing, easting).
+    Map,
 }
 
 impl Shape {
@@ -31,6 +36,18 @@ impl Shape {
             Shape::Frame => &["time"],
             Shape::GridFrame => &["time", "distance"],
             Shape::Grid => &["distance"],
+            Shape::MapFrame => &["time", "northing", "easting"],
+            Shape::Map => &["northing", "easting"],
+        }
+    }
+
+    /// Whether a scene with maps (a DEM) writes this shape, or one without: a DEM run
+    /// has maps in place of the products along x, under the same names.
+    pub fn written_with_maps(self, maps: bool) -> bool {
+        match self {
+            Shape::Grid | Shape::GridFrame => !maps,
+            Shape::Map | Shape::MapFrame => maps,
+            Shape::Particle | Shape::Frame => true,
         }
     }
 }
@@ -57,7 +74,14 @@ impl Dims {
 pub struct FrameSource<'a, const D: usize> {
     pub sim: &'a Simulation<D>,
     pub along: &'a AlongProfile,
+    /// The maps of a DEM run.
+    pub maps: Option<&'a Maps>,
     pub diag: &'a FrameDiagnostics,
+}
+
+/// The maps of a DEM run (only map variables read them, and only DEM runs write those).
+fn maps<'a, const D: usize>(s: &FrameSource<'a, D>) -> &'a Maps {
+    s.maps.expect("map variables are written only by DEM runs")
 }
 
 /// A variable's values at one frame.
@@ -77,6 +101,8 @@ pub struct OutputVar<const D: usize> {
     pub rheology: bool,
     /// Read back by `--restart` (the state at the last complete frame).
     pub restart: bool,
+    /// NaN marks a missing value (`_FillValue`), with this comment.
+    pub missing: Option<&'static str>,
     pub dims: Dims,
     pub value: for<'a> fn(&FrameSource<'a, D>) -> Values<'a>,
 }
@@ -88,7 +114,18 @@ const fn var<const D: usize>(
     shape: Shape,
     value: for<'a> fn(&FrameSource<'a, D>) -> Values<'a>,
 ) -> OutputVar<D> {
-    OutputVar { name, long_name, units, standard_name: None, shape, rheology: false, restart: false, dims: Dims::Both, value }
+    OutputVar {
+        name,
+        long_name,
+        units,
+        standard_name: None,
+        shape,
+        rheology: false,
+        restart: false,
+        missing: None,
+        dims: Dims::Both,
+        value,
+    }
 }
 
 fn array(v: &[f64]) -> Values<'_> {
@@ -280,12 +317,55 @@ impl<const D: usize> Table<D> {
             })
         },
         var("deposit_thickness", "deposit thickness at the latest frame", "m", Shape::Grid, |s| array(&s.along.deposit_thickness)),
+        // DEM runs: the same products as maps on the DEM's grid (see `maps`).
+        OutputVar {
+            dims: Dims::Only3,
+            ..var("flow_depth", "flow depth: fluid volume over the cell per unit map area", "m", Shape::MapFrame, |s| {
+                array(&maps(s).flow_depth)
+            })
+        },
+        OutputVar {
+            restart: true,
+            dims: Dims::Only3,
+            ..var("max_flow_depth", "largest flow depth over the run so far", "m", Shape::Map, |s| array(&maps(s).max_flow_depth))
+        },
+        OutputVar {
+            restart: true,
+            dims: Dims::Only3,
+            ..var("max_speed", "largest depth-averaged fluid speed over the run so far", "m s-1", Shape::Map, |s| array(&maps(s).max_speed))
+        },
+        OutputVar {
+            restart: true,
+            dims: Dims::Only3,
+            ..var("max_pressure", "largest fluid pressure in the column over the run so far (the load on the bed)", "Pa", Shape::Map, |s| {
+                array(&maps(s).max_pressure)
+            })
+        },
+        OutputVar {
+            restart: true,
+            dims: Dims::Only3,
+            missing: Some("NaN where the flow never reached output.arrival_depth (the global attribute arrival_depth_m)"),
+            ..var("arrival_time", "simulated time when the flow depth first reached the arrival depth", "s", Shape::Map, |s| {
+                array(&maps(s).arrival_time)
+            })
+        },
+        OutputVar {
+            dims: Dims::Only3,
+            ..var("deposit_thickness", "flow depth at the latest frame (the deposit, once the flow is at rest)", "m", Shape::Map, |s| {
+                array(&maps(s).flow_depth)
+            })
+        },
     ];
 }
 
 /// The frame variables a D-dimensional scene writes, in table order.
 pub fn variables<const D: usize>() -> impl Iterator<Item = &'static OutputVar<D>> {
     Table::<D>::VARIABLES.iter().filter(|v| v.dims.has(D))
+}
+
+/// The frame variables a D-dimensional scene with (or without) maps writes.
+pub fn written<const D: usize>(maps: bool) -> impl Iterator<Item = &'static OutputVar<D>> {
+    variables::<D>().filter(move |v| v.shape.written_with_maps(maps))
 }
 
 /// The variables of a shape, in table order.
@@ -308,6 +388,14 @@ pub fn markdown_table() -> String {
         }
         if v.rheology {
             meaning.push_str("; with a rheology only, NaN on wall particles");
+        }
+        if let Some(m) = v.missing {
+            meaning.push_str(&format!("; {m}"));
+        }
+        if matches!(v.shape, Shape::Map | Shape::MapFrame) {
+            meaning.push_str(" (DEM runs)");
+        } else if matches!(v.shape, Shape::Grid | Shape::GridFrame) {
+            meaning.push_str(" (runs without a DEM)");
         }
         out.push_str(&format!(
             "| `{}` | ({}) | {} | {} | {} |\n",
@@ -347,14 +435,15 @@ mod tests {
 
     #[test]
     fn names_are_unique_in_each_dimension() {
-        fn check<const D: usize>() {
-            let all: Vec<_> = variables::<D>().collect();
+        fn check<const D: usize>(maps: bool) {
+            let all: Vec<_> = written::<D>(maps).collect();
             for (i, v) in all.iter().enumerate() {
-                assert!(all[..i].iter().all(|w| w.name != v.name), "{} twice in {D}D", v.name);
+                assert!(all[..i].iter().all(|w| w.name != v.name), "{} twice in {D}D (maps {maps})", v.name);
             }
         }
-        check::<2>();
-        check::<3>();
+        check::<2>(false);
+        check::<3>(false);
+        check::<3>(true);
         let names = |d: Vec<&str>| d.join(" ");
         assert!(names(variables::<2>().filter(|v| v.shape == Shape::Particle).map(|v| v.name).collect()).starts_with("x z u w pressure"));
         assert!(

@@ -1,0 +1,103 @@
+//! `runout export`: the maps of a DEM run as GeoTIFFs, one file per map, on the DEM's
+//! grid with its CRS, read from the NetCDF output alone.
+
+use crate::gis::{Crs, Grid};
+use anyhow::{bail, Context, Result};
+use std::path::{Path, PathBuf};
+
+/// The maps `runout export` writes, in order (each NAME.tif).
+pub const MAPS: [&str; 6] = ["bed_elevation", "max_flow_depth", "max_speed", "max_pressure", "arrival_time", "deposit_thickness"];
+
+/// `runout export`'s command line.
+#[derive(Debug, clap::Args)]
+pub struct ExportArgs {
+    /// NetCDF output of a run over a DEM (`runout run --out`).
+    pub output: PathBuf,
+    /// Folder for the GeoTIFFs: NAME.tif for each map (bed_elevation, max_flow_depth,
+    /// max_speed, max_pressure, arrival_time, deposit_thickness).
+    #[arg(long, value_name = "DIR")]
+    pub geotiff: PathBuf,
+    /// Also write the flow depth of every frame, flow_depth_NNNN.tif (NNNN the frame).
+    #[arg(long)]
+    pub frames: bool,
+    /// Overwrite GeoTIFFs the folder already holds.
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// `runout export`: runs the command.
+pub fn command(args: ExportArgs) -> Result<std::process::ExitCode> {
+    let ExportArgs { output, geotiff, frames, force } = args;
+    let (grid, crs, file) = open_maps(&output)?;
+    let names: Vec<String> = MAPS.iter().copied().map(|m| format!("{m}.tif")).collect();
+    let name_refs: Vec<&str> = names.iter().map(|s| s.as_str()).collect();
+    let prefixes: &[&str] = if frames { &["flow_depth_"] } else { &[] };
+    let dir = crate::output::files::OutputDir::claim(&geotiff, "GeoTIFF folder", &name_refs, prefixes, force)?;
+    for path in export(&file, &grid, &crs, &dir.path, frames)? {
+        crate::outln!("wrote {}", path.display());
+    }
+    Ok(std::process::ExitCode::SUCCESS)
+}
+
+/// The maps' grid and CRS of a DEM run's output.
+pub fn open_maps(output: &Path) -> Result<(Grid, Crs, netcdf::File)> {
+    if !output.is_file() {
+        bail!("cannot open {}: not a file; give the NetCDF output of `runout run --out`", output.display());
+    }
+    let file = netcdf::open(output).with_context(|| format!("cannot open {} as NetCDF", output.display()))?;
+    let (Some(xs), Some(ys)) = (file.variable("easting"), file.variable("northing")) else {
+        bail!("{} holds no maps: only a run over a DEM (terrain.dem) writes them", output.display());
+    };
+    if xs.dimensions().len() != 1 || xs.dimensions()[0].name() != "easting" {
+        bail!(
+            "{} holds no maps: its `easting` is not the map axis (a 2D georeferenced profile?); only a run over a DEM writes maps",
+            output.display()
+        );
+    }
+    let (xs, ys): (Vec<f64>, Vec<f64>) = (xs.get_values(..)?, ys.get_values(..)?);
+    let transform = Grid::transform_of(&xs, &ys).with_context(|| format!("{}: the map axes are not evenly spaced", output.display()))?;
+    let text = |name: &str| -> Option<String> {
+        let v = file.variable("crs")?;
+        match v.attribute(name)?.value() {
+            Ok(netcdf::AttributeValue::Str(s)) => Some(s),
+            _ => None,
+        }
+    };
+    let wkt = text("crs_wkt").with_context(|| format!("{}: its `crs` has no crs_wkt attribute", output.display()))?;
+    let name = text("long_name").unwrap_or_default();
+    let grid = Grid { width: xs.len(), height: ys.len(), transform, values: Vec::new() };
+    Ok((grid, Crs { wkt, epsg: None, name }, file))
+}
+
+/// Writes the maps (and with `frames` every frame's flow depth) into `dir`.
+pub fn export(file: &netcdf::File, grid: &Grid, crs: &Crs, dir: &Path, frames: bool) -> Result<Vec<PathBuf>> {
+    let mut written = Vec::new();
+    let mut put = |name: &str, description: &str, values: Vec<f64>| -> Result<()> {
+        let path = dir.join(format!("{name}.tif"));
+        let g = Grid { values, ..grid.clone() };
+        crate::output::files::produce(&path, |tmp| crate::gis::write_geotiff(tmp, &g, crs, description))?;
+        written.push(path);
+        Ok(())
+    };
+    let long_name = |v: &netcdf::Variable| match v.attribute("long_name").map(|a| a.value()) {
+        Some(Ok(netcdf::AttributeValue::Str(s))) => s,
+        _ => String::new(),
+    };
+    for name in MAPS {
+        let v = file.variable(name).with_context(|| format!("the output has no map `{name}`"))?;
+        let values: Vec<f64> = v.get_values(..)?;
+        if values.len() != grid.width * grid.height {
+            bail!("map `{name}` holds {} values, not {} x {}", values.len(), grid.width, grid.height);
+        }
+        put(name, &long_name(&v), values)?;
+    }
+    if frames {
+        let v = file.variable("flow_depth").context("the output has no `flow_depth`")?;
+        let time: Vec<f64> = file.variable("time").context("no `time`")?.get_values(..)?;
+        for (k, t) in time.iter().enumerate().take(crate::output::netcdf::complete_frames(file)) {
+            let values: Vec<f64> = v.get_values((k, .., ..))?;
+            put(&format!("flow_depth_{k:04}"), &format!("flow depth at t = {t} s"), values)?;
+        }
+    }
+    Ok(written)
+}
