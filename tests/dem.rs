@@ -116,6 +116,15 @@ fn a_dem_run_writes_maps_on_the_dems_grid_that_gdal_places_and_exports() {
     let e = fails(runout().args(["export", out.to_str().unwrap(), "--geotiff", dir.to_str().unwrap()]));
     assert!(e.contains("--force"), "{e}");
 
+    // Plan views on the map: PNGs of the flow depth and the deposit over a hillshade.
+    let pics = tmp("plots");
+    let _ = std::fs::remove_dir_all(&pics);
+    ok(runout().args(["plot", out.to_str().unwrap(), "--dir", pics.to_str().unwrap()]));
+    for name in ["snapshots.png", "deposit.png"] {
+        let bytes = std::fs::read(pics.join(name)).unwrap();
+        assert!(bytes.starts_with(b"\x89PNG") && bytes.len() > 10_000, "{name}");
+    }
+
     // A restart from t = 2 s carries the maps on: the same maps as the run in one go.
     let half = tmp("half.nc");
     let half_scene = scene_with("half.toml", |t| t.replace("end = 40.0", "end = 2.0"));

@@ -1,4 +1,5 @@
 pub mod files;
+pub mod map_plot;
 pub mod maps;
 pub mod netcdf;
 pub mod plot;

@@ -5,6 +5,8 @@
 //!   speed on one shared scale (the seed's figures 6 and 8);
 //! - `deposit.png`: the final deposit surface against the pre- and post-failure
 //!   profiles (figures 7 and 9), with the initial surface for comparison.
+//!
+//! A run over a DEM gets plan views on the map under the same names (`map_plot`).
 
 use anyhow::{bail, Context, Result};
 use plotters::prelude::*;
@@ -134,8 +136,11 @@ pub const FILES: [&str; 2] = ["snapshots.png", "deposit.png"];
 /// whole; returns the paths written.
 pub fn plot(nc: &Path, out_dir: &Path, panels: usize) -> Result<Vec<PathBuf>> {
     register_font()?;
-    let run = Run::open(nc)?;
     std::fs::create_dir_all(out_dir).with_context(|| format!("cannot create {}", out_dir.display()))?;
+    if crate::output::map_plot::has_maps(nc) {
+        return crate::output::map_plot::plot(nc, out_dir, panels);
+    }
+    let run = Run::open(nc)?;
     let n = run.times.len();
     let panels = panels.clamp(1, n);
     let picks: Vec<usize> = if panels == 1 { vec![n - 1] } else { (0..panels).map(|k| k * (n - 1) / (panels - 1)).collect() };

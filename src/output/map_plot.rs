@@ -1,0 +1,219 @@
+//! `runout plot` for a run over a DEM: plan views on the map, from the NetCDF output
+//! alone. Each panel draws a hillshade of the DEM (sun from the north-west, 45 degrees
+//! up), a map in colour where the flow has been, and the release outline.
+//!
+//! - `snapshots.png`: the flow depth at several frames;
+//! - `deposit.png`: the maximum flow depth over the run and the final deposit.
+
+use anyhow::{Context, Result};
+use plotters::prelude::*;
+use plotters::style::colors::colormaps::ViridisRGB;
+use std::path::{Path, PathBuf};
+
+/// Depths below this (m) are drawn as no flow.
+const SHOWN_DEPTH: f64 = 0.01;
+
+struct MapRun {
+    title: String,
+    /// Cell-centre axes.
+    easting: Vec<f64>,
+    northing: Vec<f64>,
+    /// Grey level 0..1 per cell, row-major (northing, easting).
+    shade: Vec<f64>,
+    outline: Vec<(f64, f64)>,
+    times: Vec<f64>,
+    crs: String,
+    file: netcdf::File,
+}
+
+/// Whether the output holds maps (a run over a DEM).
+pub fn has_maps(nc: &Path) -> bool {
+    netcdf::open(nc).ok().is_some_and(|f| f.dimension("easting").is_some() && f.variable("bed_elevation").is_some())
+}
+
+impl MapRun {
+    fn open(nc: &Path) -> Result<MapRun> {
+        let file = netcdf::open(nc).with_context(|| format!("cannot open {}", nc.display()))?;
+        let read = |name: &str| -> Result<Vec<f64>> {
+            Ok(file.variable(name).with_context(|| format!("{} has no `{name}`", nc.display()))?.get_values::<f64, _>(..)?)
+        };
+        let (easting, northing, bed) = (read("easting")?, read("northing")?, read("bed_elevation")?);
+        let mut times = read("time")?;
+        times.truncate(crate::output::netcdf::complete_frames(&file));
+        anyhow::ensure!(!times.is_empty(), "{} holds no complete frame", nc.display());
+        let outline = match (file.variable("release_outline_easting"), file.variable("release_outline_northing")) {
+            (Some(e), Some(n)) => e.get_values::<f64, _>(..)?.into_iter().zip(n.get_values::<f64, _>(..)?).collect(),
+            _ => Vec::new(),
+        };
+        let text = |name: &str| match file.attribute(name).map(|a| a.value()) {
+            Some(Ok(netcdf::AttributeValue::Str(s))) => Some(s),
+            _ => None,
+        };
+        let title = text("title").map(|s| s.trim_start_matches("runout ISPH simulation: ").to_string()).unwrap_or_default();
+        let crs = match file.variable("crs").and_then(|v| v.attribute("long_name").map(|a| a.value())) {
+            Some(Ok(netcdf::AttributeValue::Str(s))) => s,
+            _ => String::new(),
+        };
+        let shade = hillshade(&bed, easting.len(), northing.len(), easting[1] - easting[0], northing[1] - northing[0]);
+        Ok(MapRun { title, easting, northing, shade, outline, times, crs, file })
+    }
+
+    fn cell(&self) -> (f64, f64) {
+        ((self.easting[1] - self.easting[0]).abs(), (self.northing[1] - self.northing[0]).abs())
+    }
+
+    fn extent(&self) -> (f64, f64, f64, f64) {
+        let (cx, cy) = self.cell();
+        let (x0, x1) = (self.easting[0].min(*self.easting.last().unwrap()), self.easting[0].max(*self.easting.last().unwrap()));
+        let (y0, y1) = (self.northing[0].min(*self.northing.last().unwrap()), self.northing[0].max(*self.northing.last().unwrap()));
+        (x0 - 0.5 * cx, x1 + 0.5 * cx, y0 - 0.5 * cy, y1 + 0.5 * cy)
+    }
+}
+
+/// Hillshade 0..1 of a north-up grid (rows along `dy`, negative for a north-up
+/// raster): the cosine between the surface normal and a sun at azimuth 315 degrees
+/// (the north-west), 45 degrees up, stretched over the grid's range for contrast.
+pub fn hillshade(z: &[f64], w: usize, h: usize, dx: f64, dy: f64) -> Vec<f64> {
+    let (az, alt) = (315f64.to_radians(), 45f64.to_radians());
+    let sun = [az.sin() * alt.cos(), az.cos() * alt.cos(), alt.sin()];
+    let at = |c: usize, r: usize| z[r * w + c];
+    let mut out = vec![0.0; w * h];
+    for r in 0..h {
+        for c in 0..w {
+            let (a, b) = (c.saturating_sub(1), (c + 1).min(w - 1));
+            let gx = (at(b, r) - at(a, r)) / ((b - a).max(1) as f64 * dx);
+            // Northward gradient: dy < 0 turns the row difference round.
+            let (a, b) = (r.saturating_sub(1), (r + 1).min(h - 1));
+            let gy = (at(c, b) - at(c, a)) / ((b - a).max(1) as f64 * dy);
+            let l = (1.0 + gx * gx + gy * gy).sqrt();
+            out[r * w + c] = ((-gx * sun[0] - gy * sun[1] + sun[2]) / l).max(0.0);
+        }
+    }
+    let (lo, hi) = out.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+    if hi > lo {
+        out.iter_mut().for_each(|v| *v = (*v - lo) / (hi - lo));
+    }
+    out
+}
+
+const WIDTH: u32 = 1400;
+
+type Chart<'a, 'b> =
+    ChartContext<'a, BitMapBackend<'b>, Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>>;
+
+/// Draws one panel: hillshade, `values` in colour where above `SHOWN_DEPTH` (or finite,
+/// for times), the outline.
+fn panel(run: &MapRun, chart: &mut Chart, values: &[f64], vmax: f64, is_depth: bool) -> Result<(), Box<dyn std::error::Error>> {
+    let (cx, cy) = run.cell();
+    let w = run.easting.len();
+    let mut cells = Vec::with_capacity(values.len());
+    for (k, (&s, &v)) in run.shade.iter().zip(values).enumerate() {
+        let (x, y) = (run.easting[k % w], run.northing[k / w]);
+        let grey = (60.0 + 180.0 * s) as u8;
+        let shown = if is_depth { v > SHOWN_DEPTH } else { v.is_finite() };
+        let colour = if shown {
+            let c = ViridisRGB::get_color_normalized(v.min(vmax), 0.0, vmax);
+            let mix = |a: u8, b: u8| (0.25 * a as f64 + 0.75 * b as f64) as u8;
+            RGBColor(mix(grey, c.0), mix(grey, c.1), mix(grey, c.2))
+        } else {
+            RGBColor(grey, grey, grey)
+        };
+        cells.push(Rectangle::new([(x - 0.5 * cx, y - 0.5 * cy), (x + 0.5 * cx, y + 0.5 * cy)], colour.filled()));
+    }
+    chart.draw_series(cells)?;
+    let red = RGBColor(220, 30, 30);
+    for ring in run.outline.split(|p| p.0.is_nan()) {
+        if ring.len() > 1 {
+            chart.draw_series(std::iter::once(PathElement::new(ring.to_vec(), red.stroke_width(2))))?;
+        }
+    }
+    Ok(())
+}
+
+fn colour_bar(area: &DrawingArea<BitMapBackend, plotters::coord::Shift>, vmax: f64, label: &str) -> Result<(), Box<dyn std::error::Error>> {
+    let mut cb = ChartBuilder::on(area)
+        .margin_top(30)
+        .margin_bottom(30)
+        .margin_right(55)
+        .y_label_area_size(0)
+        .right_y_label_area_size(45)
+        .build_cartesian_2d(0.0..1.0, 0.0..vmax)?;
+    cb.configure_mesh().disable_x_mesh().disable_x_axis().disable_y_mesh().y_desc(label).label_style(("sans-serif", 12)).draw()?;
+    let steps = 100;
+    cb.draw_series((0..steps).map(|k| {
+        let (a, b) = (vmax * k as f64 / steps as f64, vmax * (k + 1) as f64 / steps as f64);
+        Rectangle::new([(0.0, a), (1.0, b)], ViridisRGB::get_color_normalized(0.5 * (a + b), 0.0, vmax).filled())
+    }))?;
+    Ok(())
+}
+
+/// Panels of maps stacked vertically with one colour bar each.
+fn draw(run: &MapRun, path: &Path, title: &str, maps: &[(String, Vec<f64>, f64, &str, bool)]) -> Result<(), Box<dyn std::error::Error>> {
+    let (x0, x1, y0, y1) = run.extent();
+    let bar = 120u32;
+    let plot_w = (WIDTH - bar - 100) as f64;
+    let ph = ((plot_w * (y1 - y0) / (x1 - x0)) as u32 + 80).clamp(220, 900);
+    let root = BitMapBackend::new(path, (WIDTH, ph * maps.len() as u32 + 40)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let (head, body) = root.split_vertically(40);
+    head.titled(title, ("sans-serif", 22))?;
+    for ((caption, values, vmax, unit, is_depth), area) in maps.iter().zip(body.split_evenly((maps.len(), 1))) {
+        let (left, right) = area.split_horizontally(WIDTH - bar);
+        let mut chart = ChartBuilder::on(&left)
+            .caption(caption, ("sans-serif", 16))
+            .margin(6)
+            .x_label_area_size(30)
+            .y_label_area_size(90)
+            .build_cartesian_2d(x0..x1, y0..y1)?;
+        chart
+            .configure_mesh()
+            .x_desc(format!("easting (m, {})", run.crs))
+            .y_desc("northing (m)")
+            .label_style(("sans-serif", 12))
+            .x_label_formatter(&|v| format!("{v:.0}"))
+            .y_label_formatter(&|v| format!("{v:.0}"))
+            .disable_mesh()
+            .draw()?;
+        panel(run, &mut chart, values, *vmax, *is_depth)?;
+        colour_bar(&right, *vmax, unit)?;
+    }
+    root.present()?;
+    Ok(())
+}
+
+/// Writes snapshots.png (flow depth at `panels` frames) and deposit.png (maximum flow
+/// depth and final deposit) into `out_dir`.
+pub fn plot(nc: &Path, out_dir: &Path, panels: usize) -> Result<Vec<PathBuf>> {
+    let run = MapRun::open(nc)?;
+    let n = run.times.len();
+    let panels = panels.clamp(1, n);
+    let picks: Vec<usize> = if panels == 1 { vec![n - 1] } else { (0..panels).map(|k| k * (n - 1) / (panels - 1)).collect() };
+    let depth = run.file.variable("flow_depth").context("no `flow_depth`")?;
+    let frames: Vec<Vec<f64>> = picks.iter().map(|&k| depth.get_values::<f64, _>((k, .., ..))).collect::<Result<_, _>>()?;
+    let max_depth: Vec<f64> = run.file.variable("max_flow_depth").context("no `max_flow_depth`")?.get_values(..)?;
+    let deposit: Vec<f64> = run.file.variable("deposit_thickness").context("no `deposit_thickness`")?.get_values(..)?;
+    let vmax = max_depth.iter().cloned().fold(SHOWN_DEPTH, f64::max);
+    let snapshots = out_dir.join("snapshots.png");
+    let maps: Vec<_> = picks
+        .iter()
+        .zip(frames)
+        .map(|(&k, f)| (format!("flow depth, t = {:.1} s", run.times[k]), f, vmax, "flow depth (m)", true))
+        .collect();
+    let title = format!("{}: flow depth over the DEM (hillshade), release outline in red", run.title);
+    crate::output::files::produce(&snapshots, |tmp| draw(&run, tmp, &title, &maps))?;
+    let out = out_dir.join("deposit.png");
+    let t_end = run.times[n - 1];
+    let maps = vec![
+        ("largest flow depth over the run".to_string(), max_depth, vmax, "max flow depth (m)", true),
+        (
+            format!("deposit (flow depth at t = {t_end:.1} s)"),
+            deposit.clone(),
+            deposit.iter().cloned().fold(SHOWN_DEPTH, f64::max),
+            "deposit (m)",
+            true,
+        ),
+    ];
+    let title = format!("{}: maximum flow depth and deposit, release outline in red", run.title);
+    crate::output::files::produce(&out, |tmp| draw(&run, tmp, &title, &maps))?;
+    Ok(vec![snapshots, out])
+}
