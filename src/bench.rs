@@ -27,19 +27,28 @@ impl BenchScene {
         }
     }
 
-    /// The scene at about `fluid` fluid particles.
-    pub fn text(self, fluid: usize) -> String {
+    /// The scene at about `fluid` fluid particles, in 2D or 3D (a cube column in a
+    /// channel periodic across y, one column wide: the 3D numerics and neighbour counts
+    /// at a quarter of a closed tank's wall particles).
+    pub fn text(self, fluid: usize, dim: usize) -> String {
         let a = 1.0;
-        let dx = a / (fluid as f64).sqrt().round();
+        let dx = if dim == 3 { a / (fluid as f64).cbrt().round() } else { a / (fluid as f64).sqrt().round() };
         let material = match self {
             BenchScene::Newtonian => "[fluid]\ndensity = 1000.0\nviscosity = 1.0e-3\n".to_string(),
             BenchScene::Bingham => "[fluid]\ndensity = 1410.0\n\n[fluid.rheology]\nmodel = \"bingham\"\nviscosity = 21.0\ncohesion = 200.0\nfriction_deg = 18.0\neta_max = 1.0e8\n".to_string(),
         };
+        let geometry = if dim == 3 {
+            format!(
+                "[[fluid_block]]\nmin = [0.0, 0.0, 0.0]\nmax = [{a}, {a}, {a}]\n\n[[box]]\nmin = [0.0, 0.0, 0.0]\nmax = [4.0, {a}, 1.5]\nsides = [\"left\", \"right\", \"bottom\"]\n\n[periodic]\ny = [0.0, {a}]\n"
+            )
+        } else {
+            format!("[[fluid_block]]\nmin = [0.0, 0.0]\nmax = [{a}, {a}]\n\n[[box]]\nmin = [0.0, 0.0]\nmax = [4.0, 1.5]\nsides = [\"left\", \"right\", \"bottom\"]\n")
+        };
         format!(
-            "name = \"bench_{name}\"\ndescription = \"runout bench: {name} square column, a = {a} m, dx = {dx:e} m\"\n\n{material}\n\
-             [resolution]\ndx = {dx:e}\nh_factor = 2.0\n\n[time]\nend = 10.0\ncfl = 0.1\n\n[output]\ninterval = 1.0\n\n\
-             [[fluid_block]]\nmin = [0.0, 0.0]\nmax = [{a}, {a}]\n\n[[box]]\nmin = [0.0, 0.0]\nmax = [4.0, 1.5]\nsides = [\"left\", \"right\", \"bottom\"]\n",
-            name = self.name()
+            "name = \"bench_{name}\"\ndescription = \"runout bench: {name} {shape} column, a = {a} m, dx = {dx:e} m\"\ndim = {dim}\n\n{material}\n\
+             [resolution]\ndx = {dx:e}\nh_factor = 2.0\n\n[time]\nend = 10.0\ncfl = 0.1\n\n[output]\ninterval = 1.0\n\n{geometry}",
+            name = self.name(),
+            shape = if dim == 3 { "cube" } else { "square" }
         )
     }
 }
@@ -84,6 +93,7 @@ pub fn run(
     scenes: &[BenchScene],
     steps: u64,
     rebuild_every: &[u32],
+    dim: usize,
     petsc: &[String],
     progress: bool,
 ) -> Result<Vec<BenchRow>> {
@@ -96,11 +106,11 @@ pub fn run(
                 for &every in rebuild_every {
                     if progress {
                         crate::errln!(
-                            "bench: {} at {n} fluid particles, {steps} steps, preconditioner rebuilt every {every} step(s)",
+                            "bench: {} at {n} fluid particles ({dim}D), {steps} steps, preconditioner rebuilt every {every} step(s)",
                             scene.name()
                         );
                     }
-                    rows.push(run_one(&dir, scene, n, steps, every, petsc)?);
+                    rows.push(run_one(&dir, scene, n, steps, every, dim, petsc)?);
                 }
             }
         }
@@ -110,9 +120,9 @@ pub fn run(
     result.map(|_| rows)
 }
 
-fn run_one(dir: &Path, scene: BenchScene, n: usize, steps: u64, every: u32, petsc: &[String]) -> Result<BenchRow> {
+fn run_one(dir: &Path, scene: BenchScene, n: usize, steps: u64, every: u32, dim: usize, petsc: &[String]) -> Result<BenchRow> {
     let path = dir.join(format!("{}_{n}.toml", scene.name()));
-    std::fs::write(&path, scene.text(n))?;
+    std::fs::write(&path, scene.text(n, dim))?;
     let summary = dir.join(format!("{}_{n}_{every}.json", scene.name()));
     let args = ["--max-steps".to_string(), steps.to_string(), "--set".into(), format!("solver.rebuild_preconditioner_every={every}")];
     let out = child_run(&path, &summary, &args, petsc)?.output().context("cannot start a bench run")?;
@@ -208,8 +218,10 @@ pub fn table(rows: &[BenchRow]) -> String {
     out
 }
 
-/// The issue's scale targets, one line each, from the rows rebuilt every step.
-pub fn targets(rows: &[BenchRow]) -> Vec<String> {
+/// The issue's scale targets, one line each, from the rows rebuilt every step: under
+/// 2 KB a particle in 2D, 4 KB in 3D.
+pub fn targets(rows: &[BenchRow], dim: usize) -> Vec<String> {
+    let (limit, limit_text) = if dim == 3 { (4096.0, "4 KB") } else { (2048.0, "2 KB") };
     let mut lines = Vec::new();
     for scene in [BenchScene::Newtonian, BenchScene::Bingham] {
         let mut rs: Vec<&BenchRow> = rows.iter().filter(|r| r.scene == scene && r.rebuild_every == 1).collect();
@@ -241,10 +253,10 @@ pub fn targets(rows: &[BenchRow]) -> Vec<String> {
         // At scale: the smaller runs carry the libraries' fixed ~45 MB.
         let b = large.bytes_per_particle;
         lines.push(format!(
-            "{}: peak memory at {} particles {b:.0} bytes per particle ({} the 2 KB target)",
+            "{}: peak memory at {} particles {b:.0} bytes per particle ({} the {limit_text} target)",
             scene.name(),
             large.fluid + large.wall,
-            verdict(b < 2048.0)
+            verdict(b < limit)
         ));
     }
     lines
@@ -266,6 +278,9 @@ pub struct BenchArgs {
     /// (solver.rebuild_preconditioner_every), to see whether the reuse pays.
     #[arg(long, value_name = "N")]
     pub reuse: Option<u32>,
+    /// 2 (a square column) or 3 (a cube column in a channel periodic across y).
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u8).range(2..=3))]
+    pub dim: u8,
     /// Print JSON instead of a table.
     #[arg(long)]
     pub json: bool,
@@ -277,7 +292,8 @@ pub struct BenchArgs {
 /// `runout bench`: runs the command; the exit code says whether it succeeded.
 pub fn command(args: BenchArgs) -> anyhow::Result<std::process::ExitCode> {
     use std::process::ExitCode;
-    let BenchArgs { sizes, steps, scenes, reuse, json, petsc } = args;
+    let BenchArgs { sizes, steps, scenes, reuse, dim, json, petsc } = args;
+    let dim = dim as usize;
     crate::petsc::check_options(&petsc, "the command line after --").map_err(anyhow::Error::msg)?;
     let scenes = scenes
         .iter()
@@ -289,7 +305,7 @@ pub fn command(args: BenchArgs) -> anyhow::Result<std::process::ExitCode> {
         .collect::<Result<Vec<_>>>()?;
     let mut every = vec![1];
     every.extend(reuse.filter(|&n| n > 1));
-    let rows = run(&sizes, &scenes, steps, &every, &petsc, !json)?;
+    let rows = run(&sizes, &scenes, steps, &every, dim, &petsc, !json)?;
     if json {
         crate::outln!("{}", serde_json::to_string_pretty(&rows)?);
     } else {
@@ -297,7 +313,7 @@ pub fn command(args: BenchArgs) -> anyhow::Result<std::process::ExitCode> {
             "seconds per step by stage; pc: preconditioner rebuilt every N steps; B/part: peak memory over fluid + wall particles"
         );
         crate::out!("{}", table(&rows));
-        for line in targets(&rows) {
+        for line in targets(&rows, dim) {
             crate::outln!("{line}");
         }
     }
