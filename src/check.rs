@@ -43,6 +43,23 @@ fn check_in<const D: usize>(s: Scene, args: &CheckArgs) -> Result<()> {
         sim.scene.resolution.dx,
         sim.scene.resolution.h_factor
     );
+    if let Some(dem) = &sim.scene.dem {
+        let g = &dem.surface.grid;
+        let [x0, y0, x1, y1] = dem.surface.extent();
+        crate::outln!(
+            "terrain    DEM {}: {} x {} cells of {} x {} m in {}{}, cell centres x {x0} to {x1}, y {y0} to {y1}",
+            dem.file,
+            g.width,
+            g.height,
+            g.transform[1],
+            g.transform[5].abs(),
+            dem.crs.name,
+            dem.crs.epsg.map(|e| format!(" (EPSG:{e})")).unwrap_or_default()
+        );
+        let released = p.n_fluid as f64 * sim.scene.resolution.dx.powi(D as i32);
+        let volume = if released >= 1.0 { format!("{released:.1}") } else { format!("{released:.3e}") };
+        crate::outln!("release    {volume} m^3 ({} particles of dx^3)", p.n_fluid);
+    }
     crate::outln!("effects    {}", sim.effects().join(", "));
     let (dt, limit) = sim.dt_estimate();
     let end = sim.scene.time.end;
