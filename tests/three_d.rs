@@ -136,3 +136,49 @@ fn output_has_three_coordinates_and_restarts() {
         assert!(worst < 1e-6, "{v}: restart differs by {worst} m");
     }
 }
+
+/// SPHERIC test 2 (Kleefsman et al. 2005): the water heights of the 3D dam break against
+/// a box, at the coarse resolution CI affords (dx = 0.055 m, 3,960 fluid particles),
+/// over the collapse and the first run-up (0..0.6 s). The depth at a probe is the fluid
+/// volume over it per unit area (particle volumes spread with a 2 dx tent along x and y,
+/// as bench/spheric2.py takes it). Measured here: rms 0.0064 m at H4 (in the column) and
+/// 0.028 m at H3 (the front's first probe) against the experiment; the finer runs of
+/// bench/spheric2.py are in docs/BENCHMARKS.md.
+#[test]
+fn spheric_test2_water_heights_in_the_collapse() {
+    let _petsc = common::init();
+    let scene = common::load("spheric_test2.toml");
+    let (dx, ly) = (scene.resolution.dx, scene.boxes[0].max[1]);
+    let text = std::fs::read_to_string(common::reference("spheric_test2_heights.csv")).unwrap();
+    let rows: Vec<Vec<f64>> =
+        text.lines().filter(|l| !l.starts_with('#')).skip(1).map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
+    let measured = |t: f64, col: usize| -> f64 {
+        let k = rows.partition_point(|r| r[0] < t).clamp(1, rows.len() - 1);
+        let (a, b) = (&rows[k - 1], &rows[k]);
+        a[col] + (b[col] - a[col]) * (t - a[0]) / (b[0] - a[0])
+    };
+    let mut sim = Simulation::<3>::new(scene).unwrap();
+    let depth = |sim: &Simulation<3>, px: f64| -> f64 {
+        let p = &sim.particles;
+        let s = 2.0 * dx;
+        (0..p.n_fluid)
+            .map(|i| {
+                let x = p.x[i];
+                (1.0 - (x[0] - px).abs() / s).max(0.0) * (1.0 - (x[1] - 0.5 * ly).abs() / s).max(0.0) / (s * s) * dx.powi(3)
+            })
+            .sum()
+    };
+    let (mut e3, mut e4, mut n) = (0.0, 0.0, 0.0);
+    for k in 1..=60 {
+        let t = k as f64 * 0.01;
+        common::run_to(&mut sim, t);
+        let (h3, h4) = (depth(&sim, 1.456), depth(&sim, 2.606));
+        e3 += (h3 - measured(t, 3)).powi(2);
+        e4 += (h4 - measured(t, 4)).powi(2);
+        n += 1.0;
+    }
+    let (rms3, rms4) = ((e3 / n).sqrt(), (e4 / n).sqrt());
+    println!("SPHERIC test 2 at dx = {dx} m, 0..0.6 s: rms H3 {rms3:.4} m, H4 {rms4:.4} m");
+    assert!(rms4 < 0.01, "H4 (in the column): rms {rms4} m against the experiment");
+    assert!(rms3 < 0.04, "H3 (the front's first probe): rms {rms3} m against the experiment");
+}
