@@ -182,3 +182,71 @@ fn spheric_test2_water_heights_in_the_collapse() {
     assert!(rms4 < 0.01, "H4 (in the column): rms {rms4} m against the experiment");
     assert!(rms3 < 0.04, "H3 (the front's first probe): rms {rms3} m against the experiment");
 }
+
+/// A Bingham layer on a 30-degree slope (periodic along the slope, and across it in
+/// 3D): the exact yield criterion and steady plug speed. The basal stress is
+/// rho g sin(theta) h; below tau_y the layer must rest, above it the top
+/// h_p = tau_y / (rho g sin(theta)) moves as a plug at u_p = rho g sin(theta) d^2 / (2 eta)
+/// over a sheared layer d = h - h_p. Returns the plug's mean speed (particles in the top
+/// 40 % of the layer, above the yield surface) and the largest speed at `end`.
+fn slope(dim: usize, dx: f64, tau_y: f64, end: f64) -> (f64, f64) {
+    let (gravity, periodic, lo, hi, top) = if dim == 3 {
+        ("[4.905, 0.0, -8.4957]", "x = [0.0, 0.2]\ny = [0.0, 0.08]", "[0.0, 0.0, 0.0]", ("[0.2, 0.08, 0.1]", "[0.2, 0.08, 0.3]"), 2)
+    } else {
+        ("[4.905, -8.4957]", "x = [0.0, 0.2]", "[0.0, 0.0]", ("[0.2, 0.1]", "[0.2, 0.3]"), 1)
+    };
+    let text = format!(
+        "name = \"bingham_slope_{dim}d\"\ndim = {dim}\ngravity = {gravity}\n[fluid]\ndensity = 1000.0\n[fluid.rheology]\nmodel = \"bingham\"\nviscosity = 10.0\nyield_stress = {tau_y}\neta_max = 1.0e8\n\
+         [resolution]\ndx = {dx}\nh_factor = 2.0\n[time]\nend = {end}\ncfl = 0.1\ndt_max = 0.002\n[output]\ninterval = 0.1\n[periodic]\n{periodic}\n\
+         [[fluid_block]]\nmin = {lo}\nmax = {}\n[[box]]\nmin = {lo}\nmax = {}\nsides = [\"bottom\"]\n",
+        hi.0, hi.1
+    );
+    let scene = runout::scene::Scene::from_str(&text, "bingham_slope").unwrap();
+    let plug_of = |x: &[f64], v: &[f64]| -> (f64, usize) {
+        let top: Vec<usize> = (0..x.len()).filter(|&i| x[i] > 0.06).collect();
+        (top.iter().map(|&i| v[i]).sum::<f64>() / top.len() as f64, top.len())
+    };
+    if dim == 3 {
+        let mut sim = Simulation::<3>::new(scene).unwrap();
+        common::run_to(&mut sim, end);
+        let p = &sim.particles;
+        let (z, u): (Vec<f64>, Vec<f64>) = (0..p.n_fluid).map(|i| (p.x[i][top], p.v[i][0])).unzip();
+        (plug_of(&z, &u).0, sim.u_max())
+    } else {
+        let mut sim = Simulation::<2>::new(scene).unwrap();
+        common::run_to(&mut sim, end);
+        let p = &sim.particles;
+        let (z, u): (Vec<f64>, Vec<f64>) = (0..p.n_fluid).map(|i| (p.x[i][top], p.v[i][0])).unzip();
+        (plug_of(&z, &u).0, sim.u_max())
+    }
+}
+
+/// The 3D layer against the exact solution and against the 2D section at the same dx.
+/// At dx = 1 cm the sheared layer is 5 dx thick and the h = 2 dx kernel smooths the
+/// shear rate across the yield surface, thinning it: the plug runs 48 % slow in 3D and
+/// 47 % in 2D (measured at t = 1.5 s; 2D at t = 3 s: -47 % at dx = 1 cm, -15 % at 5 mm,
+/// -2.5 % at 2.5 mm, docs/BENCHMARKS.md). So the 3D run is held to the 2D one at its dx,
+/// and the 2D to a refinement that halves the error at least.
+#[test]
+fn a_bingham_layer_in_3d_rests_below_its_yield_and_flows_as_in_2d_above() {
+    let _petsc = common::init();
+    let (rho, g_sin, h, eta) = (1000.0, 4.905, 0.1, 10.0);
+    let drive = rho * g_sin * h;
+    let (rest_plug, rest_max) = slope(3, 0.01, drive / 0.8, 1.0);
+    let tau_y = drive / 2.0;
+    let d = h - tau_y / (rho * g_sin);
+    let exact = rho * g_sin * d * d / (2.0 * eta);
+    let (plug_3d, _) = slope(3, 0.01, tau_y, 1.5);
+    let (plug_2d, _) = slope(2, 0.01, tau_y, 1.5);
+    let (plug_fine, _) = slope(2, 0.005, tau_y, 1.5);
+    let err = |u: f64| (u - exact) / exact;
+    println!(
+        "bingham slope: basal stress 0.8 tau_y in 3D: plug {rest_plug:.2e}, max |u| {rest_max:.2e} m/s; 2 tau_y at t = 1.5 s: exact plug {exact:.4} m/s, 3D dx = 1 cm {plug_3d:.4} ({:+.1} %), 2D dx = 1 cm {plug_2d:.4} ({:+.1} %), 2D dx = 5 mm {plug_fine:.4} ({:+.1} %)",
+        100.0 * err(plug_3d),
+        100.0 * err(plug_2d),
+        100.0 * err(plug_fine)
+    );
+    assert!(rest_max < 1e-3, "below the yield the 3D layer rests: max |u| = {rest_max} m/s");
+    assert!((plug_3d - plug_2d).abs() < 0.03 * plug_2d, "3D plug {plug_3d} m/s against the 2D section's {plug_2d} m/s");
+    assert!(err(plug_fine).abs() < 0.5 * err(plug_2d).abs(), "refining dx halves the plug's error at least: {plug_2d} -> {plug_fine}");
+}
