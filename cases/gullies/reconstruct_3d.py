@@ -17,9 +17,11 @@ thalweg is reconstruct.py's bed(x), so `runout profile` along the thalweg gives 
   - placed in WGS 84 / UTM 48N (EPSG:32648) with the thalweg running east from
     (337,000, 3,440,000), near Longchi: a real map frame, not the gully's surveyed
     position or orientation.
-The DEMs have 10 m cells over x = 1,150..5,470 m (the 2D profile's span) and 300 m
-across. Writes bayi_3d/{post.tif, pre.tif, release.geojson, thalweg.geojson}. Needs
-GDAL's command-line tools (gdal_translate, gdaltransform). Run from this folder.
+The DEMs have 10 m cells over x = 1,150..6,470 m and 300 m across: the 2D profile's
+span and 1 km more of valley floor, for the 3D flow runs past the 2D one's end (a first
+version ending where the 2D profile does lost a fifth of the flow over its end).
+Writes bayi_3d/{post.tif, pre.tif, release.geojson, thalweg.geojson}. Needs GDAL's
+command-line tools (gdal_translate, gdaltransform). Run from this folder.
 """
 import json
 import math
@@ -34,7 +36,7 @@ OUT = os.path.join(HERE, "bayi_3d")
 EPSG = 32648
 E0, N0 = 337_000.0, 3_440_000.0
 CELL = 10.0
-X0, X1 = 1150.0, 5470.0
+X0, X1 = 1150.0, 6470.0
 HALF = 150.0
 FLOOR, BANK, LENS_HALF, VOLUME = 40.0, 0.6, 30.0, 2.0e6
 VALLEY_FLOOR, VALLEY_BANK = 160.0, 0.4
