@@ -239,3 +239,24 @@ fn a_profile_along_the_thalweg_samples_the_dem() {
     ]));
     assert!(e.contains("--force"), "{e}");
 }
+
+#[test]
+fn a_shapefile_or_geopackage_release_in_another_crs_lays_out_as_the_geojson_does() {
+    // ogr2ogr (gdal-bin, installed by ci/setup.sh) rewrites the shipped GeoJSON
+    // (longitude/latitude) as a Shapefile in UTM 48N and a GeoPackage in Web Mercator.
+    let release = common::case("dem_valley/release.geojson").canonicalize().unwrap().display().to_string();
+    let count = |scene: &Path| -> String {
+        let text = ok(runout().args(["check", scene.to_str().unwrap()]));
+        text.lines().find(|l| l.starts_with("particles")).unwrap().to_string()
+    };
+    let base = count(&scene_with("base.toml", |t| t));
+    for (name, srs, driver) in [("release_utm.shp", "EPSG:32648", "ESRI Shapefile"), ("release_3857.gpkg", "EPSG:3857", "GPKG")] {
+        let out = tmp(name);
+        let _ = std::fs::remove_file(&out);
+        ok(Command::new("ogr2ogr").args(["-f", driver, "-t_srs", srs, out.to_str().unwrap(), &release]));
+        let o = out.display().to_string();
+        let scene = scene_with(&format!("{name}.toml"), |t| t.replace(&release, &o));
+        assert!(std::fs::read_to_string(&scene).unwrap().contains(name), "the scene names {name}");
+        assert_eq!(count(&scene), base, "{name}");
+    }
+}
