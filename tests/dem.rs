@@ -200,17 +200,21 @@ fn a_clip_window_keeps_the_cells_inside_it() {
 #[test]
 fn a_profile_along_the_thalweg_samples_the_dem() {
     let out = tmp("profile.csv");
-    let text = ok(runout().args([
-        "profile",
-        "--dem",
-        common::case("dem_valley/valley.tif").to_str().unwrap(),
-        "--line",
-        common::case("dem_valley/thalweg.geojson").to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--spacing",
-        "4",
-    ]));
+    let profile_cmd = |extra: &[&str]| -> Command {
+        let mut c = runout();
+        c.args([
+            "profile",
+            "--dem",
+            common::case("dem_valley/valley.tif").to_str().unwrap(),
+            "--line",
+            common::case("dem_valley/thalweg.geojson").to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        c.args(extra);
+        c
+    };
+    let text = ok(&mut profile_cmd(&["--spacing", "4"]));
     assert!(text.contains("[georeference]") && text.contains("epsg = 32648"), "{text}");
     let profile = runout::terrain::Profile::from_csv(&out).unwrap();
     assert_eq!(profile.x.len(), 50, "196 m every 4 m, both ends");
@@ -228,15 +232,7 @@ fn a_profile_along_the_thalweg_samples_the_dem() {
     let (e, n) = geo.map(100.0);
     assert!((e - 334_102.0).abs() < 1e-3 && (n - 3_442_000.0).abs() < 1e-3, "({e}, {n})");
     // An existing CSV is not overwritten without --force.
-    let e = fails(runout().args([
-        "profile",
-        "--dem",
-        common::case("dem_valley/valley.tif").to_str().unwrap(),
-        "--line",
-        common::case("dem_valley/thalweg.geojson").to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]));
+    let e = fails(&mut profile_cmd(&[]));
     assert!(e.contains("--force"), "{e}");
 }
 

@@ -47,22 +47,27 @@ impl Maps {
         let dem = sim.scene.dem.as_ref()?;
         let grid = dem.surface.grid.clone();
         let dx = sim.scene.resolution.dx;
+        let released = sim.particles.n_fluid as f64 * dx.powi(D as i32);
+        Some(Maps::on_grid(grid, dx, D, sim.scene.output.arrival_depth.unwrap_or(0.5 * dx), released))
+    }
+
+    /// Empty maps on `grid` for particles of spacing dx in D dimensions.
+    fn on_grid(grid: Grid, dx: f64, dim: usize, arrival_depth: f64, released_volume: f64) -> Maps {
         let n = grid.width * grid.height;
         let reach = (dx.max(grid.transform[1].abs()), dx.max(grid.transform[5].abs()));
-        let volume = dx.powi(D as i32);
-        Some(Maps {
+        Maps {
             grid,
-            volume,
+            volume: dx.powi(dim as i32),
             reach,
-            arrival_depth: sim.scene.output.arrival_depth.unwrap_or(0.5 * dx),
+            arrival_depth,
             flow_depth: vec![0.0; n],
             max_flow_depth: vec![0.0; n],
             max_speed: vec![0.0; n],
             max_pressure: vec![0.0; n],
             arrival_time: vec![f64::NAN; n],
             volume_on_map: 0.0,
-            released_volume: sim.particles.n_fluid as f64 * volume,
-        })
+            released_volume,
+        }
     }
 
     /// The cells a particle at (x, y) covers and their weights (summing to 1); empty
@@ -178,20 +183,7 @@ mod tests {
     fn maps(cell: f64, dx: f64) -> Maps {
         let (w, h) = (10, 8);
         let grid = Grid { width: w, height: h, transform: [0.0, cell, 0.0, h as f64 * cell, 0.0, -cell], values: vec![0.0; w * h] };
-        let n = w * h;
-        Maps {
-            reach: (dx.max(cell), dx.max(cell)),
-            grid,
-            volume: dx.powi(3),
-            arrival_depth: 0.5 * dx,
-            flow_depth: vec![0.0; n],
-            max_flow_depth: vec![0.0; n],
-            max_speed: vec![0.0; n],
-            max_pressure: vec![0.0; n],
-            arrival_time: vec![f64::NAN; n],
-            volume_on_map: 0.0,
-            released_volume: 0.0,
-        }
+        Maps::on_grid(grid, dx, 3, 0.5 * dx, 0.0)
     }
 
     #[test]
