@@ -7,8 +7,9 @@ Usage: bench/bayi_2d3d.py SECTION.nc THREE_D.nc
 Both deposits are put on the thalweg's distance x (the thalweg runs east from easting
 338,156 m, so x = easting - 338,156 in 3D) and compared by:
   - the toe: the largest x where the deposit is at least 2 dx thick (the 2D summary's
-    measure; in 3D the thickest cell across the valley at each x);
-  - x_50, x_95, x_99: the distances below which 50, 95 and 99 % of the deposit lies
+    measure; in 3D the thickest cell across the valley at each x, so a single thick
+    cell sets it: read it with the quantiles);
+  - x_01, x_50, x_95, x_99: the distances below which 1, 50, 95 and 99 % of the deposit lies
     (by area in 2D, by volume in 3D): threshold-free, and stray particles ahead of the
     flow move them little;
   - the largest deposit thickness and, in 3D, the deposit's width (cells thicker than
@@ -25,7 +26,7 @@ X_ORIGIN = 338_156.0
 
 def quantiles(x, w):
     c = np.cumsum(w) / np.sum(w)
-    return [float(np.interp(q, c, x)) for q in (0.5, 0.95, 0.99)]
+    return [float(np.interp(q, c, x)) for q in (0.01, 0.5, 0.95, 0.99)]
 
 
 def main(section, three):
@@ -48,7 +49,7 @@ def main(section, three):
     print(f"| measure | 2D section (dx = {dx2:g} m, t = {t2:.0f} s) | 3D (dx = {dx3:g} m, t = {t3:.0f} s) | 3D - 2D |")
     print("|---|---|---|---|")
     print(f"| toe (2 dx thick), m | {toe2:.0f} | {toe3:.0f} | {toe3 - toe2:+.0f} |")
-    for name, u, v in zip(["x_50", "x_95", "x_99"], q2, q3):
+    for name, u, v in zip(["x_01", "x_50", "x_95", "x_99"], q2, q3):
         print(f"| {name} (of the deposit's area in 2D, volume in 3D), m | {u:.0f} | {v:.0f} | {v - u:+.0f} |")
     print(f"| largest deposit thickness, m | {d2.max():.1f} | {d3.max():.1f} | |")
     print(f"| widest deposit (cells > dx thick), m | - | {width:.0f} | |")
