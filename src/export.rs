@@ -2,6 +2,7 @@
 //! grid with its CRS, read from the NetCDF output alone.
 
 use crate::gis::{Crs, Grid};
+use crate::output::netcdf::variable_text_attribute;
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
 
@@ -56,13 +57,7 @@ pub fn open_maps(output: &Path) -> Result<(Grid, Crs, netcdf::File)> {
     }
     let (xs, ys): (Vec<f64>, Vec<f64>) = (xs.get_values(..)?, ys.get_values(..)?);
     let transform = Grid::transform_of(&xs, &ys).with_context(|| format!("{}: the map axes are not evenly spaced", output.display()))?;
-    let text = |name: &str| -> Option<String> {
-        let v = file.variable("crs")?;
-        match v.attribute(name)?.value() {
-            Ok(netcdf::AttributeValue::Str(s)) => Some(s),
-            _ => None,
-        }
-    };
+    let text = |name: &str| file.variable("crs").and_then(|v| variable_text_attribute(&v, name));
     let wkt = text("crs_wkt").with_context(|| format!("{}: its `crs` has no crs_wkt attribute", output.display()))?;
     let name = text("long_name").unwrap_or_default();
     let grid = Grid { width: xs.len(), height: ys.len(), transform, values: Vec::new() };
@@ -79,17 +74,13 @@ pub fn export(file: &netcdf::File, grid: &Grid, crs: &Crs, dir: &Path, frames: b
         written.push(path);
         Ok(())
     };
-    let long_name = |v: &netcdf::Variable| match v.attribute("long_name").map(|a| a.value()) {
-        Some(Ok(netcdf::AttributeValue::Str(s))) => s,
-        _ => String::new(),
-    };
     for name in MAPS {
         let v = file.variable(name).with_context(|| format!("the output has no map `{name}`"))?;
         let values: Vec<f64> = v.get_values(..)?;
         if values.len() != grid.width * grid.height {
             bail!("map `{name}` holds {} values, not {} x {}", values.len(), grid.width, grid.height);
         }
-        put(name, &long_name(&v), values)?;
+        put(name, &variable_text_attribute(&v, "long_name").unwrap_or_default(), values)?;
     }
     if frames {
         let v = file.variable("flow_depth").context("the output has no `flow_depth`")?;

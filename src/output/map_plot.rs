@@ -45,15 +45,10 @@ impl MapRun {
             (Some(e), Some(n)) => e.get_values::<f64, _>(..)?.into_iter().zip(n.get_values::<f64, _>(..)?).collect(),
             _ => Vec::new(),
         };
-        let text = |name: &str| match file.attribute(name).map(|a| a.value()) {
-            Some(Ok(netcdf::AttributeValue::Str(s))) => Some(s),
-            _ => None,
-        };
-        let title = text("title").map(|s| s.trim_start_matches("runout ISPH simulation: ").to_string()).unwrap_or_default();
-        let crs = match file.variable("crs").and_then(|v| v.attribute("long_name").map(|a| a.value())) {
-            Some(Ok(netcdf::AttributeValue::Str(s))) => s,
-            _ => String::new(),
-        };
+        use crate::output::netcdf::{text_attribute, variable_text_attribute};
+        let title =
+            text_attribute(&file, "title").map(|s| s.trim_start_matches("runout ISPH simulation: ").to_string()).unwrap_or_default();
+        let crs = file.variable("crs").and_then(|v| variable_text_attribute(&v, "long_name")).unwrap_or_default();
         let shade = hillshade(&bed, easting.len(), northing.len(), easting[1] - easting[0], northing[1] - northing[0]);
         Ok(MapRun { title, easting, northing, shade, outline, times, crs, file })
     }
@@ -130,23 +125,6 @@ fn panel(run: &MapRun, chart: &mut Chart, values: &[f64], vmax: f64, is_depth: b
     Ok(())
 }
 
-fn colour_bar(area: &DrawingArea<BitMapBackend, plotters::coord::Shift>, vmax: f64, label: &str) -> Result<(), Box<dyn std::error::Error>> {
-    let mut cb = ChartBuilder::on(area)
-        .margin_top(30)
-        .margin_bottom(30)
-        .margin_right(55)
-        .y_label_area_size(0)
-        .right_y_label_area_size(45)
-        .build_cartesian_2d(0.0..1.0, 0.0..vmax)?;
-    cb.configure_mesh().disable_x_mesh().disable_x_axis().disable_y_mesh().y_desc(label).label_style(("sans-serif", 12)).draw()?;
-    let steps = 100;
-    cb.draw_series((0..steps).map(|k| {
-        let (a, b) = (vmax * k as f64 / steps as f64, vmax * (k + 1) as f64 / steps as f64);
-        Rectangle::new([(0.0, a), (1.0, b)], ViridisRGB::get_color_normalized(0.5 * (a + b), 0.0, vmax).filled())
-    }))?;
-    Ok(())
-}
-
 /// Panels of maps stacked vertically with one colour bar each.
 fn draw(run: &MapRun, path: &Path, title: &str, maps: &[(String, Vec<f64>, f64, &str, bool)]) -> Result<(), Box<dyn std::error::Error>> {
     let (x0, x1, y0, y1) = run.extent();
@@ -175,7 +153,7 @@ fn draw(run: &MapRun, path: &Path, title: &str, maps: &[(String, Vec<f64>, f64, 
             .disable_mesh()
             .draw()?;
         panel(run, &mut chart, values, *vmax, *is_depth)?;
-        colour_bar(&right, *vmax, unit)?;
+        crate::output::plot::colour_bar(&right, *vmax, unit)?;
     }
     root.present()?;
     Ok(())

@@ -66,8 +66,6 @@ pub struct FrameWriter {
     classic: bool,
     /// Opened to append to (a restart).
     appended: bool,
-    /// A DEM run: maps in place of the products along x.
-    maps: bool,
     /// Lines added to the `history` attribute when the file is closed (restarts).
     history: Vec<String>,
     /// A lock on the live file's inode while frames go in (see `files::hold`).
@@ -101,17 +99,7 @@ impl FrameWriter {
         // The open file follows the rename: frames go on into `path`.
         let held = crate::output::files::hold(&tmp).with_context(|| format!("cannot lock {}", tmp.display()))?;
         std::fs::rename(&tmp, path).with_context(|| format!("cannot move {} into place", path.display()))?;
-        Ok(FrameWriter {
-            file,
-            path: path.to_path_buf(),
-            frames: 0,
-            n,
-            classic: true,
-            appended: false,
-            maps: maps.is_some(),
-            history: Vec::new(),
-            _held: held,
-        })
+        Ok(FrameWriter { file, path: path.to_path_buf(), frames: 0, n, classic: true, appended: false, history: Vec::new(), _held: held })
     }
 
     fn define<const D: usize>(
@@ -222,12 +210,7 @@ fn define_products<const D: usize>(
             statics.push((name.to_string(), data));
         }
         let mut crs = file.add_variable::<i32>("crs", &[])?;
-        for (k, val) in geo.grid_mapping().map_err(anyhow::Error::msg)? {
-            match val {
-                GridMappingValue::Number(x) => crs.put_attribute(k, x)?,
-                GridMappingValue::Text(t) => crs.put_attribute(k, t.as_str())?,
-            };
-        }
+        put_grid_mapping(&mut crs, geo.grid_mapping().map_err(anyhow::Error::msg)?)?;
     }
     let annotate = |v: &mut netcdf::VariableMut| -> Result<()> {
         if let Some(c) = coords {
@@ -293,12 +276,7 @@ fn define_maps<const D: usize>(
         let mut crs = file.add_variable::<i32>("crs", &[])?;
         if let Some(epsg) = dem.crs.epsg {
             if let Ok(attrs) = crate::scene::utm_grid_mapping(epsg) {
-                for (k, val) in attrs {
-                    match val {
-                        GridMappingValue::Number(x) => crs.put_attribute(k, x)?,
-                        GridMappingValue::Text(t) => crs.put_attribute(k, t.as_str())?,
-                    };
-                }
+                put_grid_mapping(&mut crs, attrs)?;
             } else {
                 put_text(&mut crs, "epsg_code", &format!("EPSG:{epsg}"))?;
             }
@@ -358,8 +336,7 @@ impl FrameWriter {
         }
         // Only NetCDF-4 files have a root group.
         let classic = file.root().is_none();
-        let maps = sim.scene.dem.is_some();
-        Ok(FrameWriter { file, path: path.to_path_buf(), frames, n, classic, appended: true, maps, history, _held: held })
+        Ok(FrameWriter { file, path: path.to_path_buf(), frames, n, classic, appended: true, history, _held: held })
     }
 
     pub fn write_frame<const D: usize>(
@@ -371,10 +348,9 @@ impl FrameWriter {
     ) -> Result<()> {
         let t = self.frames;
         assert_eq!(sim.particles.len(), self.n);
-        assert_eq!(maps.is_some(), self.maps, "a DEM run writes its maps at every frame");
         let source = FrameSource { sim, along: products.current(), maps, diag };
         let rheology = sim.rheology_fields().is_some();
-        for var in written::<D>(self.maps).filter(|v| rheology || !v.rheology) {
+        for var in written::<D>(maps.is_some()).filter(|v| rheology || !v.rheology) {
             let Some(mut v) = self.file.variable_mut(var.name) else {
                 // A restart appending to an output written before this variable existed.
                 if self.appended {
@@ -551,11 +527,30 @@ fn extended_history(file: &netcdf::File, lines: &[String]) -> String {
 }
 
 /// A global text attribute.
-fn text_attribute(file: &netcdf::File, name: &str) -> Option<String> {
+pub fn text_attribute(file: &netcdf::File, name: &str) -> Option<String> {
     match file.attribute(name).map(|a| a.value()) {
         Some(Ok(netcdf::AttributeValue::Str(s))) => Some(s),
         _ => None,
     }
+}
+
+/// A text attribute of a variable.
+pub fn variable_text_attribute(var: &netcdf::Variable, name: &str) -> Option<String> {
+    match var.attribute(name).map(|a| a.value()) {
+        Some(Ok(netcdf::AttributeValue::Str(s))) => Some(s),
+        _ => None,
+    }
+}
+
+/// Writes grid-mapping attributes onto the `crs` variable.
+fn put_grid_mapping(crs: &mut netcdf::VariableMut, attrs: Vec<(&'static str, GridMappingValue)>) -> Result<()> {
+    for (k, val) in attrs {
+        match val {
+            GridMappingValue::Number(x) => crs.put_attribute(k, x)?,
+            GridMappingValue::Text(t) => crs.put_attribute(k, t.as_str())?,
+        };
+    }
+    Ok(())
 }
 
 /// The number of complete frames: those before the first whose `time` is missing (the

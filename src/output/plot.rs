@@ -57,9 +57,9 @@ impl Run {
         }
         let kind: Vec<u8> = file.variable("kind").context("no `kind` variable")?.get_values::<u8, _>(..)?;
         let fluid: Vec<usize> = (0..kind.len()).filter(|&i| kind[i] == 0).collect();
-        let title = match file.attribute("title").map(|a| a.value()) {
-            Some(Ok(netcdf::AttributeValue::Str(s))) => s.trim_start_matches("runout ISPH simulation: ").to_string(),
-            _ => path.display().to_string(),
+        let title = match crate::output::netcdf::text_attribute(&file, "title") {
+            Some(s) => s.trim_start_matches("runout ISPH simulation: ").to_string(),
+            None => path.display().to_string(),
         };
         let dx = match file.attribute("dx_m").map(|a| a.value()) {
             Some(Ok(netcdf::AttributeValue::Double(v))) => v,
@@ -190,21 +190,30 @@ fn draw_snapshots(run: &Run, frames: &[Frame], path: &Path) -> Result<(), Box<dy
             frame.x.iter().zip(&frame.z).zip(&frame.speed).map(|((&x, &z), &v)| Circle::new((x, z), radius, colour(v).filled())),
         )?;
     }
-    // Colour bar.
-    let mut cb = ChartBuilder::on(&bar)
+    colour_bar(&bar, vmax, "speed (m/s)")?;
+    root.present()?;
+    Ok(())
+}
+
+/// A vertical viridis colour bar over [0, vmax] with its label.
+pub(crate) fn colour_bar(
+    area: &DrawingArea<BitMapBackend, plotters::coord::Shift>,
+    vmax: f64,
+    label: &str,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let mut cb = ChartBuilder::on(area)
         .margin_top(30)
         .margin_bottom(30)
         .margin_right(50)
         .y_label_area_size(0)
         .right_y_label_area_size(40)
         .build_cartesian_2d(0.0..1.0, 0.0..vmax)?;
-    cb.configure_mesh().disable_x_mesh().disable_x_axis().disable_y_mesh().y_desc("speed (m/s)").label_style(("sans-serif", 12)).draw()?;
+    cb.configure_mesh().disable_x_mesh().disable_x_axis().disable_y_mesh().y_desc(label).label_style(("sans-serif", 12)).draw()?;
     let steps = 100;
     cb.draw_series((0..steps).map(|k| {
         let (a, b) = (vmax * k as f64 / steps as f64, vmax * (k + 1) as f64 / steps as f64);
-        Rectangle::new([(0.0, a), (1.0, b)], colour(0.5 * (a + b)).filled())
+        Rectangle::new([(0.0, a), (1.0, b)], ViridisRGB::get_color_normalized(0.5 * (a + b), 0.0, vmax).filled())
     }))?;
-    root.present()?;
     Ok(())
 }
 
