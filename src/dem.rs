@@ -135,23 +135,16 @@ impl Dem {
     /// distance, ends included: (distance, x, y, z). Errors name the first point off the
     /// DEM.
     pub fn sample_line(&self, line: &[[f64; 2]], spacing: f64) -> Result<Vec<(f64, f64, f64, f64)>, String> {
-        let seg: Vec<f64> = line.windows(2).map(|w| ((w[1][0] - w[0][0]).powi(2) + (w[1][1] - w[0][1]).powi(2)).sqrt()).collect();
-        let total: f64 = seg.iter().sum();
+        let total: f64 = line.windows(2).map(|w| ((w[1][0] - w[0][0]).powi(2) + (w[1][1] - w[0][1]).powi(2)).sqrt()).sum();
         if total <= 0.0 {
             return Err("the line has zero length".into());
         }
         let n = ((total / spacing).round() as usize).max(1);
         let ds = total / n as f64;
-        let (mut k, mut start) = (0usize, 0.0);
         let mut out = Vec::with_capacity(n + 1);
         for m in 0..=n {
             let s = m as f64 * ds;
-            while k + 1 < seg.len() && s > start + seg[k] {
-                start += seg[k];
-                k += 1;
-            }
-            let t = if seg[k] > 0.0 { ((s - start) / seg[k]).clamp(0.0, 1.0) } else { 0.0 };
-            let (x, y) = (line[k][0] + t * (line[k + 1][0] - line[k][0]), line[k][1] + t * (line[k + 1][1] - line[k][1]));
+            let (x, y) = crate::terrain::point_along(line, s);
             let z = self.elevation(x, y).ok_or_else(|| {
                 let [a, b, c, d] = self.extent();
                 format!("the line leaves the DEM at distance {s:.2} m (x {x:.2}, y {y:.2}); the DEM's cell centres span x {a} to {c}, y {b} to {d}")

@@ -227,6 +227,7 @@ fn read_geometries(path: &Path, crs: &Crs, what: &str) -> Result<Vec<Geometry>, 
     Ok(out)
 }
 
+/// The (x, y) points of a ring or line string.
 fn ring(g: &Geometry) -> Vec<[f64; 2]> {
     let mut pts = Vec::new();
     g.get_points(&mut pts);
@@ -286,11 +287,7 @@ pub fn read_line(path: &Path, crs: &Crs) -> Result<Vec<[f64; 2]>, String> {
     let geoms = read_geometries(path, crs, "line")?;
     let g = &geoms[0];
     let pts = match geometry_type_flatten(g.geometry_type()) {
-        t if t == wkbLineString => {
-            let mut pts = Vec::new();
-            g.get_points(&mut pts);
-            pts.into_iter().map(|(x, y, _)| [x, y]).collect()
-        }
+        t if t == wkbLineString => ring(g),
         t if t == wkbMultiLineString && g.geometry_count() == 1 => ring(&g.get_geometry(0)),
         _ => return Err(format!("{}: its first feature is a {}, not one line string", path.display(), g.geometry_name())),
     };

@@ -741,15 +741,7 @@ impl Georeference {
     /// segments).
     pub fn map(&self, x: f64) -> (f64, f64) {
         if let Some(path) = &self.path {
-            let mut start = 0.0;
-            for (k, w) in path.windows(2).enumerate() {
-                let l = ((w[1][0] - w[0][0]).powi(2) + (w[1][1] - w[0][1]).powi(2)).sqrt();
-                if x <= start + l || k + 2 == path.len() {
-                    let t = (x - start) / l;
-                    return (w[0][0] + t * (w[1][0] - w[0][0]), w[0][1] + t * (w[1][1] - w[0][1]));
-                }
-                start += l;
-            }
+            return crate::terrain::point_along(path, x);
         }
         let (o, a) = (self.origin.unwrap_or_default(), self.azimuth_deg.unwrap_or_default().to_radians());
         (o[0] + x * a.sin(), o[1] + x * a.cos())

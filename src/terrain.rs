@@ -179,6 +179,23 @@ impl Profile {
     }
 }
 
+/// The point at distance `s` along a polyline from its first vertex (past its ends,
+/// along its end segments); zero-length segments are skipped. Shared by a profile's
+/// map path (`Georeference::map`) and a DEM sampled along a thalweg.
+pub fn point_along(path: &[[f64; 2]], s: f64) -> (f64, f64) {
+    let last = path.len() - 1;
+    let mut start = 0.0;
+    for (k, w) in path.windows(2).enumerate() {
+        let l = ((w[1][0] - w[0][0]).powi(2) + (w[1][1] - w[0][1]).powi(2)).sqrt();
+        if l > 0.0 && (s <= start + l || k + 1 == last) {
+            let t = (s - start) / l;
+            return (w[0][0] + t * (w[1][0] - w[0][0]), w[0][1] + t * (w[1][1] - w[0][1]));
+        }
+        start += l;
+    }
+    (path[last][0], path[last][1])
+}
+
 /// Whether (x, z) lies inside the polygon (even-odd rule).
 pub fn inside_polygon(poly: &[[f64; 2]], x: f64, z: f64) -> bool {
     let mut inside = false;
