@@ -56,7 +56,7 @@ fn check_in<const D: usize>(s: Scene, args: &CheckArgs) -> Result<()> {
             dem.crs.name,
             dem.crs.epsg.map(|e| format!(" (EPSG:{e})")).unwrap_or_default()
         );
-        let released = p.n_fluid as f64 * sim.scene.resolution.dx.powi(D as i32);
+        let released = p.n_fluid as f64 * p.particle_volume();
         let volume = if released >= 1.0 { format!("{released:.1}") } else { format!("{released:.3e}") };
         crate::outln!("release    {volume} m^3 ({} particles of dx^3)", p.n_fluid);
     }

@@ -405,7 +405,7 @@ fn run_in<const D: usize>(scene: Scene, opts: &RunOptions) -> Result<(Summary, O
         stopped_at_s: stop_time(&bulk),
         kinetic_energy: energy,
         along_x: along,
-        volume: maps.as_ref().map(|m| m.balance(sim.lost_particles() as f64 * sim.scene.resolution.dx.powi(D as i32))),
+        volume: maps.as_ref().map(|m| m.balance(sim.lost_particles() as f64 * sim.particles.particle_volume())),
         ppe: PpeSummary {
             iterations_mean: sim.ppe_iterations_total as f64 / steps as f64,
             iterations_max: totals.ppe_iterations_max,

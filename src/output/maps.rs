@@ -47,17 +47,17 @@ impl Maps {
         let dem = sim.scene.dem.as_ref()?;
         let grid = dem.surface.grid.clone();
         let dx = sim.scene.resolution.dx;
-        let released = sim.particles.n_fluid as f64 * dx.powi(D as i32);
-        Some(Maps::on_grid(grid, dx, D, sim.scene.output.arrival_depth.unwrap_or(0.5 * dx), released))
+        let volume = sim.particles.particle_volume();
+        Some(Maps::on_grid(grid, dx, volume, sim.scene.output.arrival_depth.unwrap_or(0.5 * dx), sim.particles.n_fluid as f64 * volume))
     }
 
-    /// Empty maps on `grid` for particles of spacing dx in D dimensions.
-    fn on_grid(grid: Grid, dx: f64, dim: usize, arrival_depth: f64, released_volume: f64) -> Maps {
+    /// Empty maps on `grid` for particles of spacing dx and volume `volume`.
+    fn on_grid(grid: Grid, dx: f64, volume: f64, arrival_depth: f64, released_volume: f64) -> Maps {
         let n = grid.width * grid.height;
         let reach = (dx.max(grid.transform[1].abs()), dx.max(grid.transform[5].abs()));
         Maps {
             grid,
-            volume: dx.powi(dim as i32),
+            volume,
             reach,
             arrival_depth,
             flow_depth: vec![0.0; n],
@@ -183,7 +183,7 @@ mod tests {
     fn maps(cell: f64, dx: f64) -> Maps {
         let (w, h) = (10, 8);
         let grid = Grid { width: w, height: h, transform: [0.0, cell, 0.0, h as f64 * cell, 0.0, -cell], values: vec![0.0; w * h] };
-        Maps::on_grid(grid, dx, 3, 0.5 * dx, 0.0)
+        Maps::on_grid(grid, dx, dx.powi(3), 0.5 * dx, 0.0)
     }
 
     #[test]

@@ -78,6 +78,11 @@ impl<const D: usize> Particles<D> {
         self.len() - self.n_fluid
     }
 
+    /// The volume a particle stands for, dx^D (m^2 per metre of depth in 2D).
+    pub fn particle_volume(&self) -> f64 {
+        self.spacing.powi(D as i32)
+    }
+
     /// Largest fluid speed.
     pub fn max_speed(&self) -> f64 {
         self.v[..self.n_fluid].par_iter().map(|v| v.norm()).reduce(|| 0.0, f64::max)
