@@ -128,6 +128,17 @@ const fn var<const D: usize>(
     }
 }
 
+/// A DEM run's map variable (3D only).
+const fn map_var<const D: usize>(
+    name: &'static str,
+    long_name: &'static str,
+    units: &'static str,
+    shape: Shape,
+    value: for<'a> fn(&FrameSource<'a, D>) -> Values<'a>,
+) -> OutputVar<D> {
+    OutputVar { dims: Dims::Only3, ..var(name, long_name, units, shape, value) }
+}
+
 fn array(v: &[f64]) -> Values<'_> {
     Values::Array(Cow::Borrowed(v))
 }
@@ -318,43 +329,39 @@ impl<const D: usize> Table<D> {
         },
         var("deposit_thickness", "deposit thickness at the latest frame", "m", Shape::Grid, |s| array(&s.along.deposit_thickness)),
         // DEM runs: the same products as maps on the DEM's grid (see `maps`).
+        map_var("flow_depth", "flow depth: fluid volume over the cell per unit map area", "m", Shape::MapFrame, |s| {
+            array(&maps(s).flow_depth)
+        }),
         OutputVar {
-            dims: Dims::Only3,
-            ..var("flow_depth", "flow depth: fluid volume over the cell per unit map area", "m", Shape::MapFrame, |s| {
-                array(&maps(s).flow_depth)
+            restart: true,
+            ..map_var("max_flow_depth", "largest flow depth over the run so far", "m", Shape::Map, |s| array(&maps(s).max_flow_depth))
+        },
+        OutputVar {
+            restart: true,
+            ..map_var("max_speed", "largest depth-averaged fluid speed over the run so far", "m s-1", Shape::Map, |s| {
+                array(&maps(s).max_speed)
             })
         },
         OutputVar {
             restart: true,
-            dims: Dims::Only3,
-            ..var("max_flow_depth", "largest flow depth over the run so far", "m", Shape::Map, |s| array(&maps(s).max_flow_depth))
+            ..map_var(
+                "max_pressure",
+                "largest fluid pressure in the column over the run so far (the load on the bed)",
+                "Pa",
+                Shape::Map,
+                |s| array(&maps(s).max_pressure),
+            )
         },
         OutputVar {
             restart: true,
-            dims: Dims::Only3,
-            ..var("max_speed", "largest depth-averaged fluid speed over the run so far", "m s-1", Shape::Map, |s| array(&maps(s).max_speed))
-        },
-        OutputVar {
-            restart: true,
-            dims: Dims::Only3,
-            ..var("max_pressure", "largest fluid pressure in the column over the run so far (the load on the bed)", "Pa", Shape::Map, |s| {
-                array(&maps(s).max_pressure)
-            })
-        },
-        OutputVar {
-            restart: true,
-            dims: Dims::Only3,
             missing: Some("NaN where the flow never reached output.arrival_depth (the global attribute arrival_depth_m)"),
-            ..var("arrival_time", "simulated time when the flow depth first reached the arrival depth", "s", Shape::Map, |s| {
+            ..map_var("arrival_time", "simulated time when the flow depth first reached the arrival depth", "s", Shape::Map, |s| {
                 array(&maps(s).arrival_time)
             })
         },
-        OutputVar {
-            dims: Dims::Only3,
-            ..var("deposit_thickness", "flow depth at the latest frame (the deposit, once the flow is at rest)", "m", Shape::Map, |s| {
-                array(&maps(s).flow_depth)
-            })
-        },
+        map_var("deposit_thickness", "flow depth at the latest frame (the deposit, once the flow is at rest)", "m", Shape::Map, |s| {
+            array(&maps(s).flow_depth)
+        }),
     ];
 }
 
