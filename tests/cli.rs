@@ -1,5 +1,6 @@
 //! The command line: PETSc options pass through, diverged solves stop the run with the
 //! reason, NetCDF output is written, existing output is not overwritten.
+mod common;
 use std::path::PathBuf;
 use std::process::Command;
 
@@ -10,11 +11,7 @@ fn runout() -> Command {
 }
 
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("runout-cli-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    let p = d.join(name);
-    let _ = std::fs::remove_file(&p);
-    p
+    common::tmp("cli", name)
 }
 
 /// Runs `cmd`, which writes its summary to `summary`, asserts that it succeeded, and

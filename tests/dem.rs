@@ -8,15 +8,11 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 fn runout() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_runout"))
+    common::runout()
 }
 
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("runout-dem-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    let p = d.join(name);
-    let _ = std::fs::remove_file(&p);
-    p
+    common::tmp("dem", name)
 }
 
 fn ok(c: &mut Command) -> String {

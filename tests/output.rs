@@ -1,20 +1,17 @@
 //! The NetCDF output survives interruption: a SIGKILL at any moment leaves a file that
 //! opens with the frames synced before it (equal to the uninterrupted run's), Ctrl-C
 //! closes the file and writes the summary, and a restart continues the run.
+mod common;
 use std::path::PathBuf;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
 fn runout() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_runout"))
+    common::runout()
 }
 
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("runout-output-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    let p = d.join(name);
-    let _ = std::fs::remove_file(&p);
-    p
+    common::tmp("output", name)
 }
 
 /// The slope release, `end` s long with a frame every 0.05 s.

@@ -90,15 +90,11 @@ fn channel_dam_break_reproduces_the_2d_front() {
 }
 
 fn runout() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_runout"))
+    common::runout()
 }
 
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("runout-3d-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    let p = d.join(name);
-    let _ = std::fs::remove_file(&p);
-    p
+    common::tmp("3d", name)
 }
 
 #[test]

@@ -16,6 +16,21 @@ pub fn init() -> std::sync::MutexGuard<'static, ()> {
     guard
 }
 
+/// The runout binary under test.
+pub fn runout() -> std::process::Command {
+    std::process::Command::new(env!("CARGO_BIN_EXE_runout"))
+}
+
+/// A path `name` in this test binary's own temporary folder (runout-TAG-PID), with no
+/// file left at it.
+pub fn tmp(tag: &str, name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("runout-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    let p = d.join(name);
+    let _ = std::fs::remove_file(&p);
+    p
+}
+
 pub fn case(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("cases").join(name)
 }
