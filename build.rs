@@ -31,16 +31,18 @@ fn main() {
             "Petsc(Initialize|Finalize|Initialized|PushErrorHandler|ReturnErrorHandler|ErrorMessage|OptionsSetValue|OptionsClearValue|OptionsUsed|OptionsHasName|OptionsLeft|OptionsAllUsed|OptionsLeftGet|OptionsLeftRestore|OptionsGetAll|OptionsInsertString|Free|ViewerBinaryOpen|ViewerDestroy)",
         )
         .allowlist_function(
-            "Mat(Create|SetType|Load|DiagonalSet|CreateSeqAIJ|CreateSeqAIJWithArrays|Duplicate|SeqAIJSetPreallocationCSR|Destroy|SetNullSpace|NullSpaceCreate|NullSpaceDestroy|NullSpaceRemove|Mult|View|GetSize|IsSymmetric|SetOption)",
+            "Mat(Create|SetType|Load|DiagonalSet|CreateSeqAIJ|CreateMPIAIJWithArrays|GetLocalSize|CreateSeqAIJWithArrays|Duplicate|SeqAIJSetPreallocationCSR|Destroy|SetNullSpace|NullSpaceCreate|NullSpaceDestroy|NullSpaceRemove|Mult|View|GetSize|IsSymmetric|SetOption)",
         )
         .allowlist_function(
-            "Vec(Create|Load|CreateSeq|Destroy|GetArray|RestoreArray|GetArrayRead|RestoreArrayRead|Norm|GetSize|Duplicate|AXPY|View|Set)",
+            "Vec(Create|Load|CreateSeq|CreateMPI|GetLocalSize|Destroy|GetArray|RestoreArray|GetArrayRead|RestoreArrayRead|Norm|GetSize|Duplicate|AXPY|View|Set)",
         )
         .allowlist_function(
             "KSP(Create|Destroy|SetOperators|SetType|GetType|GetPC|SetTolerances|GetTolerances|SetInitialGuessNonzero|SetFromOptions|SetOptionsPrefix|Solve|GetIterationNumber|GetConvergedReason|GetConvergedReasonString|GetResidualNorm|SetReusePreconditioner|SetUp|SetNormType|GetNormType)",
         )
         .allowlist_function("PC(SetType|GetType|HYPRESetType|HYPREGetType|FactorSetMatSolverType)")
-        .allowlist_var("ompi_mpi_comm_self|PetscTrFree")
+        .allowlist_function("MPI_(Comm_rank|Comm_size|Allreduce|Alltoall|Alltoallv|Gatherv|Allgather|Barrier)")
+        .allowlist_var("ompi_mpi_comm_self|PETSC_COMM_WORLD|PetscTrFree")
+        .allowlist_var("ompi_mpi_(double|int|long_long_int|op_sum|op_max|op_min)")
         .allowlist_var("PETSC_DECIDE|PETSC_DEFAULT")
         .allowlist_type("NormType|KSPNormType|KSPConvergedReason|MatOption|PetscFileMode|PetscBool|InsertMode|MatDuplicateOption")
         .rustified_enum("NormType|KSPNormType|KSPConvergedReason|MatOption|PetscFileMode|PetscBool|InsertMode|MatDuplicateOption")

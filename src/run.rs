@@ -2,9 +2,10 @@
 //! and interruption.
 
 use crate::output::maps::Maps;
+use crate::petsc::mpi;
 use crate::output::netcdf::{read_restart, rewrite, Format, FrameDiagnostics, FrameWriter, OutputMeta};
 use crate::output::products::ProfileProducts;
-use crate::output::summary::{stop_time, ParticleCounts, PetscOptions, PpeSummary, Summary, ViscousSummary};
+use crate::output::summary::{stop_time, MpiSummary, ParticleCounts, PetscOptions, PpeSummary, Summary, ViscousSummary};
 use crate::scene::{Scene, DEFAULT_SCENE};
 use crate::simulation::{SimError, Simulation, StepReport};
 use crate::sph::pressure::ppe_file::PpeDump;
@@ -57,6 +58,10 @@ pub struct RunArgs {
     /// No progress bar and no result lines.
     #[arg(long, short)]
     pub quiet: bool,
+    /// Threads per process for the particle loops (default: the machine's cores shared
+    /// among the ranks mpirun starts on it, so that ranks x threads fit the cores).
+    #[arg(long, value_name = "N")]
+    pub threads: Option<usize>,
     /// PETSc options, after `--`.
     #[arg(last = true, value_name = "PETSC_OPTIONS")]
     pub petsc: Vec<String>,
@@ -66,15 +71,22 @@ pub struct RunArgs {
 /// prints the report; the exit code is the simulation's (130 when interrupted).
 pub fn command(args: RunArgs) -> Result<std::process::ExitCode> {
     use std::process::ExitCode;
-    let RunArgs { scene, out, summary, quiet, force, set, max_steps, restart, dump_ppe, dump_steps, petsc } = args;
+    let RunArgs { scene, out, summary, quiet, force, set, max_steps, restart, dump_ppe, dump_steps, petsc, threads } = args;
     use crate::output::files::{real_path, same_file, OutputDir, OutputFile};
+    set_threads(threads)?;
+    // Under mpirun rank 0 alone claims and writes the outputs; the others compute.
+    let root = mpi::launch_rank() == 0;
+    let (out, summary, quiet) = if root { (out, summary, quiet) } else { (None, None, true) };
+    if dump_ppe.is_some() && mpi::launch_size() > 1 {
+        bail!("--dump-ppe saves one process's systems: run it without mpirun (the saved systems then load under mpirun in `runout solvers --load`)");
+    }
     // Every output is claimed (checked, locked) before the scene is even read.
     let restart_real = restart.as_ref().map(|r| real_path(r).map(|p| (r.clone(), p))).transpose()?;
     let continues = |p: &std::path::Path| restart_real.as_ref().is_some_and(|(_, r)| real_path(p).is_ok_and(|q| same_file(&q, r)));
     let out_claim = match (&out, &restart_real) {
         (Some(o), _) => Some(OutputFile::claim(o, "--out", force, continues(o))?),
-        (None, Some((given, _))) => Some(OutputFile::claim(given, "--restart", true, true)?),
-        (None, None) => None,
+        (None, Some((given, _))) if root => Some(OutputFile::claim(given, "--restart", true, true)?),
+        _ => None,
     };
     let summary_claim = summary.as_ref().map(|s| OutputFile::claim_with(s, "--summary", force, false, true)).transpose()?;
     if let (Some(s), Some((given, r))) = (&summary_claim, &restart_real) {
@@ -92,6 +104,9 @@ pub fn command(args: RunArgs) -> Result<std::process::ExitCode> {
         None => (Scene::default_scene(), DEFAULT_SCENE.to_string(), "built-in default scene".to_string()),
     };
     crate::petsc::initialize(&petsc)?;
+    if mpi::rank() != mpi::launch_rank() {
+        bail!("MPI gave this process rank {} but the environment says {}", mpi::rank(), mpi::launch_rank());
+    }
     let command = std::env::args().collect::<Vec<_>>().join(" ");
     catch_interrupts()?;
     let dump_ppe = dump_ppe.map(|d| (d, dump_steps.into_iter().collect()));
@@ -132,10 +147,35 @@ pub fn command(args: RunArgs) -> Result<std::process::ExitCode> {
     }
 }
 
+/// Sizes rayon's pool: `threads`, or the cores shared among the ranks on this machine.
+/// Without mpirun and without the flag, rayon's own default (every core) stays.
+fn set_threads(threads: Option<usize>) -> Result<()> {
+    let ranks_here = mpi::launch_local_size();
+    let n = match threads {
+        Some(0) => bail!("--threads must be at least 1"),
+        Some(n) => n,
+        None if ranks_here > 1 => (std::thread::available_parallelism().map_or(1, |n| n.get()) / ranks_here).max(1),
+        None => return Ok(()),
+    };
+    rayon::ThreadPoolBuilder::new().num_threads(n).build_global().context("cannot size the thread pool")?;
+    Ok(())
+}
+
 /// The run's closing lines: counts, steps, PPE, run-out, rest, losses, stage times.
 fn print_report(sum: &Summary, origin: &str, out: Option<&std::path::Path>) {
     crate::outln!("scene      {} ({origin})", sum.scene);
     crate::outln!("particles  {} fluid, {} wall", sum.particles.fluid, sum.particles.wall);
+    if let Some(m) = &sum.mpi {
+        let wait: Vec<String> = m.wait_s.iter().map(|w| format!("{w:.2}")).collect();
+        crate::outln!(
+            "ranks      {} x {} threads; waited {} s; {} rebalances, {} migrations",
+            m.ranks,
+            m.threads_per_rank,
+            wait.join(" / "),
+            m.rebalances,
+            m.migrated
+        );
+    }
     crate::outln!("steps      {} to t = {:.4} s in {:.2} s wall", sum.steps, sum.sim_time_s, sum.wall_time_s);
     crate::outln!(
         "PPE        {} + {}: {:.1} iterations mean, {} max",
@@ -259,23 +299,27 @@ fn run_in<const D: usize>(scene: Scene, opts: &RunOptions) -> Result<(Summary, O
             let mut history =
                 vec![format!("restarted at t = {} s (frame {}) from {} by: {}", r.state.time, r.frames - 1, from.display(), opts.command)];
             history.extend(r.warnings.iter().map(|w| format!("  restart warning: {w}")));
-            // The frames so far go into a fresh classic (live) copy under a temporary name,
-            // renamed over the target: a torn last frame is left behind, a finished
-            // NetCDF-4 file becomes appendable again without risk to it, and a kill at any
-            // moment leaves either the old file or the new one.
-            let target = opts.out.clone().unwrap_or_else(|| from.clone());
-            let tmp = crate::output::files::temp_beside(&target, "restart");
-            let copied = rewrite(from, &tmp, Format::Classic, r.frames, &[])
-                .and_then(|_| std::fs::rename(&tmp, &target).with_context(|| format!("cannot move {} into place", target.display())));
-            if let Err(e) = copied {
-                let _ = std::fs::remove_file(&tmp);
-                return Err(e.context(format!("cannot restart from {}", from.display())));
+            if mpi::rank() != 0 {
+                None
+            } else {
+                // The frames so far go into a fresh classic (live) copy under a temporary name,
+                // renamed over the target: a torn last frame is left behind, a finished
+                // NetCDF-4 file becomes appendable again without risk to it, and a kill at any
+                // moment leaves either the old file or the new one.
+                let target = opts.out.clone().unwrap_or_else(|| from.clone());
+                let tmp = crate::output::files::temp_beside(&target, "restart");
+                let copied = rewrite(from, &tmp, Format::Classic, r.frames, &[])
+                    .and_then(|_| std::fs::rename(&tmp, &target).with_context(|| format!("cannot move {} into place", target.display())));
+                if let Err(e) = copied {
+                    let _ = std::fs::remove_file(&tmp);
+                    return Err(e.context(format!("cannot restart from {}", from.display())));
+                }
+                let w = FrameWriter::append(&target, &sim, history)?;
+                if w.frames() != r.frames {
+                    bail!("{} changed while it was read", from.display());
+                }
+                Some(w)
             }
-            let w = FrameWriter::append(&target, &sim, history)?;
-            if w.frames() != r.frames {
-                bail!("{} changed while it was read", from.display());
-            }
-            Some(w)
         }
         None => {
             products.frame(&sim);
@@ -310,15 +354,20 @@ fn run_in<const D: usize>(scene: Scene, opts: &RunOptions) -> Result<(Summary, O
     };
     // The step reports over the run, and since the previous frame.
     let (mut totals, mut since_frame) = (StepTotals::default(), StepTotals::default());
+    let mut output_s = 0.0;
     let mut next_out = interval;
     while next_out <= sim.time + 1e-9 * interval {
         next_out += interval;
     }
     let steps_before = sim.step;
     let mut outcome = Outcome::Completed;
+    // Under mpirun: from here each rank holds its slab (rank 0 also the whole layout).
+    sim.distribute()?;
     // A step counts as reaching an output time within a small fraction of dt.
     while sim.time < end - 1e-9 * interval {
-        if INTERRUPTED.load(Ordering::SeqCst) {
+        // Every rank stops at the same step (mpirun forwards a Ctrl-C to every rank, not
+        // at the same instant).
+        if mpi::any(INTERRUPTED.load(Ordering::SeqCst)) {
             outcome = Outcome::Interrupted;
             break;
         }
@@ -337,29 +386,48 @@ fn run_in<const D: usize>(scene: Scene, opts: &RunOptions) -> Result<(Summary, O
         let wall_s = t_step.elapsed().as_secs_f64();
         totals.add(&rep, wall_s);
         since_frame.add(&rep, wall_s);
-        // Envelopes every step: peaks between frames count.
-        products.frame(&sim);
-        if let Some(m) = maps.as_mut() {
-            m.update(&sim);
-        }
-        if sim.time >= target - 1e-6 * rep.dt {
+        let frame = sim.time >= target - 1e-6 * rep.dt;
+        if frame {
             sim.start_afresh();
+        }
+        // Envelopes every step (peaks between frames count), frames at output times: on
+        // the whole layout, which under mpirun rank 0 gathers (the others get None).
+        let diag = since_frame.frame_diagnostics(rep.dt);
+        let done = sim.on_whole(frame, |sim| -> Result<bool> {
+            products.frame(sim);
+            if let Some(m) = maps.as_mut() {
+                m.update(sim);
+            }
+            if !frame {
+                return Ok(false);
+            }
             front.push([sim.time, sim.front()]);
             energy.push([sim.time, sim.kinetic_energy()]);
             bulk.push([sim.time, sim.kinetic_energy_bulk()]);
             if let Some(w) = writer.as_mut() {
-                let diag = since_frame.frame_diagnostics(rep.dt);
                 let tw = Instant::now();
-                w.write_frame(&sim, &products, maps.as_ref(), &diag).context("writing NetCDF frame")?;
-                sim.timings.output += tw.elapsed().as_secs_f64();
+                w.write_frame(sim, &products, maps.as_ref(), &diag).context("writing NetCDF frame")?;
+                output_s += tw.elapsed().as_secs_f64();
             }
+            Ok(sim.scene.time.stop_at_rest && stop_time(&bulk).is_some())
+        });
+        let (stop, failed) = match done {
+            Some(Ok(stop)) => (stop, None),
+            Some(Err(e)) => (true, Some(e)),
+            None => (false, None),
+        };
+        if frame {
             since_frame = StepTotals::default();
             while next_out <= sim.time + 1e-6 * rep.dt {
                 next_out += interval;
             }
-            if sim.scene.time.stop_at_rest && stop_time(&bulk).is_some() {
-                break;
+        }
+        // Rank 0 decides (the rest criterion, a failed write) for every rank.
+        if mpi::any(stop) {
+            if let Some(e) = failed {
+                return Err(e);
             }
+            break;
         }
         bar.set_position(((sim.time / end) * 1000.0) as u64);
         bar.set_message(format!(
@@ -372,6 +440,7 @@ fn run_in<const D: usize>(scene: Scene, opts: &RunOptions) -> Result<(Summary, O
             rep.ppe_iterations
         ));
     }
+    sim.timings.output += output_s;
     bar.finish_and_clear();
     if let Some(w) = writer {
         let tw = Instant::now();
@@ -388,9 +457,11 @@ fn run_in<const D: usize>(scene: Scene, opts: &RunOptions) -> Result<(Summary, O
             sim.time, sim.step
         )),
     };
+    let lost = sim.lost_particles();
     let summary = Summary {
+        mpi: sim.decomposition_stats().map(|d| MpiSummary::gathered(d, rayon::current_num_threads())),
         scene: sim.scene.name.clone(),
-        particles: ParticleCounts { fluid: sim.particles.n_fluid, wall: sim.particles.n_wall(), lost: sim.lost_particles() },
+        particles: ParticleCounts { fluid: sim.particle_counts().0, wall: sim.particle_counts().1, lost: sim.lost_particles() },
         steps: sim.step,
         sim_time_s: sim.time,
         wall_time_s: started.elapsed().as_secs_f64(),
@@ -405,7 +476,7 @@ fn run_in<const D: usize>(scene: Scene, opts: &RunOptions) -> Result<(Summary, O
         stopped_at_s: stop_time(&bulk),
         kinetic_energy: energy,
         along_x: along,
-        volume: maps.as_ref().map(|m| m.balance(sim.lost_particles() as f64 * sim.particles.particle_volume())),
+        volume: maps.as_ref().map(|m| m.balance(lost as f64 * sim.particles.particle_volume())),
         ppe: PpeSummary {
             iterations_mean: sim.ppe_iterations_total as f64 / steps as f64,
             iterations_max: totals.ppe_iterations_max,

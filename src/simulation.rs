@@ -31,6 +31,9 @@ use crate::sph::pressure::shao_lo::free_surface::DeficiencyTable;
 use crate::sph::pressure::shao_lo::source::SourceTerm;
 use crate::sph::pressure::shao_lo::ShaoLo;
 use crate::sph::pressure::{PressureScheme, PressureSchemeKind, ProjectionReport, ProjectionStep, StepStart};
+use crate::petsc::mpi;
+use crate::sph::core::halo::{Ghosts, Halo};
+use crate::sph::decomposition::{Carried, Decomposition, DecompositionStats};
 use std::time::Instant;
 
 pub use crate::sph::error::SimError;
@@ -53,6 +56,10 @@ pub struct Timings {
     pub output: f64,
     /// Everything else: predictor and corrector updates, wall pressures, pressure gradient.
     pub other: f64,
+    /// Under mpirun: migration, rebalancing and the ghosts gathered at each step's start.
+    pub exchange: f64,
+    /// Under mpirun: the particles gathered on rank 0 for the products and output frames.
+    pub gather: f64,
     /// Seconds in each non-pressure force of the predictor (part of `other`); only the
     /// forces a scene runs appear.
     pub forces: std::collections::BTreeMap<&'static str, f64>,
@@ -117,6 +124,23 @@ pub struct Simulation<const D: usize> {
     cfl_warned: bool,
     /// Seconds booked by stages nested in the one running (see `stage`).
     nested_s: f64,
+    /// This rank's share of the particles under mpirun with more than one rank.
+    domain: Option<Decomposition<D>>,
+    /// Every fluid particle owned (one process).
+    serial_halo: Halo,
+    /// Rank 0 under mpirun: the whole layout, filled from every rank for the output.
+    whole: Option<Whole<D>>,
+    /// Fluid and wall particles of the whole layout.
+    counts: (usize, usize),
+}
+
+/// The whole layout's per-particle state on rank 0 (see `Simulation::on_whole`).
+struct Whole<const D: usize> {
+    particles: Particles<D>,
+    eta: Vec<f64>,
+    shear: Vec<f64>,
+    frozen: Vec<Option<Vector<D>>>,
+    lost: usize,
 }
 
 impl<const D: usize> Simulation<D> {
@@ -162,6 +186,9 @@ impl<const D: usize> Simulation<D> {
                             .viscous
                             .rebuild_preconditioner_every
                             .unwrap_or_else(|| crate::params::number("viscous.rebuild_preconditioner_every") as u32);
+                        // Under mpirun the rows move between ranks every step: a kept
+                        // hierarchy would no longer match its rows.
+                        let every = if mpi::distributed() { 1 } else { every };
                         Some(ImplicitViscosity::new(rtol, every, D)?)
                     }
                     ViscousScheme::Explicit => {
@@ -184,7 +211,10 @@ impl<const D: usize> Simulation<D> {
         stepper.check_fixed(g).map_err(SimError::Setup)?;
         let pressure: Box<dyn PressureScheme<D>> = match scene.pressure.scheme {
             PressureSchemeKind::ShaoLo => Box::new(ShaoLo::new(
-                &scene.solver,
+                &crate::scene::Solver {
+                    rebuild_preconditioner_every: if mpi::distributed() { 1 } else { scene.solver.rebuild_preconditioner_every },
+                    ..scene.solver.clone()
+                },
                 SourceTerm { kind: scene.pressure.source, relaxation: scene.pressure.relaxation },
                 scene.pressure.gradient,
                 scene.free_surface.threshold,
@@ -202,7 +232,13 @@ impl<const D: usize> Simulation<D> {
             crate::errln!("warning: {msg}");
             warnings.push(msg);
         }
+        let counts = (particles.n_fluid, particles.n_wall());
+        let serial_halo = Halo::serial(particles.n_fluid);
         Ok(Simulation {
+            domain: None,
+            serial_halo,
+            whole: None,
+            counts,
             shifting: scene.shifting.map(|s| Shifting { model: s.model, coefficient: s.coefficient() }),
             scene,
             particles,
@@ -293,9 +329,119 @@ impl<const D: usize> Simulation<D> {
         self.rheology.as_ref().and_then(|r| r.implicit.as_ref()).map(|s| (s.ksp_type(), s.pc_type()))
     }
 
-    /// Largest fluid speed.
+    /// Largest fluid speed (over every rank).
     pub fn u_max(&self) -> f64 {
-        self.particles.max_speed()
+        match &self.domain {
+            None => self.particles.max_speed(),
+            Some(d) => d.halo.max_owned(self.particles.v.iter().map(|v| v.norm())),
+        }
+    }
+
+    /// Fluid and wall particles of the whole scene (over every rank).
+    pub fn particle_counts(&self) -> (usize, usize) {
+        self.counts
+    }
+
+    /// What the decomposition did, under mpirun with more than one rank.
+    pub fn decomposition_stats(&self) -> Option<&DecompositionStats> {
+        self.domain.as_ref().map(|d| &d.stats)
+    }
+
+    /// Splits the particles across the ranks (under mpirun with more than one rank;
+    /// nothing otherwise). Every rank has laid out (and restored) the whole scene; from
+    /// here each keeps its slab and ghosts, and rank 0 keeps the whole layout for the
+    /// output.
+    pub fn distribute(&mut self) -> Result<(), SimError> {
+        if !mpi::distributed() || self.domain.is_some() {
+            return Ok(());
+        }
+        if self.dump.is_some() {
+            return Err(SimError::Setup("--dump-ppe runs on one process only (without mpirun)".into()));
+        }
+        if mpi::rank() == 0 {
+            self.whole = Some(Whole {
+                particles: self.particles.clone(),
+                eta: self.rheology.as_ref().map(|r| r.eta.clone()).unwrap_or_default(),
+                shear: self.rheology.as_ref().map(|r| r.shear.clone()).unwrap_or_default(),
+                frozen: self.outflow.as_ref().map(|o| o.frozen.clone()).unwrap_or_default(),
+                lost: 0,
+            });
+        }
+        let mut c = carried(&mut self.rheology, &mut self.outflow);
+        let d = Decomposition::new(&mut self.particles, &mut c, self.kernel.support(), self.kernel.h).map_err(SimError::Setup)?;
+        self.domain = Some(d);
+        self.rebuild_neighbours();
+        Ok(())
+    }
+
+    /// Runs `f` on the whole simulation: on one process on `self`; under mpirun on rank
+    /// 0, with every rank's owned particles gathered into the whole layout in global
+    /// order (wall pressures too when `walls`), and None on the other ranks.
+    pub fn on_whole<T>(&mut self, walls: bool, f: impl FnOnce(&Simulation<D>) -> T) -> Option<T> {
+        let Some(d) = self.domain.as_ref() else { return Some(f(self)) };
+        let t0 = Instant::now();
+        let records = {
+            let c = carried(&mut self.rheology, &mut self.outflow);
+            d.gather(&self.particles, &c, walls)
+        };
+        let Some(records) = records else {
+            self.timings.gather += t0.elapsed().as_secs_f64();
+            return None;
+        };
+        let mut whole = self.whole.take().expect("rank 0 keeps the whole layout");
+        {
+            let mut c = Carried {
+                eta: self.rheology.is_some().then_some(&mut whole.eta),
+                shear: self.rheology.is_some().then_some(&mut whole.shear),
+                frozen: self.outflow.is_some().then_some(&mut whole.frozen),
+            };
+            crate::sph::decomposition::write_gathered(&mut whole.particles, &mut c, &records);
+        }
+        whole.lost = whole.frozen.iter().filter(|f| f.is_some()).count();
+        // The closure sees a one-process simulation: no collective may run on rank 0 alone.
+        let domain = self.domain.take();
+        self.swap_whole(&mut whole);
+        self.timings.gather += t0.elapsed().as_secs_f64();
+        let out = f(self);
+        self.swap_whole(&mut whole);
+        self.domain = domain;
+        self.whole = Some(whole);
+        Some(out)
+    }
+
+    /// Exchanges the local state with the whole layout's (see `on_whole`).
+    fn swap_whole(&mut self, whole: &mut Whole<D>) {
+        std::mem::swap(&mut self.particles, &mut whole.particles);
+        if let Some(r) = self.rheology.as_mut() {
+            std::mem::swap(&mut r.eta, &mut whole.eta);
+            std::mem::swap(&mut r.shear, &mut whole.shear);
+        }
+        if let Some(o) = self.outflow.as_mut() {
+            std::mem::swap(&mut o.frozen, &mut whole.frozen);
+            std::mem::swap(&mut o.lost, &mut whole.lost);
+        }
+    }
+
+    /// The ghost pattern the numerics refresh through.
+    fn halo(&self) -> &Halo {
+        self.domain.as_ref().map_or(&self.serial_halo, |d| &d.halo)
+    }
+
+    fn rebuild_neighbours(&mut self) {
+        let p = &self.particles;
+        self.neighbours = NeighbourList::build_with_walls(&p.x, p.n_fluid, self.kernel.support(), &p.periods);
+    }
+
+    /// Under mpirun, the start of a step: particles migrate to the ranks whose slabs
+    /// they are in, the slabs are rebalanced when the counts drift apart, the ghosts
+    /// are gathered afresh and the neighbour list (which indexes them) is rebuilt at
+    /// x^n.
+    fn redistribute(&mut self) -> Result<(), SimError> {
+        let Some(d) = self.domain.as_mut() else { return Ok(()) };
+        let mut c = carried(&mut self.rheology, &mut self.outflow);
+        d.redistribute(&mut self.particles, &mut c).map_err(SimError::Setup)?;
+        self.rebuild_neighbours();
+        Ok(())
     }
 
     /// Largest x of a fluid particle still in the domain.
@@ -356,9 +502,13 @@ impl<const D: usize> Simulation<D> {
         Ok(())
     }
 
-    /// Fluid particles that have left the domain so far.
+    /// Fluid particles that have left the domain so far (over every rank).
     pub fn lost_particles(&self) -> usize {
-        self.outflow.as_ref().map_or(0, |o| o.lost())
+        match (&self.outflow, &self.domain) {
+            (None, _) => 0,
+            (Some(o), None) => o.lost(),
+            (Some(o), Some(d)) => mpi::sum_count((0..d.halo.n_owned).filter(|&i| o.is_lost(i)).count() as u64) as usize,
+        }
     }
 
     /// Kinetic energy of the bulk of the fluid: all but the fastest 1 % of the particles
@@ -381,6 +531,9 @@ impl<const D: usize> Simulation<D> {
 
     /// Advances one step, no further than `t_stop`.
     pub fn advance(&mut self, t_stop: f64) -> Result<StepReport, SimError> {
+        if self.domain.is_some() {
+            self.stage(Stage::Exchange, |s| s.redistribute())?;
+        }
         let (dt, limit) = self.stage(Stage::Other, |s| s.choose_dt(t_stop));
         let (start, viscous) = self.stage(Stage::Other, |s| s.predict(dt))?;
         self.stage(Stage::Neighbours, |s| s.find_neighbours());
@@ -400,7 +553,7 @@ impl<const D: usize> Simulation<D> {
             ppe_iterations: ppe.iterations,
             ppe_unknowns: ppe.unknowns,
             ppe_residual: ppe.residual,
-            surface_particles: density.surface.iter().filter(|&&s| s).count(),
+            surface_particles: mpi::sum_count(density.surface[..self.halo().n_owned].iter().filter(|&&s| s).count() as u64) as usize,
             viscous_iterations: viscous.0,
             viscous_residual: viscous.1,
             reused_preconditioner: ppe.reused,
@@ -470,12 +623,13 @@ impl<const D: usize> Simulation<D> {
         if self.rheology.is_some() {
             self.stage(Stage::Viscous, |s| {
                 let rs = s.rheology.as_mut().expect("checked above");
-                rs.update(&s.particles, &s.neighbours, &s.kernel, rho0, &mut accel);
+                let halo = s.domain.as_ref().map_or(&s.serial_halo, |d| &d.halo);
+                rs.update(&s.particles, &s.neighbours, &s.kernel, rho0, &mut accel, halo);
             });
         }
         // The force criterion must see the predictor's acceleration (gravity), not only
         // the net one: at rest the net acceleration vanishes but x* still moves dt^2 g.
-        let a_pred = accel.iter().map(|a| a.norm()).fold(0.0, f64::max);
+        let a_pred = self.halo().max_owned(accel.iter().map(|a| a.norm()));
         let p = &mut self.particles;
         let start = StepStart { x: p.x[..nf].to_vec(), v: p.v[..nf].to_vec(), a_pred };
         for (v, a) in p.v[..nf].iter_mut().zip(&accel) {
@@ -484,6 +638,9 @@ impl<const D: usize> Simulation<D> {
         let mut viscous = (0, 0.0);
         if self.rheology.as_ref().is_some_and(|r| r.implicit.is_some()) {
             viscous = self.stage(Stage::Viscous, |s| s.implicit_viscous_step(dt))?;
+        }
+        if let Some(d) = &self.domain {
+            d.halo.refresh_vectors(&mut self.particles.v[..nf]);
         }
         // x* leaves out gravity's dt^2 g: the PPE's wall mirror already carries the
         // hydrostatic part, and a source that also saw the fluid sink into the walls
@@ -500,7 +657,8 @@ impl<const D: usize> Simulation<D> {
     /// residual).
     fn implicit_viscous_step(&mut self, dt: f64) -> Result<(u32, f64), SimError> {
         let Some(rs) = self.rheology.as_mut() else { return Ok((0, 0.0)) };
-        let Some(stats) = rs.solve(&mut self.particles, &self.neighbours, &self.kernel, self.rho0, dt) else { return Ok((0, 0.0)) };
+        let halo = self.domain.as_ref().map_or(&self.serial_halo, |d| &d.halo);
+        let Some(stats) = rs.solve(&mut self.particles, &self.neighbours, &self.kernel, self.rho0, dt, halo) else { return Ok((0, 0.0)) };
         let stats = stats?;
         for s in &stats.components {
             SimError::check_solve("viscous", s, self.step + 1, self.time + dt)?;
@@ -518,7 +676,13 @@ impl<const D: usize> Simulation<D> {
     /// Stage 3: density at x*, raw (surface test, PPE source) and normalised.
     fn density(&mut self) -> DensityField {
         let nf = self.particles.n_fluid;
-        let density = DensityField::compute(&self.particles, &self.neighbours, &self.kernel, self.rho0, self.scene.free_surface.threshold);
+        let mut density =
+            DensityField::compute(&self.particles, &self.neighbours, &self.kernel, self.rho0, self.scene.free_surface.threshold);
+        if let Some(d) = &self.domain {
+            d.halo.refresh(&mut density.raw, Ghosts::Fluid);
+            d.halo.refresh(&mut density.normalised, Ghosts::Fluid);
+            d.halo.refresh_flags(&mut density.surface);
+        }
         self.particles.density[..nf].copy_from_slice(&density.normalised);
         density
     }
@@ -539,6 +703,8 @@ impl<const D: usize> Simulation<D> {
             time: self.time,
             dump: self.dump.as_mut(),
             scene_name: &self.scene.name,
+            halo: self.domain.as_ref().map_or(&self.serial_halo, |d| &d.halo),
+            global_id: self.domain.as_ref().map_or(&[], |d| d.gid.as_slice()),
         };
         let report = self.pressure.project(&mut step)?;
         let t = &report.times;
@@ -587,9 +753,19 @@ impl<const D: usize> Simulation<D> {
     }
 }
 
+/// The state beside `Particles` that travels with a particle between ranks.
+fn carried<'a, const D: usize>(rheology: &'a mut Option<RheologyStep>, outflow: &'a mut Option<Outflow<D>>) -> Carried<'a, D> {
+    let (eta, shear) = match rheology.as_mut() {
+        Some(r) => (Some(&mut r.eta), Some(&mut r.shear)),
+        None => (None, None),
+    };
+    Carried { eta, shear, frozen: outflow.as_mut().map(|o| &mut o.frozen) }
+}
+
 /// The stages a step's wall time is booked to (`Timings`).
 #[derive(Debug, Clone, Copy)]
 enum Stage {
+    Exchange,
     Neighbours,
     Density,
     Viscous,
@@ -600,6 +776,7 @@ enum Stage {
 impl Timings {
     fn book(&mut self, stage: Stage, seconds: f64) {
         let slot = match stage {
+            Stage::Exchange => &mut self.exchange,
             Stage::Neighbours => &mut self.neighbours,
             Stage::Density => &mut self.density,
             Stage::Viscous => &mut self.viscous,

@@ -68,6 +68,9 @@ pub struct PetscOptions {
 
 #[derive(Debug, Clone, Serialize)]
 pub struct Summary {
+    /// Under mpirun with more than one rank: the ranks and what the decomposition did.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mpi: Option<MpiSummary>,
     pub scene: String,
     pub particles: ParticleCounts,
     pub steps: u64,
@@ -111,4 +114,46 @@ pub struct Summary {
     pub warnings: Vec<String>,
     /// Set when the run stopped early; the message says why.
     pub error: Option<String>,
+}
+
+/// How a run under mpirun was shared out.
+#[derive(Debug, Clone, Serialize)]
+pub struct MpiSummary {
+    pub ranks: usize,
+    /// rayon threads in each rank's particle loops.
+    pub threads_per_rank: usize,
+    /// The slab axis (0: x, 1: y).
+    pub axis: usize,
+    /// Seconds each rank spent in runout's collectives: migration, ghost refreshes,
+    /// reductions, gathers, waiting for slower ranks included (PETSc's own messages,
+    /// inside the solves, are not).
+    pub wait_s: Vec<f64>,
+    /// Ghost fluid particles on each rank at the last step.
+    pub ghosts: Vec<usize>,
+    /// Times the slabs were moved to even out the owned counts.
+    pub rebalances: u32,
+    /// Owned particles that changed rank, over every rank.
+    pub migrated: u64,
+    /// Largest owned count over the mean, at the last step.
+    pub imbalance: f64,
+    /// Megabytes each rank sent in migrations and ghost exchanges.
+    pub sent_mb: Vec<f64>,
+}
+
+impl MpiSummary {
+    /// Collective: every rank's figures.
+    pub fn gathered(d: &crate::sph::decomposition::DecompositionStats, threads: usize) -> MpiSummary {
+        use crate::petsc::mpi;
+        MpiSummary {
+            ranks: d.ranks,
+            threads_per_rank: threads,
+            axis: d.axis,
+            wait_s: mpi::allgather(mpi::wait_seconds()),
+            ghosts: mpi::allgather(d.ghosts as f64).into_iter().map(|g| g as usize).collect(),
+            rebalances: d.rebalances,
+            migrated: mpi::sum_count(d.migrated),
+            imbalance: d.imbalance,
+            sent_mb: mpi::allgather(d.doubles_sent as f64 * 8e-6),
+        }
+    }
 }

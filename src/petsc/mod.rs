@@ -9,6 +9,7 @@
 #![allow(unsafe_code)]
 
 mod ffi;
+pub mod mpi;
 
 use std::ffi::{c_char, c_int, CStr, CString};
 use std::ptr;
@@ -108,6 +109,7 @@ pub fn initialize(options: &[String]) -> Result<()> {
     // terminal must not stop a simulation, so the signal goes back to being ignored and
     // writes to a closed pipe fail quietly instead.
     ignore_sigpipe();
+    mpi::init();
     *rt = Some(Runtime { _args: args, _argv: argv, finalized: false });
     Ok(())
 }
@@ -210,10 +212,14 @@ pub fn all_options() -> String {
     }
 }
 
-/// A sequential AIJ (CSR) matrix, its arrays PETSc's own.
+/// An AIJ (CSR) matrix, its arrays PETSc's own: sequential on one rank, MPIAIJ with
+/// each rank's rows on that rank under mpirun.
 pub struct Mat {
     raw: ffi::Mat,
+    /// Rows of the whole matrix.
     n: usize,
+    /// Rows this rank owns (n on one rank).
+    n_local: usize,
 }
 
 impl Mat {
@@ -251,11 +257,55 @@ impl Mat {
             ffi::MatDestroy(&mut view);
             copied?;
         }
-        Ok(Mat { raw, n })
+        Ok(Mat { raw, n, n_local: n })
     }
 
+    /// This rank's rows of a matrix distributed by rows (`n_local` consecutive rows,
+    /// in rank order): CSR arrays with global column indices. On one rank, `from_csr`;
+    /// under mpirun an MPIAIJ matrix (MatCreateMPIAIJWithArrays copies the arrays, and
+    /// takes a row's columns in any order). The column layout is the row layout.
+    pub fn from_local_csr(n_local: usize, row_ptr: &[i32], cols: &[i32], vals: &[f64]) -> Result<Mat> {
+        if !mpi::distributed() {
+            return Mat::from_csr(n_local, row_ptr, cols, vals);
+        }
+        assert_eq!(row_ptr.len(), n_local + 1, "CSR row pointer length");
+        assert_eq!(cols.len(), vals.len(), "CSR columns and values");
+        assert_eq!(*row_ptr.last().unwrap() as usize, cols.len(), "CSR row pointer end");
+        let mut raw: ffi::Mat = ptr::null_mut();
+        // SAFETY: the arrays have the lengths asserted above; PETSc copies them before
+        // returning. Collective over PETSC_COMM_WORLD.
+        unsafe {
+            check(
+                ffi::MatCreateMPIAIJWithArrays(
+                    mpi::comm(),
+                    n_local as i32,
+                    n_local as i32,
+                    ffi::PETSC_DECIDE as ffi::PetscInt,
+                    ffi::PETSC_DECIDE as ffi::PetscInt,
+                    row_ptr.as_ptr(),
+                    cols.as_ptr(),
+                    vals.as_ptr(),
+                    &mut raw,
+                ),
+                "MatCreateMPIAIJWithArrays",
+            )?;
+        }
+        let mut m = Mat { raw, n: 0, n_local };
+        let (mut rows, mut columns): (ffi::PetscInt, ffi::PetscInt) = (0, 0);
+        // SAFETY: valid matrix; plain out-parameters.
+        check(unsafe { ffi::MatGetSize(m.raw, &mut rows, &mut columns) }, "MatGetSize")?;
+        m.n = rows as usize;
+        Ok(m)
+    }
+
+    /// Rows of the whole matrix (over every rank).
     pub fn size(&self) -> usize {
         self.n
+    }
+
+    /// Rows this rank owns.
+    pub fn local_size(&self) -> usize {
+        self.n_local
     }
 
     /// Declares that constants lie in the null space (a closed domain's pure-Neumann PPE).
@@ -263,7 +313,7 @@ impl Mat {
         let mut nsp: ffi::MatNullSpace = ptr::null_mut();
         // SAFETY: valid matrix; the null space is reference-counted by PETSc.
         unsafe {
-            check(ffi::MatNullSpaceCreate(comm_self(), ffi::PetscBool::PETSC_TRUE, 0, ptr::null(), &mut nsp), "MatNullSpaceCreate")?;
+            check(ffi::MatNullSpaceCreate(mpi::comm(), ffi::PetscBool::PETSC_TRUE, 0, ptr::null(), &mut nsp), "MatNullSpaceCreate")?;
             let r = check(ffi::MatSetNullSpace(self.raw, nsp), "MatSetNullSpace");
             ffi::MatNullSpaceDestroy(&mut nsp);
             r
@@ -332,7 +382,7 @@ impl BinaryFile {
         // every path; MatLoad sizes it from the file.
         unsafe {
             check(ffi::MatCreate(comm_self(), &mut raw), "MatCreate")?;
-            let mut m = Mat { raw, n: 0 };
+            let mut m = Mat { raw, n: 0, n_local: 0 };
             check(ffi::MatSetType(m.raw, c"seqaij".as_ptr()), "MatSetType")?;
             check(ffi::MatLoad(m.raw, self.raw), "MatLoad")?;
             let (mut rows, mut cols): (ffi::PetscInt, ffi::PetscInt) = (0, 0);
@@ -341,6 +391,7 @@ impl BinaryFile {
                 return Err(PetscError { code: -1, call: "MatLoad", message: format!("the matrix is {rows} x {cols}, not square") });
             }
             m.n = rows as usize;
+            m.n_local = rows as usize;
             Ok(m)
         }
     }
@@ -375,17 +426,24 @@ pub fn insert_options(text: &str) -> Result<()> {
     check(unsafe { ffi::PetscOptionsInsertString(ptr::null_mut(), t.as_ptr()) }, "PetscOptionsInsertString")
 }
 
-/// A sequential PETSc vector.
+/// A PETSc vector: sequential on one rank; under mpirun distributed like the
+/// matrices, this rank holding `n` consecutive entries.
 pub struct Vector {
     raw: ffi::Vec,
+    /// Entries held here (all of them on one rank).
     n: usize,
 }
 
 impl Vector {
+    /// A vector of which this rank holds `n` entries.
     pub fn new(n: usize) -> Result<Vector> {
         let mut raw: ffi::Vec = ptr::null_mut();
-        // SAFETY: creates a new vector owned by the returned value.
-        check(unsafe { ffi::VecCreateSeq(comm_self(), n as i32, &mut raw) }, "VecCreateSeq")?;
+        // SAFETY: creates a new vector owned by the returned value (collective under mpirun).
+        if mpi::distributed() {
+            check(unsafe { ffi::VecCreateMPI(mpi::comm(), n as i32, ffi::PETSC_DECIDE as ffi::PetscInt, &mut raw) }, "VecCreateMPI")?;
+        } else {
+            check(unsafe { ffi::VecCreateSeq(comm_self(), n as i32, &mut raw) }, "VecCreateSeq")?;
+        }
         Ok(Vector { raw, n })
     }
 
@@ -395,6 +453,7 @@ impl Vector {
         Ok(v)
     }
 
+    /// Entries held on this rank.
     pub fn len(&self) -> usize {
         self.n
     }
@@ -500,7 +559,8 @@ impl SolveStats {
 /// A Krylov solver with its preconditioner.
 pub struct Ksp {
     raw: ffi::KSP,
-    size: Option<usize>,
+    /// (rows, rows on this rank) of the operator.
+    size: Option<(usize, usize)>,
     prefix: String,
     defaults: KspDefaults,
     /// The options give -ksp_atol: `set_atol` leaves it alone.
@@ -520,7 +580,7 @@ impl Ksp {
         let mut raw: ffi::KSP = ptr::null_mut();
         // SAFETY: creates a KSP owned by the returned value; strings outlive the calls.
         unsafe {
-            check(ffi::KSPCreate(comm_self(), &mut raw), "KSPCreate")?;
+            check(ffi::KSPCreate(mpi::comm(), &mut raw), "KSPCreate")?;
             let mut ksp =
                 Ksp { raw, size: None, prefix: prefix.to_string(), defaults: defaults.clone(), atol_given: false, true_norm: false };
             if !prefix.is_empty() {
@@ -589,11 +649,14 @@ impl Ksp {
     /// that has been used, and KSPReset does not clear every preconditioner's state
     /// (GAMG keeps its sizes), so a size change builds a fresh KSP from the same
     /// defaults and options.
+    /// Under mpirun the KSP is renewed when any rank's share changes (KSPCreate is
+    /// collective, so every rank must agree).
     pub fn set_operator(&mut self, a: &Mat) -> Result<()> {
-        if self.size.is_some_and(|n| n != a.n) {
+        let changed = self.size.is_some_and(|n| n != (a.n, a.n_local));
+        if mpi::any(changed) {
             self.renew()?;
         }
-        self.size = Some(a.n);
+        self.size = Some((a.n, a.n_local));
         // SAFETY: the KSP takes its own reference to the matrix.
         check(unsafe { ffi::KSPSetOperators(self.raw, a.raw, a.raw) }, "KSPSetOperators")
     }

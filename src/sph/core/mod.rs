@@ -3,6 +3,7 @@
 pub mod csr;
 pub mod density;
 pub mod gradient;
+pub mod halo;
 pub mod kept_preconditioner;
 pub mod kernel;
 pub mod neighbours;

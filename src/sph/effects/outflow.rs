@@ -14,8 +14,8 @@ pub struct Outflow<const D: usize> {
     ranges: Vec<Option<(f64, f64)>>,
     z_min: f64,
     /// Where each lost fluid particle was frozen; None while it is in the domain.
-    frozen: Vec<Option<Vector<D>>>,
-    lost: usize,
+    pub(crate) frozen: Vec<Option<Vector<D>>>,
+    pub(crate) lost: usize,
     /// Where the latest particle left, for the warning.
     pub last_exit: Option<Vector<D>>,
 }

@@ -6,6 +6,7 @@
 use super::viscous::{self, ImplicitViscosity, ViscousStats};
 use super::Effect;
 use crate::rheology::Rheology;
+use crate::sph::core::halo::{Ghosts, Halo};
 use crate::sph::core::kernel::CubicSpline;
 use crate::sph::core::neighbours::NeighbourList;
 use crate::sph::core::particles::Particles;
@@ -42,10 +43,20 @@ impl RheologyStep {
 
     /// Shear rates and eta' at the start of the step; with the explicit scheme, adds the
     /// viscous acceleration to `accel`.
-    pub fn update<const D: usize>(&mut self, p: &Particles<D>, nl: &NeighbourList, k: &CubicSpline<D>, rho0: f64, accel: &mut [Vector<D>]) {
+    /// Under mpirun the ghosts' eta' comes from their owners before it is read.
+    pub fn update<const D: usize>(
+        &mut self,
+        p: &Particles<D>,
+        nl: &NeighbourList,
+        k: &CubicSpline<D>,
+        rho0: f64,
+        accel: &mut [Vector<D>],
+        halo: &Halo,
+    ) {
         let nf = p.n_fluid;
         self.shear = viscous::shear_rates(p, nl, k, rho0);
         self.eta = viscous::equivalent_viscosity(&self.model, &self.shear, &p.pressure[..nf]);
+        halo.refresh(&mut self.eta, Ghosts::Fluid);
         if self.implicit.is_none() {
             let eta = &self.eta;
             viscous::explicit_acceleration(p, nl, k, |i| eta[i], rho0, accel);
@@ -60,8 +71,9 @@ impl RheologyStep {
         k: &CubicSpline<D>,
         rho0: f64,
         dt: f64,
+        halo: &Halo,
     ) -> Option<crate::petsc::Result<ViscousStats>> {
         let solver = self.implicit.as_mut()?;
-        Some(solver.solve(p, nl, k, &self.eta, rho0, dt))
+        Some(solver.solve(p, nl, k, &self.eta, rho0, dt, halo))
     }
 }

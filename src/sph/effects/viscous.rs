@@ -19,6 +19,7 @@ use crate::sph::core::kernel::CubicSpline;
 use crate::sph::core::neighbours::NeighbourList;
 use crate::sph::core::particles::{Pair, Particles};
 use crate::sph::core::space::{Matrix, Vector};
+use crate::sph::core::halo::Halo;
 use rayon::prelude::*;
 
 use crate::params::{
@@ -148,7 +149,10 @@ impl ImplicitViscosity {
     }
 
     /// Replaces the fluid velocities by the backward-Euler solution of
-    /// (m/dt) u* - sum_j K_ij (u*_i - u*_j) = (m/dt) u, warm-started from u.
+    /// (m/dt) u* - sum_j K_ij (u*_i - u*_j) = (m/dt) u, warm-started from u. Under
+    /// mpirun each rank solves for its owned particles (rows numbered over every rank);
+    /// the ghosts keep their u until the caller refreshes them.
+    #[allow(clippy::too_many_arguments)]
     pub fn solve<const D: usize>(
         &mut self,
         p: &mut Particles<D>,
@@ -157,15 +161,17 @@ impl ImplicitViscosity {
         eta: &[f64],
         rho0: f64,
         dt: f64,
+        halo: &Halo,
     ) -> crate::petsc::Result<ViscousStats> {
         let nf = p.n_fluid;
+        let owned = halo.n_owned;
         let counts: Vec<i32> =
-            (0..nf).into_par_iter().map(|i| 1 + nl.of(i).iter().filter(|&&j| (j as usize) < nf).count() as i32).collect();
+            (0..owned).into_par_iter().map(|i| 1 + nl.of(i).iter().filter(|&&j| (j as usize) < nf).count() as i32).collect();
         let mut csr = Csr::with_counts(&counts);
         // sum over walls of beta |K_iw| / m times the wall velocity, per component
-        let mut wall_rhs = vec![Vector::<D>::zeros(); nf];
+        let mut wall_rhs = vec![Vector::<D>::zeros(); owned];
         // and beta |K_iw| / m itself, the walls' share of each component's diagonal
-        let mut wall_diag = vec![Vector::<D>::zeros(); nf];
+        let mut wall_diag = vec![Vector::<D>::zeros(); owned];
         {
             let pr: &Particles<D> = p;
             csr.rows_mut().into_par_iter().zip(wall_rhs.par_iter_mut()).zip(wall_diag.par_iter_mut()).enumerate().for_each(
@@ -174,6 +180,7 @@ impl ImplicitViscosity {
                     let mut diag = 1.0 / dt;
                     let mut pos = 0;
                     let mut diag_pos = usize::MAX;
+                    let row = halo.row_of(i);
                     for pair in pr.pairs(nl, k, i) {
                         let j = pair.j;
                         let c = -coupling(pr, k, &|i: usize| eta[i], rho0, i, &pair);
@@ -189,11 +196,12 @@ impl ImplicitViscosity {
                             }
                         }
                         if j < nf {
-                            if diag_pos == usize::MAX && j > i {
+                            let col = halo.row_of(j);
+                            if diag_pos == usize::MAX && col > row {
                                 diag_pos = pos;
                                 pos += 1;
                             }
-                            rc[pos] = j as i32;
+                            rc[pos] = col;
                             rv[pos] = -c;
                             pos += 1;
                         }
@@ -201,7 +209,7 @@ impl ImplicitViscosity {
                     if diag_pos == usize::MAX {
                         diag_pos = pos;
                     }
-                    rc[diag_pos] = i as i32;
+                    rc[diag_pos] = row;
                     rv[diag_pos] = diag;
                 },
             );
@@ -210,13 +218,14 @@ impl ImplicitViscosity {
         // for the first, then its diagonal moved to each next one's (our CSR freed once
         // PETSc has its copy).
         let Csr { row_ptr, cols, mut vals } = csr;
-        for i in 0..nf {
+        for i in 0..owned {
             let (a, b) = (row_ptr[i] as usize, row_ptr[i + 1] as usize);
-            let at = a + cols[a..b].iter().position(|&c| c == i as i32).unwrap();
+            let at = a + cols[a..b].iter().position(|&c| c == halo.row_of(i)).unwrap();
             vals[at] += wall_diag[i][0];
         }
-        let mut mat = Mat::from_csr(nf, &row_ptr, &cols, &vals)?;
+        let mut mat = Mat::from_local_csr(owned, &row_ptr, &cols, &vals)?;
         drop((row_ptr, cols, vals));
+        let nf = owned;
         let mut components = Vec::with_capacity(D);
         let keep = self.kept.reuse_for(nf);
         let mut rebuilt = !keep;

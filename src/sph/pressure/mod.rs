@@ -48,6 +48,10 @@ pub struct ProjectionStep<'a, const D: usize> {
     /// Where `--dump-ppe` saves the systems of chosen steps.
     pub dump: Option<&'a mut PpeDump>,
     pub scene_name: &'a str,
+    /// This rank's ghosts (serial on one process).
+    pub halo: &'a crate::sph::core::halo::Halo,
+    /// Global id of each local particle under mpirun (empty on one process).
+    pub global_id: &'a [u64],
 }
 
 /// Seconds a scheme spent in its parts, booked to `Timings` by the caller.

@@ -14,6 +14,8 @@ use crate::sph::error::SimError;
 use free_surface::{DeficiencyTable, SurfaceCondition};
 use ppe::{pressure_acceleration, pressure_acceleration_corrected, PpeSystem, PressureSolver};
 use source::SourceTerm;
+use crate::petsc::mpi;
+use crate::sph::core::halo::Ghosts;
 use std::time::Instant;
 
 use crate::params::{p, Param, Range};
@@ -84,7 +86,8 @@ impl ShaoLo {
             &self.deficiency,
         );
         let source = self.source.compute(p, s.neighbours, s.kernel, s.density, rho0, &gravity, s.dt);
-        let sys = PpeSystem::assemble(p, s.neighbours, s.kernel, s.density, &surface, &source, rho0, &gravity, self.solver.rows());
+        let sys =
+            PpeSystem::assemble_on(p, s.neighbours, s.kernel, s.density, &surface, &source, rho0, &gravity, self.solver.rows(), s.halo);
         let guess: Vec<f64> = sys.particle_of.iter().map(|&i| p.pressure[i as usize]).collect();
         (sys, guess)
     }
@@ -103,15 +106,16 @@ impl ShaoLo {
         // A residual r leaves a divergence dt r, which changes the density by dt^2 r
         // over the step: stop at the compression target's rms (over the coupled rows:
         // kept P = 0 rows are not unknowns).
-        let coupled = sys.n() - sys.zero.iter().filter(|&&z| z).count();
+        let coupled = mpi::sum_count((sys.n() - sys.zero.iter().filter(|&&z| z).count()) as u64);
         let atol = (self.compression > 0.0).then(|| self.compression * (coupled as f64).sqrt() / (s.dt * s.dt));
         if let Some(dump) = s.dump.as_mut() {
             if dump.steps.contains(&s.step) {
                 dump.write(&sys, guess, atol, s.step, s.time + s.dt, s.scene_name).map_err(SimError::Setup)?;
             }
         }
-        report.unknowns = sys.n();
-        if sys.n() == 0 {
+        // Under mpirun: over every rank (each holds its owned rows).
+        report.unknowns = mpi::sum_count(sys.n() as u64) as usize;
+        if report.unknowns == 0 {
             return Ok(());
         }
         let sol = self.solver.solve(&mut sys, guess, atol)?;
@@ -121,6 +125,7 @@ impl ShaoLo {
             // A kept P = 0 row solves to zero only to the tolerance: impose it.
             s.particles.pressure[i as usize] = if sys.zero.get(k) == Some(&true) { 0.0 } else { sol.pressure[k] };
         }
+        s.halo.refresh(&mut s.particles.pressure, Ghosts::Fluid);
         report.iterations = sol.stats.iterations;
         report.residual = sol.residual;
         report.reused = sol.reused_preconditioner;
@@ -133,21 +138,34 @@ impl ShaoLo {
         let p = &mut *s.particles;
         let nf = p.n_fluid;
         walls::extrapolate_pressure(p, s.neighbours, s.kernel, &s.gravity);
+        s.halo.refresh(&mut p.pressure, Ghosts::Walls);
         let accel = match self.gradient {
             GradientKind::Symmetric => pressure_acceleration(p, s.neighbours, s.kernel, rho0),
             GradientKind::Corrected => pressure_acceleration_corrected(p, s.neighbours, s.kernel, rho0),
         };
         let mut a_max: f64 = start.a_pred;
+        let owned = s.halo.n_owned;
+        let mut non_finite = None;
         for (i, a) in accel.iter().enumerate().take(nf) {
             p.v[i] += a * dt;
-            if !p.v[i].iter().all(|c| c.is_finite()) {
-                return Err(SimError::NonFinite { step: s.step, time: s.time + dt, particle: i });
+            if i < owned && non_finite.is_none() && !p.v[i].iter().all(|c| c.is_finite()) {
+                non_finite = Some(i);
             }
             p.x[i] = start.x[i] + (start.v[i] + p.v[i]) * (0.5 * dt);
-            a_max = a_max.max(((p.v[i] - start.v[i]) / dt).norm());
+            if i < owned {
+                a_max = a_max.max(((p.v[i] - start.v[i]) / dt).norm());
+            }
         }
+        // Every rank stops together (under mpirun a rank alone would leave the others
+        // waiting in the next exchange).
+        if mpi::any(non_finite.is_some()) {
+            let particle = non_finite.map_or(usize::MAX, |i| s.global_id.get(i).map_or(i, |&g| g as usize));
+            return Err(SimError::NonFinite { step: s.step, time: s.time + dt, particle });
+        }
+        s.halo.refresh_vectors(&mut p.v[..nf]);
+        s.halo.refresh_vectors(&mut p.x[..nf]);
         p.wrap();
-        Ok(a_max)
+        Ok(mpi::reduce(a_max, mpi::Op::Max))
     }
 }
 

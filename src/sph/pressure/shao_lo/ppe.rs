@@ -17,12 +17,14 @@ use crate::petsc::{Ksp, KspDefaults, Mat, SolveStats, Vector as PetscVector};
 use crate::sph::core::csr::Csr;
 use crate::sph::core::density::DensityField;
 use crate::sph::core::gradient::Moment;
+use crate::sph::core::halo::{Ghosts, Halo};
 use crate::sph::core::kept_preconditioner::{KeptPreconditioner, AMG_SETUP_IN_ITERATIONS};
 use crate::sph::core::kernel::CubicSpline;
 use crate::sph::core::neighbours::NeighbourList;
 use crate::sph::core::particles::Particles;
 use crate::sph::core::space::Vector;
 use crate::sph::pressure::shao_lo::free_surface::SurfaceRow;
+use crate::petsc::mpi;
 use rayon::prelude::*;
 use std::time::Instant;
 
@@ -89,16 +91,41 @@ impl PpeSystem {
         gravity: &Vector<D>,
         rows: PpeRows,
     ) -> PpeSystem {
+        PpeSystem::assemble_on(p, nl, k, density, surface, source, rho0, gravity, rows, &Halo::serial(p.n_fluid))
+    }
+
+    /// As `assemble`, for this rank's share under mpirun: rows for the owned fluid
+    /// particles, columns numbered over every rank (the ghosts' numbers and P = 0 flags
+    /// taken from their owners).
+    #[allow(clippy::too_many_arguments)]
+    pub fn assemble_on<const D: usize>(
+        p: &Particles<D>,
+        nl: &NeighbourList,
+        k: &CubicSpline<D>,
+        density: &DensityField,
+        surface: &[SurfaceRow<D>],
+        source: &[f64],
+        rho0: f64,
+        gravity: &Vector<D>,
+        rows: PpeRows,
+        halo: &Halo,
+    ) -> PpeSystem {
         let nf = p.n_fluid;
-        let dirichlet: Vec<bool> = surface.iter().map(|r| *r == SurfaceRow::Dirichlet).collect();
+        let mut dirichlet: Vec<bool> = surface.iter().map(|r| *r == SurfaceRow::Dirichlet).collect();
+        halo.refresh_flags(&mut dirichlet);
         let mut unknown_of = vec![-1i32; nf];
         let mut particle_of = Vec::with_capacity(nf);
-        for i in 0..nf {
+        for i in 0..halo.n_owned {
             if !dirichlet[i] || rows == PpeRows::EveryFluidParticle {
                 unknown_of[i] = particle_of.len() as i32;
                 particle_of.push(i as u32);
             }
         }
+        // The unknowns' numbers over every rank: this rank's follow the lower ranks'.
+        let first = mpi::exclusive_prefix_sum(particle_of.len());
+        let mut numbers: Vec<f64> = unknown_of.iter().map(|&u| if u < 0 { -1.0 } else { (first + u as usize) as f64 }).collect();
+        halo.refresh(&mut numbers, Ghosts::Fluid);
+        let column: Vec<i32> = numbers.iter().map(|&c| c as i32).collect();
         // Known (P = 0) neighbours leave the other rows either way.
         let is_column = |j: usize| j < nf && !dirichlet[j];
         let eta2 = (0.1 * k.h).powi(2);
@@ -127,7 +154,7 @@ impl PpeSystem {
             .zip(particle_of.par_iter())
             .map(|((rc, rv), &i)| {
                 let i = i as usize;
-                let row = unknown_of[i];
+                let row = column[i];
                 if dirichlet[i] {
                     // A kept P = 0 row: decoupled, scaled like the rows around it.
                     let diag: f64 = p.pairs(nl, k, i).filter(|q| q.j < nf).map(|q| coeff(i, &q)).sum();
@@ -163,7 +190,7 @@ impl PpeSystem {
                     }
                     diag += c;
                     if is_column(j) {
-                        let col = unknown_of[j];
+                        let col = column[j];
                         if diag_pos == usize::MAX && col > row {
                             diag_pos = pos;
                             pos += 1;
@@ -185,7 +212,8 @@ impl PpeSystem {
                 b
             })
             .collect();
-        let singular = !particle_of.is_empty() && surface.iter().all(|r| *r == SurfaceRow::Interior);
+        let any_rows = mpi::any(!particle_of.is_empty());
+        let singular = any_rows && !mpi::any(surface[..halo.n_owned].iter().any(|r| *r != SurfaceRow::Interior));
         let zero = match rows {
             PpeRows::Unknowns => Vec::new(),
             PpeRows::EveryFluidParticle => particle_of.iter().map(|&i| dirichlet[i as usize]).collect(),
@@ -245,7 +273,11 @@ fn residual_squares(mat: &Mat, x: &PetscVector, rhs: &[f64]) -> crate::petsc::Re
     let mut ax = PetscVector::new(rhs.len())?;
     mat.mult(x, &mut ax)?;
     let ax = ax.to_vec()?;
-    Ok(rhs.iter().zip(&ax).fold((0.0, 0.0), |(rr, bb), (b, a)| (rr + (b - a).powi(2), bb + b * b)))
+    let (rr, bb) = rhs.iter().zip(&ax).fold((0.0, 0.0), |(rr, bb), (b, a)| (rr + (b - a).powi(2), bb + b * b));
+    // Under mpirun each rank holds its rows: the sums are over every rank's.
+    let mut sums = [rr, bb];
+    mpi::allreduce(&mut sums, mpi::Op::Sum);
+    Ok((sums[0], sums[1]))
 }
 
 /// The residual relative to ||b|| (absolute when b = 0).
@@ -260,7 +292,7 @@ fn relative(rr: f64, bb: f64) -> f64 {
 /// A singular system's pressures are defined up to a constant: the lowest is made zero.
 fn pressure_level(mut pressure: Vec<f64>, singular: bool) -> Vec<f64> {
     if singular {
-        let min = pressure.iter().cloned().fold(f64::INFINITY, f64::min);
+        let min = mpi::reduce(pressure.iter().cloned().fold(f64::INFINITY, f64::min), mpi::Op::Min);
         pressure.iter_mut().for_each(|v| *v -= min);
     }
     pressure
@@ -332,7 +364,7 @@ impl PressureSolver {
     /// (see `Ksp::set_atol`).
     pub fn solve(&mut self, sys: &mut PpeSystem, guess: &[f64], atol: Option<f64>) -> crate::petsc::Result<PpeSolution> {
         let started = Instant::now();
-        let mut mat = Mat::from_csr(sys.n(), &sys.row_ptr, &sys.cols, &sys.vals)?;
+        let mut mat = Mat::from_local_csr(sys.n(), &sys.row_ptr, &sys.cols, &sys.vals)?;
         sys.cols = Vec::new();
         sys.vals = Vec::new();
         let copy_s = started.elapsed().as_secs_f64();
@@ -357,7 +389,7 @@ impl PressureSolver {
         let n = mat.size();
         if singular {
             mat.set_constant_null_space()?;
-            let mean = rhs.iter().sum::<f64>() / n as f64;
+            let mean = mpi::reduce(rhs.iter().sum::<f64>(), mpi::Op::Sum) / n as f64;
             rhs.iter_mut().for_each(|b| *b -= mean);
         }
         let b = PetscVector::from_slice(&rhs)?;

@@ -80,7 +80,9 @@ impl SourceTerm {
     /// at CFL 0.1.) At rest alpha stays the scene's: a larger one makes a resting 3D tank
     /// jitter (alpha = 0.1 at dt = 2 ms: max |u| 1.6e-3 sqrt(gH) against 4.4e-4).
     fn relaxation_of_step<const D: usize>(&self, p: &Particles<D>, h: f64, dt: f64) -> f64 {
-        (self.relaxation * (p.max_speed() * dt / h / Self::CALIBRATED_COURANT).max(1.0).powi(2))
+        // Under mpirun the ghosts hold copies of u*: the largest over every rank's is the largest.
+        let u_max = crate::petsc::mpi::reduce(p.max_speed(), crate::petsc::mpi::Op::Max);
+        (self.relaxation * (u_max * dt / h / Self::CALIBRATED_COURANT).max(1.0).powi(2))
             .min(Self::MAX_RELAXATION.max(self.relaxation))
     }
 }

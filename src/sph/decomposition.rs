@@ -1,0 +1,380 @@
+//! Particles decomposed in space across MPI ranks (`mpirun -n N runout run`).
+//!
+//! Each rank owns the particles in its slab along one horizontal axis (the first one
+//! that is not periodic) and holds, after them, ghost copies of the particles within
+//! the ghost width of its slab. Every step begins with `redistribute`: owned particles
+//! that have crossed a cut migrate to their new owner, the cuts move when the owned
+//! counts drift apart (a debris flow travels kilometres: fixed slabs would leave most
+//! ranks idle), and the ghosts are gathered afresh. Within the step `Halo` refreshes
+//! the ghost values each stage reads.
+//!
+//! Slabs rather than a graph partition: the ghost exchange of a slab is with its two
+//! neighbours, the cuts are count quantiles computed from one reduced histogram
+//! (exact balance to a bin), and a flow elongated along its path cuts into slabs
+//! across the path. `MatPartitioning` would need ParMETIS, which Debian's PETSc 3.18 is
+//! built without; DMSwarm migrates particles between the cells of a DMDA but keeps no
+//! ghost particles, which every SPH sum needs.
+//!
+//! Every particle carries a global id: its index in the one-process layout (fluid
+//! first, walls after), so outputs gathered on rank 0 are in the same order whatever N.
+
+use crate::petsc::mpi;
+use crate::sph::core::halo::Halo;
+use crate::sph::core::particles::{Particles, WallSurface};
+use crate::sph::core::space::Vector;
+
+/// How far owned counts may drift above their mean before the cuts move.
+pub const REBALANCE_TOLERANCE: f64 = 0.05;
+
+/// Histogram bins per rank for the cut quantiles.
+const BINS_PER_RANK: usize = 512;
+
+/// The per-particle state beside `Particles` that travels with a particle.
+pub struct Carried<'a, const D: usize> {
+    /// The rheology's eta' and shear rate of each fluid particle (when tracked).
+    pub eta: Option<&'a mut Vec<f64>>,
+    pub shear: Option<&'a mut Vec<f64>>,
+    /// Where each lost fluid particle was frozen (with an outflow).
+    pub frozen: Option<&'a mut Vec<Option<Vector<D>>>>,
+}
+
+/// What the decomposition did, summed over the run.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct DecompositionStats {
+    pub ranks: usize,
+    /// The slab axis (0: x, 1: y).
+    pub axis: usize,
+    pub rebalances: u32,
+    /// Owned particles that changed rank.
+    pub migrated: u64,
+    /// Doubles sent in migrations and ghost exchanges by this rank.
+    pub doubles_sent: u64,
+    /// Ghost fluid particles on this rank at the last step.
+    pub ghosts: usize,
+    /// Largest owned count over its mean at the last step.
+    pub imbalance: f64,
+}
+
+/// This rank's share of the particles.
+pub struct Decomposition<const D: usize> {
+    axis: usize,
+    /// Rank r owns the slab cuts[r] <= x[axis] < cuts[r + 1].
+    cuts: Vec<f64>,
+    /// Support radius 2h: the part of the ghost width every step needs.
+    support: f64,
+    /// The ghost width beyond the support: twice the farthest an owned particle moved in
+    /// the last step, at least h.
+    skin: f64,
+    h: f64,
+    pub halo: Halo,
+    /// Global id of each local particle.
+    pub gid: Vec<u64>,
+    n_owned_walls: usize,
+    n_fluid_global: u64,
+    /// Positions of the owned fluid particles when the ghosts were last gathered.
+    x_at_build: Vec<Vector<D>>,
+    pub stats: DecompositionStats,
+}
+
+/// A particle's record in a message: gid, row, x, v, pressure, density, eta, shear,
+/// frozen flag, frozen position, wall point, wall normal.
+const fn record_width(d: usize) -> usize {
+    7 + 5 * d
+}
+
+impl<const D: usize> Decomposition<D> {
+    /// Splits the whole layout (the same on every rank) into this rank's share.
+    /// `support` is 2h.
+    pub fn new(p: &mut Particles<D>, c: &mut Carried<D>, support: f64, h: f64) -> Result<Decomposition<D>, String> {
+        let axis = (0..D - 1).find(|&a| p.periods[a].is_none()).ok_or_else(|| {
+            "mpirun with more than one rank needs a horizontal axis that is not periodic to cut the domain along".to_string()
+        })?;
+        let n = p.len();
+        let mut d = Decomposition {
+            axis,
+            cuts: Vec::new(),
+            support,
+            skin: h,
+            h,
+            halo: Halo::serial(p.n_fluid),
+            gid: (0..n as u64).collect(),
+            n_owned_walls: p.n_wall(),
+            n_fluid_global: p.n_fluid as u64,
+            x_at_build: Vec::new(),
+            stats: DecompositionStats { ranks: mpi::size(), axis, ..Default::default() },
+        };
+        // Every rank holds the whole layout: the cuts come out the same everywhere.
+        d.cuts = d.cuts_at_quantiles(p, false);
+        let me = mpi::rank();
+        let keep: Vec<usize> = (0..n).filter(|&i| d.owner(p.x[i][axis]) == me).collect();
+        let records = d.pack(p, c, &keep);
+        d.set_owned(p, c, records);
+        d.gather_ghosts(p, c);
+        Ok(d)
+    }
+
+    /// The start of a step: migration to the owners of the slabs the particles are in
+    /// now, new cuts when the counts have drifted apart, fresh ghosts. Err when an
+    /// owned particle moved farther than the ghost skin allowed (the last step's
+    /// neighbour sums may have missed a ghost).
+    pub fn redistribute(&mut self, p: &mut Particles<D>, c: &mut Carried<D>) -> Result<(), String> {
+        let moved = self.x_at_build.iter().zip(&p.x).map(|(a, b)| (a - b).norm()).fold(0.0, f64::max);
+        let moved = mpi::reduce(moved, mpi::Op::Max);
+        if 2.0 * moved > self.skin * (1.0 + 1e-9) {
+            return Err(format!(
+                "a particle moved {moved:.3e} m in one step, more than half the ghost skin {:.3e} m: the step is too long for the decomposition (lower time.cfl)",
+                self.skin
+            ));
+        }
+        self.skin = (4.0 * moved).max(self.h);
+        let counts = mpi::allgather(self.halo.n_owned as f64);
+        let mean = counts.iter().sum::<f64>() / counts.len() as f64;
+        self.stats.imbalance = counts.iter().cloned().fold(0.0, f64::max) / mean.max(1.0);
+        if self.stats.imbalance > 1.0 + REBALANCE_TOLERANCE {
+            self.cuts = self.cuts_at_quantiles(p, true);
+            self.stats.rebalances += 1;
+        }
+        let size = mpi::size();
+        let me = mpi::rank();
+        let owned: Vec<usize> = (0..self.halo.n_owned).chain(p.n_fluid..p.n_fluid + self.n_owned_walls).collect();
+        let mut by_rank: Vec<Vec<usize>> = vec![Vec::new(); size];
+        for &i in &owned {
+            let r = self.owner(p.x[i][self.axis]);
+            if r != me {
+                self.stats.migrated += 1;
+            }
+            by_rank[r].push(i);
+        }
+        let counts: Vec<usize> = by_rank.iter().map(|l| l.len() * record_width(D)).collect();
+        let send: Vec<f64> = by_rank.iter().flat_map(|l| self.pack(p, c, l)).collect();
+        self.stats.doubles_sent += (send.len() - counts[me]) as u64;
+        let (records, _) = mpi::alltoallv(&send, &counts);
+        self.set_owned(p, c, records);
+        self.gather_ghosts(p, c);
+        Ok(())
+    }
+
+    /// The slab a position along the axis falls in.
+    fn owner(&self, x: f64) -> usize {
+        // cuts has size + 1 entries, the first -inf and the last +inf.
+        self.cuts.partition_point(|&c| c <= x).saturating_sub(1).min(mpi::size() - 1)
+    }
+
+    /// Cuts at the count quantiles of the fluid particles along the axis: of this
+    /// rank's own ones reduced over the ranks (`reduced`), or of all local ones (the
+    /// first split, when every rank holds the whole layout).
+    fn cuts_at_quantiles(&self, p: &Particles<D>, reduced: bool) -> Vec<f64> {
+        let size = mpi::size();
+        let owned = if reduced { self.halo.n_owned } else { p.n_fluid };
+        let a = self.axis;
+        let mut lo = p.x[..owned].iter().map(|x| x[a]).fold(f64::INFINITY, f64::min);
+        let mut hi = p.x[..owned].iter().map(|x| x[a]).fold(f64::NEG_INFINITY, f64::max);
+        if reduced {
+            lo = mpi::reduce(lo, mpi::Op::Min);
+            hi = mpi::reduce(hi, mpi::Op::Max);
+        }
+        let bins = BINS_PER_RANK * size;
+        let span = (hi - lo).max(1e-12);
+        let mut hist = vec![0.0; bins];
+        for x in &p.x[..owned] {
+            let b = (((x[a] - lo) / span) * bins as f64) as usize;
+            hist[b.min(bins - 1)] += 1.0;
+        }
+        if reduced {
+            mpi::allreduce(&mut hist, mpi::Op::Sum);
+        }
+        let total: f64 = hist.iter().sum();
+        let mut cuts = vec![f64::NEG_INFINITY];
+        let (mut cum, mut b) = (0.0, 0);
+        for r in 1..size {
+            let target = total * r as f64 / size as f64;
+            while b < bins && cum + hist[b] <= target {
+                cum += hist[b];
+                b += 1;
+            }
+            cuts.push(lo + span * b as f64 / bins as f64);
+        }
+        cuts.push(f64::INFINITY);
+        cuts
+    }
+
+    /// Records of the local particles `which`.
+    fn pack(&self, p: &Particles<D>, c: &Carried<D>, which: &[usize]) -> Vec<f64> {
+        let mut out = Vec::with_capacity(which.len() * record_width(D));
+        for &i in which {
+            let fluid = i < p.n_fluid;
+            out.push(self.gid[i] as f64);
+            out.push(if fluid { self.halo.row_of(i) as f64 } else { -1.0 });
+            out.extend(p.x[i].iter());
+            out.extend(p.v[i].iter());
+            out.push(p.pressure[i]);
+            out.push(p.density[i]);
+            let scalar = |v: &Option<&mut Vec<f64>>| if fluid { v.as_ref().map_or(0.0, |v| v[i]) } else { 0.0 };
+            out.push(scalar(&c.eta));
+            out.push(scalar(&c.shear));
+            let frozen = if fluid { c.frozen.as_ref().and_then(|f| f[i]) } else { None };
+            out.push(frozen.is_some() as u8 as f64);
+            out.extend(frozen.unwrap_or_else(Vector::zeros).iter());
+            let s = if fluid { WallSurface { point: Vector::zeros(), normal: Vector::zeros() } } else { p.wall_surface[i - p.n_fluid] };
+            out.extend(s.point.iter());
+            out.extend(s.normal.iter());
+        }
+        out
+    }
+
+    /// The local arrays become the owned particles of `records` (fluid and walls, any
+    /// order), each kind ordered by global id, with no ghost; the rows are numbered.
+    fn set_owned(&mut self, p: &mut Particles<D>, c: &mut Carried<D>, records: Vec<f64>) {
+        let nfg = self.n_fluid_global;
+        let mut own: Vec<&[f64]> = records.chunks_exact(record_width(D)).collect();
+        own.sort_unstable_by_key(|r| r[0] as u64);
+        let n_fluid = own.partition_point(|r| (r[0] as u64) < nfg);
+        self.halo.n_owned = n_fluid;
+        self.n_owned_walls = own.len() - n_fluid;
+        self.write_records(p, c, &own, n_fluid, 0..own.len());
+        let counts = mpi::allgather(n_fluid as f64);
+        let first = counts[..mpi::rank()].iter().sum::<f64>() as i32;
+        self.halo.first_row = first;
+        self.halo.row = (0..n_fluid as i32).map(|i| first + i).collect();
+        self.x_at_build = p.x[..n_fluid].to_vec();
+    }
+
+    /// Replaces the local arrays by `rows` (fluid first, `n_fluid` of them).
+    fn write_records(&mut self, p: &mut Particles<D>, c: &mut Carried<D>, rows: &[&[f64]], n_fluid: usize, _all: std::ops::Range<usize>) {
+        let vec_at = |r: &[f64], k: usize| Vector::<D>::from_fn(|a, _| r[k + a]);
+        p.x = rows.iter().map(|r| vec_at(r, 2)).collect();
+        p.v = rows.iter().map(|r| vec_at(r, 2 + D)).collect();
+        p.pressure = rows.iter().map(|r| r[2 + 2 * D]).collect();
+        p.density = rows.iter().map(|r| r[3 + 2 * D]).collect();
+        p.wall_surface = rows[n_fluid..].iter().map(|r| WallSurface { point: vec_at(r, 7 + 3 * D), normal: vec_at(r, 7 + 4 * D) }).collect();
+        p.n_fluid = n_fluid;
+        self.gid = rows.iter().map(|r| r[0] as u64).collect();
+        self.halo.row = rows[..n_fluid].iter().map(|r| r[1] as i32).collect();
+        let fluid = &rows[..n_fluid];
+        if let Some(eta) = c.eta.as_deref_mut() {
+            *eta = fluid.iter().map(|r| r[4 + 2 * D]).collect();
+        }
+        if let Some(shear) = c.shear.as_deref_mut() {
+            *shear = fluid.iter().map(|r| r[5 + 2 * D]).collect();
+        }
+        if let Some(frozen) = c.frozen.as_deref_mut() {
+            *frozen = fluid.iter().map(|r| (r[6 + 2 * D] != 0.0).then(|| vec_at(r, 7 + 2 * D))).collect();
+        }
+    }
+
+    /// Sends each owned particle within the ghost width of another rank's slab to that
+    /// rank, and places the ghosts received: fluid ghosts after the owned fluid, wall
+    /// ghosts after the owned walls. Records the pattern in `halo`.
+    fn gather_ghosts(&mut self, p: &mut Particles<D>, c: &mut Carried<D>) {
+        let size = mpi::size();
+        let me = mpi::rank();
+        let width = self.support + self.skin;
+        let (nf, now) = (self.halo.n_owned, self.n_owned_walls);
+        let mut send: Vec<Vec<u32>> = vec![Vec::new(); size];
+        let mut send_fluid = vec![0; size];
+        for i in (0..nf).chain(nf..nf + now) {
+            if i == nf {
+                for r in 0..size {
+                    send_fluid[r] = send[r].len();
+                }
+            }
+            let x = p.x[i][self.axis];
+            for r in 0..size {
+                if r != me && x >= self.cuts[r] - width && x < self.cuts[r + 1] + width {
+                    send[r].push(i as u32);
+                }
+            }
+        }
+        if now == 0 {
+            for r in 0..size {
+                send_fluid[r] = send[r].len();
+            }
+        }
+        let w = record_width(D);
+        let counts: Vec<usize> = send.iter().map(|l| l.len() * w).collect();
+        let buf: Vec<f64> = send.iter().flat_map(|l| self.pack(p, c, &l.iter().map(|&i| i as usize).collect::<Vec<_>>())).collect();
+        self.stats.doubles_sent += buf.len() as u64;
+        let (recv, recv_counts) = mpi::alltoallv(&buf, &counts);
+        let records: Vec<&[f64]> = recv.chunks_exact(w).collect();
+        let nfg = self.n_fluid_global;
+        let is_fluid = |r: &[f64]| (r[0] as u64) < nfg;
+        // The new order: owned fluid, ghost fluid (by source rank), owned walls, ghost walls.
+        let own: Vec<f64> = self.pack(p, c, &(0..p.len()).collect::<Vec<_>>());
+        let own: Vec<&[f64]> = own.chunks_exact(w).collect();
+        let ghost_fluid: Vec<&[f64]> = records.iter().copied().filter(|r| is_fluid(r)).collect();
+        let ghost_walls: Vec<&[f64]> = records.iter().copied().filter(|r| !is_fluid(r)).collect();
+        let n_ghost_fluid = ghost_fluid.len();
+        let order: Vec<&[f64]> =
+            own[..nf].iter().copied().chain(ghost_fluid).chain(own[nf..].iter().copied()).chain(ghost_walls).collect();
+        let n_fluid = nf + n_ghost_fluid;
+        self.write_records(p, c, &order, n_fluid, 0..order.len());
+        // Where each source's ghosts landed, in the order it sent them.
+        let mut recv_lists = vec![Vec::new(); size];
+        let mut recv_fluid = vec![0; size];
+        let (mut fluid_at, mut wall_at, mut k) = (nf, n_fluid + now, 0);
+        for (r, &cnt) in recv_counts.iter().enumerate() {
+            for _ in 0..cnt / w {
+                if is_fluid(records[k]) {
+                    recv_lists[r].push(fluid_at as u32);
+                    fluid_at += 1;
+                    recv_fluid[r] += 1;
+                } else {
+                    recv_lists[r].push(wall_at as u32);
+                    wall_at += 1;
+                }
+                k += 1;
+            }
+        }
+        // The owned walls now sit after the ghost fluid.
+        for (list, &f) in send.iter_mut().zip(&send_fluid) {
+            list[f..].iter_mut().for_each(|i| *i += n_ghost_fluid as u32);
+        }
+        self.halo.send = send;
+        self.halo.send_fluid = send_fluid;
+        self.halo.recv = recv_lists;
+        self.halo.recv_fluid = recv_fluid;
+        self.stats.ghosts = n_ghost_fluid;
+    }
+
+    /// The owned particles of every rank in global-id order, on rank 0: for each global
+    /// id, its record (None on the other ranks). `walls`: walls too, else fluid only.
+    pub fn gather(&self, p: &Particles<D>, c: &Carried<D>, walls: bool) -> Option<Vec<f64>> {
+        let nf = self.halo.n_owned;
+        let which: Vec<usize> = if walls { (0..nf).chain(p.n_fluid..p.n_fluid + self.n_owned_walls).collect() } else { (0..nf).collect() };
+        let all = mpi::gather(&self.pack(p, c, &which))?;
+        let w = record_width(D);
+        let n = all.len() / w;
+        let mut out = vec![0.0; all.len()];
+        for r in all.chunks_exact(w) {
+            let g = r[0] as usize;
+            let at = if walls { g } else { g.min(n - 1) };
+            out[at * w..(at + 1) * w].copy_from_slice(r);
+        }
+        Some(out)
+    }
+}
+
+/// Reads a gathered record (see `Decomposition::gather`) into particle g of a whole
+/// layout.
+pub fn write_gathered<const D: usize>(p: &mut Particles<D>, c: &mut Carried<D>, records: &[f64]) {
+    let w = record_width(D);
+    let vec_at = |r: &[f64], k: usize| Vector::<D>::from_fn(|a, _| r[k + a]);
+    for r in records.chunks_exact(w) {
+        let g = r[0] as usize;
+        p.x[g] = vec_at(r, 2);
+        p.v[g] = vec_at(r, 2 + D);
+        p.pressure[g] = r[2 + 2 * D];
+        p.density[g] = r[3 + 2 * D];
+        if g < p.n_fluid {
+            if let Some(eta) = c.eta.as_deref_mut() {
+                eta[g] = r[4 + 2 * D];
+            }
+            if let Some(shear) = c.shear.as_deref_mut() {
+                shear[g] = r[5 + 2 * D];
+            }
+            if let Some(frozen) = c.frozen.as_deref_mut() {
+                frozen[g] = (r[6 + 2 * D] != 0.0).then(|| vec_at(r, 7 + 2 * D));
+            }
+        }
+    }
+}
