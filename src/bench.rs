@@ -7,7 +7,7 @@
 //! smallest, seconds per particle-step at the largest within 1.5 x of the middle one,
 //! and under 2 KB of memory per particle at the largest.
 
-use crate::run::{child_run, read_summary};
+use crate::run::{child_run_on, read_summary};
 use anyhow::{bail, Context, Result};
 use serde::Serialize;
 use std::path::Path;
@@ -69,6 +69,10 @@ pub struct StageSeconds {
 #[derive(Debug, Clone, Serialize)]
 pub struct BenchRow {
     pub scene: BenchScene,
+    /// MPI ranks of the run (1: without mpirun).
+    pub ranks: usize,
+    /// Seconds per step the slowest rank spent in runout's own collectives (0 on one).
+    pub wait_per_step: f64,
     pub fluid: u64,
     pub wall: u64,
     pub steps: u64,
@@ -88,12 +92,14 @@ pub struct BenchRow {
 }
 
 /// Runs every scene at every size (sequentially: they are timed).
+#[allow(clippy::too_many_arguments)]
 pub fn run(
     sizes: &[usize],
     scenes: &[BenchScene],
     steps: u64,
     rebuild_every: &[u32],
     dim: usize,
+    ranks: &[usize],
     petsc: &[String],
     progress: bool,
 ) -> Result<Vec<BenchRow>> {
@@ -104,13 +110,15 @@ pub fn run(
         for &scene in scenes {
             for &n in sizes {
                 for &every in rebuild_every {
-                    if progress {
-                        crate::errln!(
-                            "bench: {} at {n} fluid particles ({dim}D), {steps} steps, preconditioner rebuilt every {every} step(s)",
-                            scene.name()
-                        );
+                    for &r in ranks {
+                        if progress {
+                            crate::errln!(
+                                "bench: {} at {n} fluid particles ({dim}D) on {r} rank(s), {steps} steps, preconditioner rebuilt every {every} step(s)",
+                                scene.name()
+                            );
+                        }
+                        rows.push(run_one(&dir, scene, n, steps, every, dim, r, petsc)?);
                     }
-                    rows.push(run_one(&dir, scene, n, steps, every, dim, petsc)?);
                 }
             }
         }
@@ -120,12 +128,22 @@ pub fn run(
     result.map(|_| rows)
 }
 
-fn run_one(dir: &Path, scene: BenchScene, n: usize, steps: u64, every: u32, dim: usize, petsc: &[String]) -> Result<BenchRow> {
+#[allow(clippy::too_many_arguments)]
+fn run_one(
+    dir: &Path,
+    scene: BenchScene,
+    n: usize,
+    steps: u64,
+    every: u32,
+    dim: usize,
+    ranks: usize,
+    petsc: &[String],
+) -> Result<BenchRow> {
     let path = dir.join(format!("{}_{n}.toml", scene.name()));
     std::fs::write(&path, scene.text(n, dim))?;
     let summary = dir.join(format!("{}_{n}_{every}.json", scene.name()));
     let args = ["--max-steps".to_string(), steps.to_string(), "--set".into(), format!("solver.rebuild_preconditioner_every={every}")];
-    let out = child_run(&path, &summary, &args, petsc)?.output().context("cannot start a bench run")?;
+    let out = child_run_on(ranks, &path, &summary, &args, petsc)?.output().context("cannot start a bench run")?;
     let Some(s) = read_summary(&summary) else {
         bail!("the {} bench at {n} particles failed: {}", scene.name(), String::from_utf8_lossy(&out.stderr).trim());
     };
@@ -145,12 +163,24 @@ fn run_one(dir: &Path, scene: BenchScene, n: usize, steps: u64, every: u32, dim:
         other: per("other"),
         total: 0.0,
     };
-    st.total = st.neighbours + st.density + st.ppe_assemble + st.ppe_setup + st.ppe_solve + st.viscous + st.other + per("shifting");
+    st.total = st.neighbours
+        + st.density
+        + st.ppe_assemble
+        + st.ppe_setup
+        + st.ppe_solve
+        + st.viscous
+        + st.other
+        + per("shifting")
+        + per("exchange")
+        + per("gather");
+    let wait = s["mpi"]["wait_s"].as_array().map_or(0.0, |w| w.iter().filter_map(|x| x.as_f64()).fold(0.0, f64::max));
     let fluid = s["particles"]["fluid"].as_u64().unwrap_or(0);
     let wall = s["particles"]["wall"].as_u64().unwrap_or(0);
     let mem = s["peak_memory_mb"].as_f64().unwrap_or(f64::NAN);
     Ok(BenchRow {
         scene,
+        ranks,
+        wait_per_step: wait / done as f64,
         fluid,
         wall,
         steps: done,
@@ -169,8 +199,9 @@ fn run_one(dir: &Path, scene: BenchScene, n: usize, steps: u64, every: u32, dim:
 
 pub fn table(rows: &[BenchRow]) -> String {
     let mut out = format!(
-        "{:<10} {:>9} {:>7} {:>5} {:>4} {:>6} {:>4} {:>6} | {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} | {:>11} {:>8} {:>7}\n",
+        "{:<10} {:>5} {:>9} {:>7} {:>5} {:>4} {:>6} {:>4} {:>6} | {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} | {:>11} {:>8} {:>7}\n",
         "scene",
+        "ranks",
         "fluid",
         "wall",
         "steps",
@@ -185,6 +216,7 @@ pub fn table(rows: &[BenchRow]) -> String {
         "solve",
         "viscous",
         "other",
+        "wait",
         "s/step",
         "part-step/s",
         "peak MB",
@@ -193,8 +225,9 @@ pub fn table(rows: &[BenchRow]) -> String {
     for r in rows {
         let ps = &r.per_step;
         out.push_str(&format!(
-            "{:<10} {:>9} {:>7} {:>5} {:>4} {:>6.1} {:>4} {:>6} | {:>8.4} {:>8.4} {:>8.4} {:>8.4} {:>8.4} {:>8.4} {:>8.4} {:>9.4} | {:>11.3e} {:>8.0} {:>7.0}\n",
+            "{:<10} {:>5} {:>9} {:>7} {:>5} {:>4} {:>6.1} {:>4} {:>6} | {:>8.4} {:>8.4} {:>8.4} {:>8.4} {:>8.4} {:>8.4} {:>8.4} {:>8.4} {:>9.4} | {:>11.3e} {:>8.0} {:>7.0}\n",
             r.scene.name(),
+            r.ranks,
             r.fluid,
             r.wall,
             r.steps,
@@ -209,6 +242,7 @@ pub fn table(rows: &[BenchRow]) -> String {
             ps.ppe_solve,
             ps.viscous,
             ps.other,
+            r.wait_per_step,
             ps.total,
             r.particle_steps_per_s,
             r.peak_memory_mb,
@@ -268,6 +302,10 @@ pub struct BenchArgs {
     /// Fluid particle counts.
     #[arg(long, value_delimiter = ',', default_value = "10000,100000,1000000")]
     pub sizes: Vec<usize>,
+    /// MPI rank counts to run each size on (each under `mpirun -n N --oversubscribe`
+    /// when N > 1): strong scaling, e.g. 1,2.
+    #[arg(long, value_delimiter = ',', default_value = "1")]
+    pub ranks: Vec<usize>,
     /// Steps per run.
     #[arg(long, default_value_t = 5)]
     pub steps: u64,
@@ -292,7 +330,7 @@ pub struct BenchArgs {
 /// `runout bench`: runs the command; the exit code says whether it succeeded.
 pub fn command(args: BenchArgs) -> anyhow::Result<std::process::ExitCode> {
     use std::process::ExitCode;
-    let BenchArgs { sizes, steps, scenes, reuse, dim, json, petsc } = args;
+    let BenchArgs { sizes, ranks, steps, scenes, reuse, dim, json, petsc } = args;
     let dim = dim as usize;
     crate::petsc::check_options(&petsc, "the command line after --").map_err(anyhow::Error::msg)?;
     let scenes = scenes
@@ -305,7 +343,7 @@ pub fn command(args: BenchArgs) -> anyhow::Result<std::process::ExitCode> {
         .collect::<Result<Vec<_>>>()?;
     let mut every = vec![1];
     every.extend(reuse.filter(|&n| n > 1));
-    let rows = run(&sizes, &scenes, steps, &every, dim, &petsc, !json)?;
+    let rows = run(&sizes, &scenes, steps, &every, dim, &ranks, &petsc, !json)?;
     if json {
         crate::outln!("{}", serde_json::to_string_pretty(&rows)?);
     } else {

@@ -2,10 +2,10 @@
 //! and interruption.
 
 use crate::output::maps::Maps;
-use crate::petsc::mpi;
 use crate::output::netcdf::{read_restart, rewrite, Format, FrameDiagnostics, FrameWriter, OutputMeta};
 use crate::output::products::ProfileProducts;
 use crate::output::summary::{stop_time, MpiSummary, ParticleCounts, PetscOptions, PpeSummary, Summary, ViscousSummary};
+use crate::petsc::mpi;
 use crate::scene::{Scene, DEFAULT_SCENE};
 use crate::simulation::{SimError, Simulation, StepReport};
 use crate::sph::pressure::ppe_file::PpeDump;
@@ -583,7 +583,25 @@ fn peak_memory_mb() -> Option<f64> {
 /// this binary. The sweep, the solver comparison and the benchmark run scenes this way:
 /// PETSc holds one options database per process, and a run's peak memory is its own.
 pub fn child_run(scene: &std::path::Path, summary: &std::path::Path, args: &[String], petsc: &[String]) -> Result<std::process::Command> {
-    let mut c = std::process::Command::new(std::env::current_exe()?);
+    child_run_on(1, scene, summary, args, petsc)
+}
+
+/// As `child_run`, on `ranks` MPI ranks (`mpirun -n RANKS --oversubscribe` when more
+/// than one).
+pub fn child_run_on(
+    ranks: usize,
+    scene: &std::path::Path,
+    summary: &std::path::Path,
+    args: &[String],
+    petsc: &[String],
+) -> Result<std::process::Command> {
+    let mut c = if ranks > 1 {
+        let mut m = std::process::Command::new("mpirun");
+        m.args(["-n", &ranks.to_string(), "--oversubscribe"]).arg(std::env::current_exe()?);
+        m
+    } else {
+        std::process::Command::new(std::env::current_exe()?)
+    };
     c.arg("run").arg(scene).args(["--quiet", "--force", "--summary"]).arg(summary).args(args).arg("--").args(petsc);
     Ok(c)
 }

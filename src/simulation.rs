@@ -13,14 +13,17 @@
 //! `Simulation::advance` is that list as calls, one method per stage; `stage` books each
 //! one's wall time (less the stages nested in it) to `Timings`.
 
+use crate::petsc::mpi;
 use crate::rheology::Rheology;
 use crate::scene::{Scene, ViscousScheme};
 use crate::sph::core::density::DensityField;
+use crate::sph::core::halo::{Ghosts, Halo};
 use crate::sph::core::kernel::CubicSpline;
 use crate::sph::core::neighbours::NeighbourList;
 use crate::sph::core::particles::Particles;
 use crate::sph::core::space::Vector;
 use crate::sph::core::timestep::{Limit, TimeStepper};
+use crate::sph::decomposition::{Carried, Decomposition, DecompositionStats};
 use crate::sph::effects::outflow::Outflow;
 use crate::sph::effects::rheology_step::RheologyStep;
 use crate::sph::effects::shifting::Shifting;
@@ -31,9 +34,6 @@ use crate::sph::pressure::shao_lo::free_surface::DeficiencyTable;
 use crate::sph::pressure::shao_lo::source::SourceTerm;
 use crate::sph::pressure::shao_lo::ShaoLo;
 use crate::sph::pressure::{PressureScheme, PressureSchemeKind, ProjectionReport, ProjectionStep, StepStart};
-use crate::petsc::mpi;
-use crate::sph::core::halo::{Ghosts, Halo};
-use crate::sph::decomposition::{Carried, Decomposition, DecompositionStats};
 use std::time::Instant;
 
 pub use crate::sph::error::SimError;

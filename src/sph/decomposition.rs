@@ -71,6 +71,7 @@ pub struct Decomposition<const D: usize> {
     pub gid: Vec<u64>,
     n_owned_walls: usize,
     n_fluid_global: u64,
+    n_wall_global: u64,
     /// Positions of the owned fluid particles when the ghosts were last gathered.
     x_at_build: Vec<Vector<D>>,
     pub stats: DecompositionStats,
@@ -100,6 +101,7 @@ impl<const D: usize> Decomposition<D> {
             gid: (0..n as u64).collect(),
             n_owned_walls: p.n_wall(),
             n_fluid_global: p.n_fluid as u64,
+            n_wall_global: p.n_wall() as u64,
             x_at_build: Vec::new(),
             stats: DecompositionStats { ranks: mpi::size(), axis, ..Default::default() },
         };
@@ -150,6 +152,15 @@ impl<const D: usize> Decomposition<D> {
         self.stats.doubles_sent += (send.len() - counts[me]) as u64;
         let (records, _) = mpi::alltoallv(&send, &counts);
         self.set_owned(p, c, records);
+        // No particle lost or doubled on the way: the owned counts add up to the layout's.
+        let mut owned = [self.halo.n_owned as f64, self.n_owned_walls as f64];
+        mpi::allreduce(&mut owned, mpi::Op::Sum);
+        if owned != [self.n_fluid_global as f64, self.n_wall_global as f64] {
+            return Err(format!(
+                "the migration left {} fluid and {} wall particles owned, not {} and {}",
+                owned[0], owned[1], self.n_fluid_global, self.n_wall_global
+            ));
+        }
         self.gather_ghosts(p, c);
         Ok(())
     }
@@ -231,7 +242,7 @@ impl<const D: usize> Decomposition<D> {
         let n_fluid = own.partition_point(|r| (r[0] as u64) < nfg);
         self.halo.n_owned = n_fluid;
         self.n_owned_walls = own.len() - n_fluid;
-        self.write_records(p, c, &own, n_fluid, 0..own.len());
+        self.write_records(p, c, &own, n_fluid);
         let counts = mpi::allgather(n_fluid as f64);
         let first = counts[..mpi::rank()].iter().sum::<f64>() as i32;
         self.halo.first_row = first;
@@ -240,13 +251,14 @@ impl<const D: usize> Decomposition<D> {
     }
 
     /// Replaces the local arrays by `rows` (fluid first, `n_fluid` of them).
-    fn write_records(&mut self, p: &mut Particles<D>, c: &mut Carried<D>, rows: &[&[f64]], n_fluid: usize, _all: std::ops::Range<usize>) {
+    fn write_records(&mut self, p: &mut Particles<D>, c: &mut Carried<D>, rows: &[&[f64]], n_fluid: usize) {
         let vec_at = |r: &[f64], k: usize| Vector::<D>::from_fn(|a, _| r[k + a]);
         p.x = rows.iter().map(|r| vec_at(r, 2)).collect();
         p.v = rows.iter().map(|r| vec_at(r, 2 + D)).collect();
         p.pressure = rows.iter().map(|r| r[2 + 2 * D]).collect();
         p.density = rows.iter().map(|r| r[3 + 2 * D]).collect();
-        p.wall_surface = rows[n_fluid..].iter().map(|r| WallSurface { point: vec_at(r, 7 + 3 * D), normal: vec_at(r, 7 + 4 * D) }).collect();
+        p.wall_surface =
+            rows[n_fluid..].iter().map(|r| WallSurface { point: vec_at(r, 7 + 3 * D), normal: vec_at(r, 7 + 4 * D) }).collect();
         p.n_fluid = n_fluid;
         self.gid = rows.iter().map(|r| r[0] as u64).collect();
         self.halo.row = rows[..n_fluid].iter().map(|r| r[1] as i32).collect();
@@ -272,23 +284,16 @@ impl<const D: usize> Decomposition<D> {
         let (nf, now) = (self.halo.n_owned, self.n_owned_walls);
         let mut send: Vec<Vec<u32>> = vec![Vec::new(); size];
         let mut send_fluid = vec![0; size];
-        for i in (0..nf).chain(nf..nf + now) {
-            if i == nf {
-                for r in 0..size {
-                    send_fluid[r] = send[r].len();
-                }
-            }
-            let x = p.x[i][self.axis];
-            for r in 0..size {
-                if r != me && x >= self.cuts[r] - width && x < self.cuts[r + 1] + width {
-                    send[r].push(i as u32);
-                }
-            }
+        let (cuts, axis) = (&self.cuts, self.axis);
+        let ranks_near = |x: f64| (0..size).filter(move |&r| r != me && x >= cuts[r] - width && x < cuts[r + 1] + width);
+        for i in 0..nf {
+            ranks_near(p.x[i][axis]).for_each(|r| send[r].push(i as u32));
         }
-        if now == 0 {
-            for r in 0..size {
-                send_fluid[r] = send[r].len();
-            }
+        for (f, list) in send_fluid.iter_mut().zip(&send) {
+            *f = list.len();
+        }
+        for i in nf..nf + now {
+            ranks_near(p.x[i][axis]).for_each(|r| send[r].push(i as u32));
         }
         let w = record_width(D);
         let counts: Vec<usize> = send.iter().map(|l| l.len() * w).collect();
@@ -304,10 +309,9 @@ impl<const D: usize> Decomposition<D> {
         let ghost_fluid: Vec<&[f64]> = records.iter().copied().filter(|r| is_fluid(r)).collect();
         let ghost_walls: Vec<&[f64]> = records.iter().copied().filter(|r| !is_fluid(r)).collect();
         let n_ghost_fluid = ghost_fluid.len();
-        let order: Vec<&[f64]> =
-            own[..nf].iter().copied().chain(ghost_fluid).chain(own[nf..].iter().copied()).chain(ghost_walls).collect();
+        let order: Vec<&[f64]> = own[..nf].iter().copied().chain(ghost_fluid).chain(own[nf..].iter().copied()).chain(ghost_walls).collect();
         let n_fluid = nf + n_ghost_fluid;
-        self.write_records(p, c, &order, n_fluid, 0..order.len());
+        self.write_records(p, c, &order, n_fluid);
         // Where each source's ghosts landed, in the order it sent them.
         let mut recv_lists = vec![Vec::new(); size];
         let mut recv_fluid = vec![0; size];
@@ -343,14 +347,17 @@ impl<const D: usize> Decomposition<D> {
         let which: Vec<usize> = if walls { (0..nf).chain(p.n_fluid..p.n_fluid + self.n_owned_walls).collect() } else { (0..nf).collect() };
         let all = mpi::gather(&self.pack(p, c, &which))?;
         let w = record_width(D);
-        let n = all.len() / w;
-        let mut out = vec![0.0; all.len()];
+        let n = (self.n_fluid_global + if walls { self.n_wall_global } else { 0 }) as usize;
+        // Each global id exactly once: a migration that lost or doubled a particle is a
+        // bug that must not reach the output.
+        assert_eq!(all.len(), n * w, "the ranks hold {} particles, not {n}", all.len() / w);
+        let mut seen = vec![false; n];
         for r in all.chunks_exact(w) {
             let g = r[0] as usize;
-            let at = if walls { g } else { g.min(n - 1) };
-            out[at * w..(at + 1) * w].copy_from_slice(r);
+            assert!(g < n && !seen[g], "particle {g} is held by two ranks, or is no particle");
+            seen[g] = true;
         }
-        Some(out)
+        Some(all)
     }
 }
 

@@ -14,12 +14,12 @@ use crate::petsc::{Ksp, KspDefaults, Mat, SolveStats, Vector as PetscVector};
 use crate::rheology::{shear_rate, Rheology};
 use crate::sph::core::csr::Csr;
 use crate::sph::core::gradient::{add_outer, Moment};
+use crate::sph::core::halo::Halo;
 use crate::sph::core::kept_preconditioner::{KeptPreconditioner, AMG_SETUP_IN_ITERATIONS};
 use crate::sph::core::kernel::CubicSpline;
 use crate::sph::core::neighbours::NeighbourList;
 use crate::sph::core::particles::{Pair, Particles};
 use crate::sph::core::space::{Matrix, Vector};
-use crate::sph::core::halo::Halo;
 use rayon::prelude::*;
 
 use crate::params::{

@@ -10,12 +10,12 @@ pub mod source;
 pub mod walls;
 
 use super::{PressureScheme, ProjectionReport, ProjectionStep, SchemeTimes};
+use crate::petsc::mpi;
+use crate::sph::core::halo::Ghosts;
 use crate::sph::error::SimError;
 use free_surface::{DeficiencyTable, SurfaceCondition};
 use ppe::{pressure_acceleration, pressure_acceleration_corrected, PpeSystem, PressureSolver};
 use source::SourceTerm;
-use crate::petsc::mpi;
-use crate::sph::core::halo::Ghosts;
 use std::time::Instant;
 
 use crate::params::{p, Param, Range};

@@ -13,6 +13,7 @@
 //! condition dP/dn = rho g.n), so its term moves to the right-hand side. A domain with no
 //! surface particle is pure Neumann and singular: it gets the constant null space.
 
+use crate::petsc::mpi;
 use crate::petsc::{Ksp, KspDefaults, Mat, SolveStats, Vector as PetscVector};
 use crate::sph::core::csr::Csr;
 use crate::sph::core::density::DensityField;
@@ -24,7 +25,6 @@ use crate::sph::core::neighbours::NeighbourList;
 use crate::sph::core::particles::Particles;
 use crate::sph::core::space::Vector;
 use crate::sph::pressure::shao_lo::free_surface::SurfaceRow;
-use crate::petsc::mpi;
 use rayon::prelude::*;
 use std::time::Instant;
 

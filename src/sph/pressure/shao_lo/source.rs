@@ -82,8 +82,7 @@ impl SourceTerm {
     fn relaxation_of_step<const D: usize>(&self, p: &Particles<D>, h: f64, dt: f64) -> f64 {
         // Under mpirun the ghosts hold copies of u*: the largest over every rank's is the largest.
         let u_max = crate::petsc::mpi::reduce(p.max_speed(), crate::petsc::mpi::Op::Max);
-        (self.relaxation * (u_max * dt / h / Self::CALIBRATED_COURANT).max(1.0).powi(2))
-            .min(Self::MAX_RELAXATION.max(self.relaxation))
+        (self.relaxation * (u_max * dt / h / Self::CALIBRATED_COURANT).max(1.0).powi(2)).min(Self::MAX_RELAXATION.max(self.relaxation))
     }
 }
 

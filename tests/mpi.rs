@@ -1,0 +1,170 @@
+//! The same binary under `mpirun -n 2` (oversubscribed on a small machine): the
+//! particles split in slabs with ghosts, migrating and rebalanced, the PPE and viscous
+//! matrices distributed. Each check compares an N-rank run with the one-process run of
+//! the same scene, index by index in the output (particles in their global order).
+mod common;
+
+use std::path::Path;
+use std::process::Command;
+
+/// `mpirun -n N runout run SCENE ARGS...`, with what CI needs to run it as root.
+fn mpirun(n: usize) -> Command {
+    let mut c = Command::new("mpirun");
+    c.args(["-n", &n.to_string(), "--oversubscribe"]);
+    c.env("OMPI_ALLOW_RUN_AS_ROOT", "1").env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1");
+    // No second copy of PETSc's signal handlers fighting over a Ctrl-C here.
+    c.env("OMPI_MCA_rmaps_base_oversubscribe", "1");
+    c.arg(env!("CARGO_BIN_EXE_runout"));
+    c
+}
+
+/// Runs `runout run` on `ranks` ranks (1: without mpirun) and returns the summary.
+fn run(ranks: usize, scene: &str, out: &Path, args: &[&str]) -> serde_json::Value {
+    let summary = out.with_extension("json");
+    let mut c = if ranks == 1 { common::runout() } else { mpirun(ranks) };
+    c.args(["run", common::case(scene).to_str().unwrap(), "-q", "--force", "--out"]).arg(out).arg("--summary").arg(&summary);
+    c.args(args);
+    let o = c.output().expect("runout starts");
+    assert!(
+        o.status.success(),
+        "{ranks}-rank run of {scene} failed: {}\n{}",
+        String::from_utf8_lossy(&o.stderr),
+        String::from_utf8_lossy(&o.stdout)
+    );
+    serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap()
+}
+
+fn values(path: &Path, name: &str, frame: usize) -> Vec<f64> {
+    let f = netcdf::open(path).unwrap();
+    f.variable(name).unwrap_or_else(|| panic!("{name} in {}", path.display())).get_values((frame, ..)).unwrap()
+}
+
+fn series(path: &Path, name: &str) -> Vec<f64> {
+    netcdf::open(path).unwrap().variable(name).unwrap().get_values(..).unwrap()
+}
+
+fn frames(path: &Path) -> usize {
+    netcdf::open(path).unwrap().dimension("time").unwrap().len()
+}
+
+/// The front at time t, linear between frames.
+fn front_at(path: &Path, t: f64) -> f64 {
+    let (time, front) = (series(path, "time"), series(path, "front"));
+    let k = time.iter().position(|&s| s >= t).expect("the run reaches t");
+    let w = (t - time[k - 1]) / (time[k] - time[k - 1]);
+    front[k - 1] + w * (front[k] - front[k - 1])
+}
+
+/// Fluid pressures on 2 ranks equal those on 1 within 1e-5 relative, particle by
+/// particle, with the solver converged far below that (the check is of the
+/// decomposition, not of the solver's tolerance).
+///
+/// Two readings of "relative", because the tank's start-up transient amplifies any
+/// perturbation: the 1-rank run against itself with the solver's rtol 1e-12 -> 1e-13
+/// (nothing else changed) differs by 1.7e-8 of each particle's pressure at t = 0.3 s
+/// but by 2e-5 to 1e-3 from t = 0.5 s on (surface particles that cross the free-surface
+/// threshold a step apart). So: each particle's own pressure at t = 0.3 s (2 ranks:
+/// 9e-8), and rho g H at the end, 1.5 s, settled (2 ranks: 2.3e-6).
+#[test]
+fn hydrostatic_pressures_on_two_ranks_equal_one() {
+    let tight = ["--set", "solver.compression=0", "--set", "solver.rtol=1e-12"];
+    let one = common::tmp("mpi", "hydro1.nc");
+    let two = common::tmp("mpi", "hydro2.nc");
+    let s1 = run(1, "hydrostatic.toml", &one, &tight);
+    let s = run(2, "hydrostatic.toml", &two, &tight);
+    assert_eq!(s["mpi"]["ranks"], 2, "the summary reports the ranks: {}", s["mpi"]);
+    assert_eq!(s["mpi"]["wait_s"].as_array().unwrap().len(), 2);
+    let nf = s1["particles"]["fluid"].as_u64().unwrap() as usize;
+    let last = frames(&one) - 1;
+    assert_eq!(frames(&two) - 1, last);
+    let time = series(&one, "time");
+    let early = time.iter().position(|&t| (t - 0.3).abs() < 1e-6).expect("a frame at t = 0.3 s");
+    let rho_g = 1000.0 * 9.81;
+    let (p1, p2) = (values(&one, "pressure", early), values(&two, "pressure", early));
+    assert_eq!(p1.len(), p2.len());
+    // Each particle's own pressure (one dx of water at the surface, where P -> 0).
+    let own = p1[..nf].iter().zip(&p2[..nf]).map(|(a, b)| (a - b).abs() / a.abs().max(rho_g * 0.01)).fold(0.0, f64::max);
+    let (p1, p2) = (values(&one, "pressure", last), values(&two, "pressure", last));
+    let settled = p1[..nf].iter().zip(&p2[..nf]).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max) / (rho_g * 0.4);
+    eprintln!("hydrostatic, 2 ranks against 1: {own:.2e} of each particle's pressure at t = 0.3 s, {settled:.2e} of rho g H at 1.5 s");
+    assert!(own < 1e-5, "pressures at t = 0.3 s differ by {own:.2e} of their own");
+    assert!(settled < 1e-5, "pressures at 1.5 s differ by {settled:.2e} of rho g H");
+}
+
+/// The dam break's front at T = t sqrt(g/a) = 2 within 1 % of the 1-rank run, every
+/// particle present once in every frame (the gather asserts each global id once), and
+/// the particles in the same order (positions index by index within 2 dx).
+#[test]
+fn dam_break_on_two_ranks_follows_one() {
+    let one = common::tmp("mpi", "dam1.nc");
+    let two = common::tmp("mpi", "dam2.nc");
+    let args = ["--set", "time.end=0.21"];
+    let s1 = run(1, "dam_break.toml", &one, &args);
+    let s2 = run(2, "dam_break.toml", &two, &args);
+    let t2 = 2.0 / (9.81f64 / 0.1).sqrt();
+    let (f1, f2) = (front_at(&one, t2), front_at(&two, t2));
+    eprintln!("dam break front at T = 2: 1 rank {f1:.5} m, 2 ranks {f2:.5} m ({:+.3} %)", 100.0 * (f2 - f1) / f1);
+    assert!(((f2 - f1) / f1).abs() < 0.01, "fronts {f1} and {f2}");
+    let m = &s2["mpi"];
+    assert!(m["migrated"].as_u64().unwrap() > 0, "particles crossed the cut: {m}");
+    assert!(m["rebalances"].as_u64().unwrap() > 0, "the collapsing column moved the cut: {m}");
+    assert_eq!(s1["particles"], s2["particles"]);
+    for k in 0..frames(&two) {
+        let (x1, x2) = (values(&one, "x", k), values(&two, "x", k));
+        assert_eq!(x1.len(), x2.len(), "frame {k}");
+        let off = x1.iter().zip(&x2).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        assert!(off < 2.0 * 0.005, "frame {k}: a particle is {off:.4} m from its 1-rank self");
+    }
+}
+
+/// A gully flow at coarse resolution on 3 ranks: the flow crosses the cuts, the cuts
+/// move with it, and the front stays within 1 % of the 1-rank run.
+#[test]
+fn gully_flow_on_three_ranks_rebalances() {
+    let one = common::tmp("mpi", "gully1.nc");
+    let three = common::tmp("mpi", "gully3.nc");
+    let args = ["--set", "resolution.dx=6", "--set", "time.end=15", "--set", "output.interval=5"];
+    run(1, "bayi_gully.toml", &one, &args);
+    let s = run(3, "bayi_gully.toml", &three, &args);
+    let m = &s["mpi"];
+    eprintln!("bayi on 3 ranks: {m}");
+    assert!(m["rebalances"].as_u64().unwrap() > 0, "the flow moved the cuts: {m}");
+    assert!(m["migrated"].as_u64().unwrap() > 10, "particles crossed the cuts: {m}");
+    let (f1, f3) = (series(&one, "front"), series(&three, "front"));
+    let (a, b) = (f1.last().unwrap(), f3.last().unwrap());
+    eprintln!("bayi front at 15 s: 1 rank {a:.1} m, 3 ranks {b:.1} m");
+    assert!(((a - b) / a).abs() < 0.01, "fronts {a} and {b}");
+}
+
+/// A 2-rank output restarts on 1 rank and a 1-rank output on 2, both ending where the
+/// uninterrupted run does (front within 1 %, every frame there).
+#[test]
+fn restarts_change_the_rank_count() {
+    let whole = common::tmp("mpi", "whole.nc");
+    run(1, "dam_break.toml", &whole, &["--set", "time.end=0.2"]);
+    for (first, second) in [(2, 1), (1, 2)] {
+        let part = common::tmp("mpi", &format!("part{first}{second}.nc"));
+        run(first, "dam_break.toml", &part, &["--set", "time.end=0.1"]);
+        let summary = part.with_extension("restart.json");
+        let mut c = if second == 1 { common::runout() } else { mpirun(second) };
+        c.args(["run", common::case("dam_break.toml").to_str().unwrap(), "-q", "--set", "time.end=0.2", "--restart"])
+            .arg(&part)
+            .arg("--summary")
+            .arg(&summary);
+        let o = c.output().unwrap();
+        assert!(o.status.success(), "restart {first} -> {second} ranks: {}", String::from_utf8_lossy(&o.stderr));
+        assert_eq!(frames(&part), frames(&whole), "restart {first} -> {second}");
+        let (a, b) = (*series(&whole, "front").last().unwrap(), *series(&part, "front").last().unwrap());
+        eprintln!("restart {first} -> {second} ranks: front {b:.5} m against {a:.5} m uninterrupted");
+        assert!(((a - b) / a).abs() < 0.01, "restart {first} -> {second}: fronts {a} and {b}");
+    }
+}
+
+/// What one process does alone is refused under mpirun with a message, before any run.
+#[test]
+fn dump_ppe_under_mpirun_is_refused() {
+    let dir = common::tmp("mpi", "dump");
+    let o = mpirun(2).args(["run", common::case("hydrostatic.toml").to_str().unwrap(), "-q", "--dump-ppe"]).arg(&dir).output().unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("without mpirun"), "{}", String::from_utf8_lossy(&o.stderr));
+}
