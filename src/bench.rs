@@ -63,6 +63,10 @@ pub struct StageSeconds {
     pub ppe_solve: f64,
     pub viscous: f64,
     pub other: f64,
+    /// Under mpirun: migration, rebalancing and ghosts at the step's start.
+    pub exchange: f64,
+    /// Under mpirun: the particles gathered on rank 0 for the products.
+    pub gather: f64,
     pub total: f64,
 }
 
@@ -73,6 +77,12 @@ pub struct BenchRow {
     pub ranks: usize,
     /// Seconds per step the slowest rank spent in runout's own collectives (0 on one).
     pub wait_per_step: f64,
+    /// Megabytes per step the busiest rank sent to the others (migration, ghosts,
+    /// refreshes), and to rank 0 (the gather).
+    pub exchanged_mb_per_step: f64,
+    pub gathered_mb_per_step: f64,
+    /// Ghost fluid particles on the rank with the most.
+    pub ghosts: u64,
     pub fluid: u64,
     pub wall: u64,
     pub steps: u64,
@@ -161,6 +171,8 @@ fn run_one(
         ppe_solve: per("ppe_solve"),
         viscous: per("viscous"),
         other: per("other"),
+        exchange: per("exchange"),
+        gather: per("gather"),
         total: 0.0,
     };
     st.total = st.neighbours
@@ -171,8 +183,10 @@ fn run_one(
         + st.viscous
         + st.other
         + per("shifting")
-        + per("exchange")
-        + per("gather");
+        + st.exchange
+        + st.gather;
+    let traffic = |k: &str| s["mpi"][k].as_array().map_or(0.0, |w| w.iter().filter_map(|x| x.as_f64()).fold(0.0, f64::max)) / done as f64;
+    let (exchanged_mb, gathered_mb) = (traffic("exchanged_mb"), traffic("gathered_mb"));
     let wait = s["mpi"]["wait_s"].as_array().map_or(0.0, |w| w.iter().filter_map(|x| x.as_f64()).fold(0.0, f64::max));
     let fluid = s["particles"]["fluid"].as_u64().unwrap_or(0);
     let wall = s["particles"]["wall"].as_u64().unwrap_or(0);
@@ -181,6 +195,9 @@ fn run_one(
         scene,
         ranks,
         wait_per_step: wait / done as f64,
+        exchanged_mb_per_step: exchanged_mb,
+        gathered_mb_per_step: gathered_mb,
+        ghosts: s["mpi"]["ghosts"].as_array().map_or(0, |g| g.iter().filter_map(|x| x.as_u64()).max().unwrap_or(0)),
         fluid,
         wall,
         steps: done,

@@ -136,8 +136,13 @@ pub struct MpiSummary {
     pub migrated: u64,
     /// Largest owned count over the mean, at the last step.
     pub imbalance: f64,
-    /// Megabytes each rank sent in migrations and ghost exchanges.
-    pub sent_mb: Vec<f64>,
+    /// Megabytes each rank sent to the others in migrations, ghost gathering and ghost
+    /// refreshes.
+    pub exchanged_mb: Vec<f64>,
+    /// Megabytes each rank sent to rank 0 for the products, maps and frames.
+    pub gathered_mb: Vec<f64>,
+    /// runout's collectives each rank called (reductions, exchanges, gathers).
+    pub collectives: u64,
 }
 
 impl MpiSummary {
@@ -153,7 +158,9 @@ impl MpiSummary {
             rebalances: d.rebalances,
             migrated: mpi::sum_count(d.migrated),
             imbalance: d.imbalance,
-            sent_mb: mpi::allgather(d.doubles_sent as f64 * 8e-6),
+            exchanged_mb: mpi::allgather(mpi::traffic().0 as f64 * 1e-6),
+            gathered_mb: mpi::allgather(mpi::traffic().1 as f64 * 1e-6),
+            collectives: mpi::traffic().2,
         }
     }
 }

@@ -17,6 +17,12 @@ static RANK: AtomicUsize = AtomicUsize::new(0);
 /// Nanoseconds this rank spent in the collectives below (waiting for the others
 /// included).
 static WAIT_NS: AtomicU64 = AtomicU64::new(0);
+/// Bytes this rank sent to other ranks in `alltoallv` (migration, ghosts, refreshes).
+static EXCHANGED: AtomicU64 = AtomicU64::new(0);
+/// Bytes this rank sent to rank 0 in `gather`.
+static GATHERED: AtomicU64 = AtomicU64::new(0);
+/// Collectives called (each costs at least one latency).
+static CALLS: AtomicU64 = AtomicU64::new(0);
 static SIZE: AtomicUsize = AtomicUsize::new(1);
 
 /// Reads the rank and size of PETSC_COMM_WORLD (called by `petsc::initialize`).
@@ -47,7 +53,14 @@ pub fn wait_seconds() -> f64 {
     WAIT_NS.load(Ordering::Relaxed) as f64 * 1e-9
 }
 
+/// (bytes sent to other ranks in exchanges, bytes sent to rank 0 in gathers,
+/// collectives called) by this rank so far.
+pub fn traffic() -> (u64, u64, u64) {
+    (EXCHANGED.load(Ordering::Relaxed), GATHERED.load(Ordering::Relaxed), CALLS.load(Ordering::Relaxed))
+}
+
 fn timed<T>(f: impl FnOnce() -> T) -> T {
+    CALLS.fetch_add(1, Ordering::Relaxed);
     let t = Instant::now();
     let out = f();
     WAIT_NS.fetch_add(t.elapsed().as_nanos() as u64, Ordering::Relaxed);
@@ -213,6 +226,7 @@ pub fn alltoallv(send: &[f64], counts: &[usize]) -> (Vec<f64>, Vec<usize>) {
         return (send.to_vec(), counts.to_vec());
     }
     let send_counts = to_counts(counts);
+    EXCHANGED.fetch_add(8 * (send.len() - counts[rank()]) as u64, Ordering::Relaxed);
     let mut recv_counts = vec![0 as c_int; size()];
     // SAFETY: size() ints each way; collective.
     timed(|| unsafe {
@@ -253,6 +267,9 @@ pub fn gather(send: &[f64]) -> Option<Vec<f64>> {
         return Some(send.to_vec());
     }
     let counts: Vec<usize> = allgather(send.len() as f64).iter().map(|&c| c as usize).collect();
+    if rank() != 0 {
+        GATHERED.fetch_add(8 * send.len() as u64, Ordering::Relaxed);
+    }
     let recv_counts = to_counts(&counts);
     let displs = displacements(&recv_counts);
     let root = rank() == 0;

@@ -47,8 +47,6 @@ pub struct DecompositionStats {
     pub rebalances: u32,
     /// Owned particles that changed rank.
     pub migrated: u64,
-    /// Doubles sent in migrations and ghost exchanges by this rank.
-    pub doubles_sent: u64,
     /// Ghost fluid particles on this rank at the last step.
     pub ghosts: usize,
     /// Largest owned count over its mean at the last step.
@@ -138,20 +136,33 @@ impl<const D: usize> Decomposition<D> {
         }
         let size = mpi::size();
         let me = mpi::rank();
-        let owned: Vec<usize> = (0..self.halo.n_owned).chain(p.n_fluid..p.n_fluid + self.n_owned_walls).collect();
+        // Owned particles that stay are kept in place; ghosts are dropped; those that
+        // cross a cut are packed and sent to their new owners.
+        let (nf, now, n_fluid) = (self.halo.n_owned, self.n_owned_walls, p.n_fluid);
+        let mut keep = vec![false; p.len()];
         let mut by_rank: Vec<Vec<usize>> = vec![Vec::new(); size];
-        for &i in &owned {
+        for i in (0..nf).chain(n_fluid..n_fluid + now) {
             let r = self.owner(p.x[i][self.axis]);
-            if r != me {
+            if r == me {
+                keep[i] = true;
+            } else {
+                by_rank[r].push(i);
                 self.stats.migrated += 1;
             }
-            by_rank[r].push(i);
         }
         let counts: Vec<usize> = by_rank.iter().map(|l| l.len() * record_width(D)).collect();
         let send: Vec<f64> = by_rank.iter().flat_map(|l| self.pack(p, c, l)).collect();
-        self.stats.doubles_sent += (send.len() - counts[me]) as u64;
-        let (records, _) = mpi::alltoallv(&send, &counts);
-        self.set_owned(p, c, records);
+        let (arrived, _) = mpi::alltoallv(&send, &counts);
+        let arrived: Vec<&[f64]> = arrived.chunks_exact(record_width(D)).collect();
+        let nfg = self.n_fluid_global;
+        let (fluid, walls): (Vec<&[f64]>, Vec<&[f64]>) = arrived.iter().partition(|r| (r[0] as u64) < nfg);
+        self.edit(p, c, &keep, &fluid, &walls);
+        self.halo.n_owned = p.n_fluid;
+        self.n_owned_walls = p.n_wall();
+        let first = mpi::exclusive_prefix_sum(p.n_fluid) as i32;
+        self.halo.first_row = first;
+        self.halo.row = (0..p.n_fluid as i32).map(|i| first + i).collect();
+        self.x_at_build = p.x[..p.n_fluid].to_vec();
         // No particle lost or doubled on the way: the owned counts add up to the layout's.
         let mut owned = [self.halo.n_owned as f64, self.n_owned_walls as f64];
         mpi::allreduce(&mut owned, mpi::Op::Sum);
@@ -298,20 +309,16 @@ impl<const D: usize> Decomposition<D> {
         let w = record_width(D);
         let counts: Vec<usize> = send.iter().map(|l| l.len() * w).collect();
         let buf: Vec<f64> = send.iter().flat_map(|l| self.pack(p, c, &l.iter().map(|&i| i as usize).collect::<Vec<_>>())).collect();
-        self.stats.doubles_sent += buf.len() as u64;
         let (recv, recv_counts) = mpi::alltoallv(&buf, &counts);
         let records: Vec<&[f64]> = recv.chunks_exact(w).collect();
         let nfg = self.n_fluid_global;
         let is_fluid = |r: &[f64]| (r[0] as u64) < nfg;
         // The new order: owned fluid, ghost fluid (by source rank), owned walls, ghost walls.
-        let own: Vec<f64> = self.pack(p, c, &(0..p.len()).collect::<Vec<_>>());
-        let own: Vec<&[f64]> = own.chunks_exact(w).collect();
         let ghost_fluid: Vec<&[f64]> = records.iter().copied().filter(|r| is_fluid(r)).collect();
         let ghost_walls: Vec<&[f64]> = records.iter().copied().filter(|r| !is_fluid(r)).collect();
         let n_ghost_fluid = ghost_fluid.len();
-        let order: Vec<&[f64]> = own[..nf].iter().copied().chain(ghost_fluid).chain(own[nf..].iter().copied()).chain(ghost_walls).collect();
-        let n_fluid = nf + n_ghost_fluid;
-        self.write_records(p, c, &order, n_fluid);
+        self.edit(p, c, &vec![true; p.len()], &ghost_fluid, &ghost_walls);
+        let n_fluid = p.n_fluid;
         // Where each source's ghosts landed, in the order it sent them.
         let mut recv_lists = vec![Vec::new(); size];
         let mut recv_fluid = vec![0; size];
@@ -338,6 +345,46 @@ impl<const D: usize> Decomposition<D> {
         self.halo.recv = recv_lists;
         self.halo.recv_fluid = recv_fluid;
         self.stats.ghosts = n_ghost_fluid;
+    }
+
+    /// Rebuilds the local arrays: the particles `keep` marks, in order, with the
+    /// `fluid` records after the kept fluid and the `walls` records after the kept walls.
+    fn edit(&mut self, p: &mut Particles<D>, c: &mut Carried<D>, keep: &[bool], fluid: &[&[f64]], walls: &[&[f64]]) {
+        let nf = p.n_fluid;
+        let vec_at = |r: &[f64], k: usize| Vector::<D>::from_fn(|a, _| r[k + a]);
+        fn rebuild<T: Copy>(old: &[T], nf: usize, keep: &[bool], fluid: impl Iterator<Item = T>, walls: impl Iterator<Item = T>) -> Vec<T> {
+            let kept = |range: std::ops::Range<usize>| range.filter(|&i| keep[i]).map(|i| old[i]);
+            let mut out = Vec::with_capacity(old.len());
+            out.extend(kept(0..nf.min(old.len())));
+            out.extend(fluid);
+            if old.len() > nf {
+                out.extend(kept(nf..old.len()));
+                out.extend(walls);
+            }
+            out
+        }
+
+        p.x = rebuild(&p.x, nf, keep, fluid.iter().map(|r| vec_at(r, 2)), walls.iter().map(|r| vec_at(r, 2)));
+        p.v = rebuild(&p.v, nf, keep, fluid.iter().map(|r| vec_at(r, 2 + D)), walls.iter().map(|r| vec_at(r, 2 + D)));
+        p.pressure = rebuild(&p.pressure, nf, keep, fluid.iter().map(|r| r[2 + 2 * D]), walls.iter().map(|r| r[2 + 2 * D]));
+        p.density = rebuild(&p.density, nf, keep, fluid.iter().map(|r| r[3 + 2 * D]), walls.iter().map(|r| r[3 + 2 * D]));
+        self.gid = rebuild(&self.gid, nf, keep, fluid.iter().map(|r| r[0] as u64), walls.iter().map(|r| r[0] as u64));
+        let wall_keep = &keep[nf..];
+        let mut surfaces: Vec<WallSurface<D>> = p.wall_surface.iter().zip(wall_keep).filter(|(_, &k)| k).map(|(s, _)| *s).collect();
+        surfaces.extend(walls.iter().map(|r| WallSurface { point: vec_at(r, 7 + 3 * D), normal: vec_at(r, 7 + 4 * D) }));
+        p.wall_surface = surfaces;
+        let fluid_keep = &keep[..nf];
+        self.halo.row = rebuild(&self.halo.row, nf, fluid_keep, fluid.iter().map(|r| r[1] as i32), std::iter::empty());
+        if let Some(eta) = c.eta.as_deref_mut() {
+            *eta = rebuild(eta, nf, fluid_keep, fluid.iter().map(|r| r[4 + 2 * D]), std::iter::empty());
+        }
+        if let Some(shear) = c.shear.as_deref_mut() {
+            *shear = rebuild(shear, nf, fluid_keep, fluid.iter().map(|r| r[5 + 2 * D]), std::iter::empty());
+        }
+        if let Some(frozen) = c.frozen.as_deref_mut() {
+            *frozen = rebuild(frozen, nf, fluid_keep, fluid.iter().map(|r| (r[6 + 2 * D] != 0.0).then(|| vec_at(r, 7 + 2 * D))), std::iter::empty());
+        }
+        p.n_fluid = fluid_keep.iter().filter(|&&k| k).count() + fluid.len();
     }
 
     /// The owned particles of every rank in global-id order, on rank 0: for each global
