@@ -432,15 +432,16 @@ impl<const D: usize> Simulation<D> {
         self.neighbours = NeighbourList::build_with_walls(&p.x, p.n_fluid, self.kernel.support(), &p.periods);
     }
 
-    /// Under mpirun, the start of a step: particles migrate to the ranks whose slabs
-    /// they are in, the slabs are rebalanced when the counts drift apart, the ghosts
-    /// are gathered afresh and the neighbour list (which indexes them) is rebuilt at
-    /// x^n.
+    /// Under mpirun, the start of a step: the ghosts refreshed, or (when the particles
+    /// have moved far enough) migrated to the ranks whose slabs they are in, the slabs
+    /// rebalanced when the counts drift apart, the ghosts gathered afresh and the
+    /// neighbour list (which indexes them) rebuilt at x^n.
     fn redistribute(&mut self) -> Result<(), SimError> {
         let Some(d) = self.domain.as_mut() else { return Ok(()) };
         let mut c = carried(&mut self.rheology, &mut self.outflow);
-        d.redistribute(&mut self.particles, &mut c).map_err(SimError::Setup)?;
-        self.rebuild_neighbours();
+        if d.redistribute(&mut self.particles, &mut c).map_err(SimError::Setup)? {
+            self.rebuild_neighbours();
+        }
         Ok(())
     }
 

@@ -132,6 +132,8 @@ pub struct MpiSummary {
     pub ghosts: Vec<usize>,
     /// Times the slabs were moved to even out the owned counts.
     pub rebalances: u32,
+    /// Steps that gathered the ghosts afresh (the others refreshed the ones they had).
+    pub gatherings: u32,
     /// Owned particles that changed rank, over every rank.
     pub migrated: u64,
     /// Largest owned count over the mean, at the last step.
@@ -156,6 +158,7 @@ impl MpiSummary {
             wait_s: mpi::allgather(mpi::wait_seconds()),
             ghosts: mpi::allgather(d.ghosts as f64).into_iter().map(|g| g as usize).collect(),
             rebalances: d.rebalances,
+            gatherings: d.gatherings,
             migrated: mpi::sum_count(d.migrated),
             imbalance: d.imbalance,
             exchanged_mb: mpi::allgather(mpi::traffic().0 as f64 * 1e-6),

@@ -19,9 +19,9 @@
 //! first, walls after), so outputs gathered on rank 0 are in the same order whatever N.
 
 use crate::petsc::mpi;
-use crate::sph::core::halo::Halo;
+use crate::sph::core::halo::{Ghosts, Halo};
 use crate::sph::core::particles::{Particles, WallSurface};
-use crate::sph::core::space::Vector;
+use crate::sph::core::space::{separation, Vector};
 
 /// How far owned counts may drift above their mean before the cuts move.
 pub const REBALANCE_TOLERANCE: f64 = 0.05;
@@ -45,6 +45,8 @@ pub struct DecompositionStats {
     /// The slab axis (0: x, 1: y).
     pub axis: usize,
     pub rebalances: u32,
+    /// Steps whose start gathered the ghosts afresh (migration, maybe a rebalance).
+    pub gatherings: u32,
     /// Owned particles that changed rank.
     pub migrated: u64,
     /// Ghost fluid particles on this rank at the last step.
@@ -60,10 +62,10 @@ pub struct Decomposition<const D: usize> {
     cuts: Vec<f64>,
     /// Support radius 2h: the part of the ghost width every step needs.
     support: f64,
-    /// The ghost width beyond the support: twice the farthest an owned particle moved in
-    /// the last step, at least h.
+    /// The ghost width beyond the support (h).
     skin: f64,
-    h: f64,
+    /// The farthest a particle has moved since the ghosts were gathered.
+    moved: f64,
     pub halo: Halo,
     /// Global id of each local particle.
     pub gid: Vec<u64>,
@@ -94,7 +96,7 @@ impl<const D: usize> Decomposition<D> {
             cuts: Vec::new(),
             support,
             skin: h,
-            h,
+            moved: 0.0,
             halo: Halo::serial(p.n_fluid),
             gid: (0..n as u64).collect(),
             n_owned_walls: p.n_wall(),
@@ -110,23 +112,41 @@ impl<const D: usize> Decomposition<D> {
         let records = d.pack(p, c, &keep);
         d.set_owned(p, c, records);
         d.gather_ghosts(p, c);
+        let counts = mpi::allgather(d.halo.n_owned as f64);
+        d.stats.imbalance = counts.iter().cloned().fold(0.0, f64::max) / (counts.iter().sum::<f64>() / counts.len() as f64).max(1.0);
         Ok(d)
     }
 
-    /// The start of a step: migration to the owners of the slabs the particles are in
-    /// now, new cuts when the counts have drifted apart, fresh ghosts. Err when an
-    /// owned particle moved farther than the ghost skin allowed (the last step's
-    /// neighbour sums may have missed a ghost).
-    pub fn redistribute(&mut self, p: &mut Particles<D>, c: &mut Carried<D>) -> Result<(), String> {
-        let moved = self.x_at_build.iter().zip(&p.x).map(|(a, b)| (a - b).norm()).fold(0.0, f64::max);
+    /// The start of a step. While no particle can have come within the support of
+    /// one it holds no copy of (twice the farthest move since the ghosts were gathered,
+    /// plus the next step's, inside the skin), the ghosts' positions, velocities,
+    /// pressures and densities are refreshed and the local order is kept (so is the
+    /// neighbour list: returns false). Otherwise (true): migration to the owners of the
+    /// slabs the particles are in now, new cuts when the counts have drifted apart,
+    /// fresh ghosts. The skin is a Verlet list's: one gathering serves several steps.
+    /// Err when a particle moved farther than the skin allowed within one step.
+    pub fn redistribute(&mut self, p: &mut Particles<D>, c: &mut Carried<D>) -> Result<bool, String> {
+        // The nearest periodic image: a particle that wrapped around moved by little.
+        let moved = self.x_at_build.iter().zip(&p.x).map(|(a, b)| separation(a, b, &p.periods).norm()).fold(0.0, f64::max);
         let moved = mpi::reduce(moved, mpi::Op::Max);
         if 2.0 * moved > self.skin * (1.0 + 1e-9) {
             return Err(format!(
-                "a particle moved {moved:.3e} m in one step, more than half the ghost skin {:.3e} m: the step is too long for the decomposition (lower time.cfl)",
+                "a particle moved {moved:.3e} m since the ghosts were gathered, more than half the ghost skin {:.3e} m: the step is too long for the decomposition (lower time.cfl)",
                 self.skin
             ));
         }
-        self.skin = (4.0 * moved).max(self.h);
+        let step = (moved - self.moved).max(0.0);
+        self.moved = moved;
+        if 2.0 * (moved + 2.0 * step) < self.skin {
+            let nf = p.n_fluid;
+            self.halo.refresh_vectors(&mut p.x[..nf]);
+            self.halo.refresh_vectors(&mut p.v[..nf]);
+            self.halo.refresh(&mut p.pressure, Ghosts::Fluid);
+            self.halo.refresh(&mut p.density, Ghosts::Fluid);
+            return Ok(false);
+        }
+        self.moved = 0.0;
+        self.stats.gatherings += 1;
         let counts = mpi::allgather(self.halo.n_owned as f64);
         let mean = counts.iter().sum::<f64>() / counts.len() as f64;
         self.stats.imbalance = counts.iter().cloned().fold(0.0, f64::max) / mean.max(1.0);
@@ -173,7 +193,7 @@ impl<const D: usize> Decomposition<D> {
             ));
         }
         self.gather_ghosts(p, c);
-        Ok(())
+        Ok(true)
     }
 
     /// The slab a position along the axis falls in.
