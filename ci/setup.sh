@@ -4,7 +4,7 @@
 # bindgen, pkg-config, and a font for `runout plot` labels.
 # Idempotent and quick when already installed.
 set -euo pipefail
-PACKAGES=(libpetsc-real3.18-dev libnetcdf-dev netcdf-bin libgdal-dev gdal-bin libclang-dev pkg-config fonts-dejavu-core)
+PACKAGES=(libpetsc-real3.18-dev openmpi-bin libnetcdf-dev netcdf-bin libgdal-dev gdal-bin libclang-dev pkg-config fonts-dejavu-core)
 missing=()
 for p in "${PACKAGES[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -402,7 +402,13 @@ impl<const D: usize> Decomposition<D> {
             *shear = rebuild(shear, nf, fluid_keep, fluid.iter().map(|r| r[5 + 2 * D]), std::iter::empty());
         }
         if let Some(frozen) = c.frozen.as_deref_mut() {
-            *frozen = rebuild(frozen, nf, fluid_keep, fluid.iter().map(|r| (r[6 + 2 * D] != 0.0).then(|| vec_at(r, 7 + 2 * D))), std::iter::empty());
+            *frozen = rebuild(
+                frozen,
+                nf,
+                fluid_keep,
+                fluid.iter().map(|r| (r[6 + 2 * D] != 0.0).then(|| vec_at(r, 7 + 2 * D))),
+                std::iter::empty(),
+            );
         }
         p.n_fluid = fluid_keep.iter().filter(|&&k| k).count() + fluid.len();
     }
