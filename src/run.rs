@@ -77,9 +77,6 @@ pub fn command(args: RunArgs) -> Result<std::process::ExitCode> {
     // Under mpirun rank 0 alone claims and writes the outputs; the others compute.
     let root = mpi::launch_rank() == 0;
     let (out, summary, quiet) = if root { (out, summary, quiet) } else { (None, None, true) };
-    if dump_ppe.is_some() && mpi::launch_size() > 1 {
-        bail!("--dump-ppe saves one process's systems: run it without mpirun (the saved systems then load under mpirun in `runout solvers --load`)");
-    }
     // Every output is claimed (checked, locked) before the scene is even read.
     let restart_real = restart.as_ref().map(|r| real_path(r).map(|p| (r.clone(), p))).transpose()?;
     let continues = |p: &std::path::Path| restart_real.as_ref().is_some_and(|(_, r)| real_path(p).is_ok_and(|q| same_file(&q, r)));
@@ -94,7 +91,8 @@ pub fn command(args: RunArgs) -> Result<std::process::ExitCode> {
             anyhow::bail!("--summary {} and --restart {} name the same file", s.given.display(), given.display());
         }
     }
-    let dump_claim = dump_ppe.as_ref().map(|d| OutputDir::claim(d, "--dump-ppe", &[], &["ppe_step"], force)).transpose()?;
+    let dump_claim =
+        dump_ppe.as_ref().filter(|_| root).map(|d| OutputDir::claim(d, "--dump-ppe", &[], &["ppe_step"], force)).transpose()?;
     let (scene_obj, text, origin) = match &scene {
         Some(path) => {
             let (s, text) = Scene::from_file_with(path, &set)?;

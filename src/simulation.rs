@@ -355,9 +355,6 @@ impl<const D: usize> Simulation<D> {
         if !mpi::distributed() || self.domain.is_some() {
             return Ok(());
         }
-        if self.dump.is_some() {
-            return Err(SimError::Setup("--dump-ppe runs on one process only (without mpirun)".into()));
-        }
         if mpi::rank() == 0 {
             self.whole = Some(Whole {
                 particles: self.particles.clone(),

@@ -244,6 +244,9 @@ pub fn command(args: SolversArgs) -> anyhow::Result<std::process::ExitCode> {
     use std::process::ExitCode;
     let SolversArgs { scene, load, steps, tries, json } = args;
     let rows = match scene {
+        Some(_) if crate::petsc::mpi::launch_size() > 1 => anyhow::bail!(
+            "`runout solvers SCENE` starts its own runs: run it without mpirun (under mpirun, `runout solvers --load FILES` compares saved systems, shared out over the ranks)"
+        ),
         Some(scene) => {
             let s = Scene::from_file(&scene)?;
             compare(&scene, &s, steps, &tries)?
@@ -255,6 +258,10 @@ pub fn command(args: SolversArgs) -> anyhow::Result<std::process::ExitCode> {
             rows?
         }
     };
+    // Under mpirun every rank has the rows; rank 0 prints them.
+    if crate::petsc::mpi::launch_rank() != 0 {
+        return Ok(ExitCode::SUCCESS);
+    }
     if json {
         crate::outln!("{}", serde_json::to_string_pretty(&rows)?);
     } else {

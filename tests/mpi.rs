@@ -160,11 +160,88 @@ fn restarts_change_the_rank_count() {
     }
 }
 
-/// What one process does alone is refused under mpirun with a message, before any run.
+/// `runout solvers SCENE` starts its own runs: under mpirun it is refused with a message.
 #[test]
-fn dump_ppe_under_mpirun_is_refused() {
-    let dir = common::tmp("mpi", "dump");
-    let o = mpirun(2).args(["run", common::case("hydrostatic.toml").to_str().unwrap(), "-q", "--dump-ppe"]).arg(&dir).output().unwrap();
+fn solvers_on_a_scene_under_mpirun_is_refused() {
+    let o = mpirun(2).args(["solvers", common::case("hydrostatic.toml").to_str().unwrap()]).output().unwrap();
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("without mpirun"), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// `--dump-ppe` under mpirun saves one file per step, in global row order: the same
+/// system size as one process's at the same step (each rebuilding its preconditioner
+/// every step, so both eliminate the P = 0 rows), and it loads and solves on 1 rank.
+#[test]
+fn a_two_rank_run_saves_its_pressure_systems() {
+    let (d1, d2) = (common::tmp("mpi", "dump1"), common::tmp("mpi", "dump2"));
+    for (ranks, dir) in [(1, &d1), (2, &d2)] {
+        let _ = std::fs::remove_dir_all(dir);
+        let mut c = if ranks == 1 { common::runout() } else { mpirun(2) };
+        let o = c
+            .args(["run", common::case("dam_break.toml").to_str().unwrap(), "-q", "--max-steps", "20", "--dump-steps", "1,20"])
+            .args(["--set", "solver.rebuild_preconditioner_every=1", "--dump-ppe"])
+            .arg(dir)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{ranks} ranks: {}", String::from_utf8_lossy(&o.stderr));
+    }
+    let info = |dir: &Path, step: u32| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(dir.join(format!("ppe_step{step:06}.json"))).unwrap()).unwrap()
+    };
+    for step in [1, 20] {
+        let (a, b) = (info(&d1, step), info(&d2, step));
+        eprintln!(
+            "step {step}: 1 rank {} unknowns {} nonzeros, 2 ranks {} / {}",
+            a["unknowns"], a["nonzeros"], b["unknowns"], b["nonzeros"]
+        );
+        assert_eq!(a["unknowns"], b["unknowns"], "step {step}");
+        // The same particles' rows; a pair at the support's edge may differ after 20 steps.
+        let (na, nb) = (a["nonzeros"].as_f64().unwrap(), b["nonzeros"].as_f64().unwrap());
+        assert!((na - nb).abs() <= 0.001 * na, "step {step}: {na} and {nb} nonzeros");
+    }
+    let o = common::runout().args(["solvers", "--json", "--load"]).arg(d2.join("ppe_step000020.petsc")).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rows: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let amg = rows.as_array().unwrap().iter().find(|r| r["pc_type"] == "hypre/boomeramg").unwrap();
+    assert!(amg["error"].is_null() && amg["residual_max"].as_f64().unwrap() < 1e-6, "{amg}");
+}
+
+/// A PPE saved on one process loads under mpirun, its rows shared out over the ranks,
+/// and `runout solvers --load` compares option sets on it: the same solvers converge,
+/// BoomerAMG within two iterations of one rank's count, MUMPS's parallel LU to round-off.
+#[test]
+fn saved_systems_load_and_solve_on_two_ranks() {
+    let dir = common::tmp("mpi", "ppe");
+    let _ = std::fs::remove_dir_all(&dir);
+    let o = common::runout()
+        .args(["run", common::case("dam_break.toml").to_str().unwrap(), "-q", "--max-steps", "20", "--dump-steps", "20", "--dump-ppe"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let file = dir.join("ppe_step000020.petsc");
+    let compare = |mut c: Command| -> serde_json::Value {
+        let o = c.args(["solvers", "--json", "--load"]).arg(&file).output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        serde_json::from_slice(&o.stdout).expect("one JSON table, from rank 0 alone")
+    };
+    let one = compare(common::runout());
+    let mut two = mpirun(2);
+    two.env_remove("RUST_BACKTRACE");
+    let two = compare(two);
+    let row = |rows: &serde_json::Value, ksp: &str, pc: &str| -> serde_json::Value {
+        rows.as_array()
+            .unwrap()
+            .iter()
+            .find(|r| r["ksp_type"] == ksp && r["pc_type"] == pc)
+            .cloned()
+            .unwrap_or_else(|| panic!("{ksp} + {pc} in {rows}"))
+    };
+    let (amg1, amg2) = (row(&one, "cg", "hypre/boomeramg"), row(&two, "cg", "hypre/boomeramg"));
+    eprintln!("saved dam-break PPE, CG + BoomerAMG: 1 rank {} its, 2 ranks {} its", amg1["iterations_max"], amg2["iterations_max"]);
+    assert!(amg2["error"].is_null(), "{amg2}");
+    assert!((amg1["iterations_max"].as_i64().unwrap() - amg2["iterations_max"].as_i64().unwrap()).abs() <= 2, "{amg1} / {amg2}");
+    assert!(amg2["residual_max"].as_f64().unwrap() < 1e-6, "{amg2}");
+    let lu = row(&two, "richardson", "lu");
+    assert!(lu["error"].is_null() && lu["residual_max"].as_f64().unwrap() < 1e-10, "{lu}");
 }

@@ -353,7 +353,8 @@ impl BinaryFile {
         let cpath = cstring(&path.to_string_lossy(), "PetscViewerBinaryOpen")?;
         let mut raw: ffi::PetscViewer = ptr::null_mut();
         // SAFETY: valid path string; the viewer is owned by the returned value.
-        check(unsafe { ffi::PetscViewerBinaryOpen(comm_self(), cpath.as_ptr(), mode, &mut raw) }, "PetscViewerBinaryOpen")?;
+        // Under mpirun the viewer is collective: MatLoad and VecLoad share the rows out.
+        check(unsafe { ffi::PetscViewerBinaryOpen(mpi::comm(), cpath.as_ptr(), mode, &mut raw) }, "PetscViewerBinaryOpen")?;
         Ok(BinaryFile { raw })
     }
 
@@ -375,15 +376,17 @@ impl BinaryFile {
         check(unsafe { ffi::VecView(v.raw, self.raw) }, "VecView")
     }
 
-    /// The next matrix in the file, as a sequential AIJ matrix.
+    /// The next matrix in the file: sequential AIJ on one rank; under mpirun MPIAIJ,
+    /// its rows shared out by PETSc (as `read_vec` shares a vector's entries).
     pub fn read_mat(&mut self) -> Result<Mat> {
         let mut raw: ffi::Mat = ptr::null_mut();
         // SAFETY: the new matrix is owned by `m` from creation on, so it is destroyed on
         // every path; MatLoad sizes it from the file.
         unsafe {
-            check(ffi::MatCreate(comm_self(), &mut raw), "MatCreate")?;
+            check(ffi::MatCreate(mpi::comm(), &mut raw), "MatCreate")?;
             let mut m = Mat { raw, n: 0, n_local: 0 };
-            check(ffi::MatSetType(m.raw, c"seqaij".as_ptr()), "MatSetType")?;
+            let kind = if mpi::distributed() { c"mpiaij" } else { c"seqaij" };
+            check(ffi::MatSetType(m.raw, kind.as_ptr()), "MatSetType")?;
             check(ffi::MatLoad(m.raw, self.raw), "MatLoad")?;
             let (mut rows, mut cols): (ffi::PetscInt, ffi::PetscInt) = (0, 0);
             check(ffi::MatGetSize(m.raw, &mut rows, &mut cols), "MatGetSize")?;
@@ -391,21 +394,23 @@ impl BinaryFile {
                 return Err(PetscError { code: -1, call: "MatLoad", message: format!("the matrix is {rows} x {cols}, not square") });
             }
             m.n = rows as usize;
-            m.n_local = rows as usize;
+            let (mut local_rows, mut local_cols): (ffi::PetscInt, ffi::PetscInt) = (0, 0);
+            check(ffi::MatGetLocalSize(m.raw, &mut local_rows, &mut local_cols), "MatGetLocalSize")?;
+            m.n_local = local_rows as usize;
             Ok(m)
         }
     }
 
-    /// The next vector in the file.
+    /// The next vector in the file (under mpirun, this rank's entries of it).
     pub fn read_vec(&mut self) -> Result<Vector> {
         let mut raw: ffi::Vec = ptr::null_mut();
         // SAFETY: as in read_mat: owned from creation on, sized by VecLoad.
         unsafe {
-            check(ffi::VecCreate(comm_self(), &mut raw), "VecCreate")?;
+            check(ffi::VecCreate(mpi::comm(), &mut raw), "VecCreate")?;
             let mut v = Vector { raw, n: 0 };
             check(ffi::VecLoad(v.raw, self.raw), "VecLoad")?;
             let mut n: ffi::PetscInt = 0;
-            check(ffi::VecGetSize(v.raw, &mut n), "VecGetSize")?;
+            check(ffi::VecGetLocalSize(v.raw, &mut n), "VecGetLocalSize")?;
             v.n = n as usize;
             Ok(v)
         }

@@ -49,15 +49,24 @@ impl PpeDump {
         Ok(PpeDump { dir, steps, written: Vec::new() })
     }
 
-    /// Writes `DIR/ppe_step{step:06}.petsc` and its `.json` sidecar.
+    /// Writes `DIR/ppe_step{step:06}.petsc` and its `.json` sidecar. Under mpirun every
+    /// rank passes its rows (global columns): PETSc writes one file in global row order
+    /// through rank 0, which alone renames it into place and writes the sidecar.
     pub fn write(&mut self, sys: &PpeSystem, guess: &[f64], atol: Option<f64>, step: u64, time: f64, scene: &str) -> Result<(), String> {
+        use crate::petsc::mpi;
         let path = self.dir.join(format!("ppe_step{step:06}.petsc"));
         let fail = |e: &dyn std::fmt::Display| format!("cannot save the PPE system of step {step} to {}: {e}", path.display());
-        let mat = Mat::from_csr(sys.n(), &sys.row_ptr, &sys.cols, &sys.vals).map_err(|e| fail(&e))?;
+        let mat = Mat::from_local_csr(sys.n(), &sys.row_ptr, &sys.cols, &sys.vals).map_err(|e| fail(&e))?;
         // Written under a temporary name (PETSc adds `NAME.info` beside it) and renamed
-        // into place: a reader never meets half a system.
-        let tmp = crate::output::files::temp_beside(&path, "partial");
+        // into place: a reader never meets half a system. Under mpirun every rank must
+        // name the same file (the folder is claimed by rank 0, so no other run writes there).
+        let tmp = if mpi::distributed() {
+            self.dir.join(format!(".ppe_step{step:06}.petsc.partial-mpi.petsc"))
+        } else {
+            crate::output::files::temp_beside(&path, "partial")
+        };
         let info_of = |p: &Path| PathBuf::from(format!("{}.info", p.display()));
+        let root = mpi::rank() == 0;
         let written = (|| -> Result<(), String> {
             {
                 let mut file = BinaryFile::create(&tmp).map_err(|e| fail(&e))?;
@@ -65,27 +74,36 @@ impl PpeDump {
                 file.write_vec(&Vector::from_slice(&sys.rhs).map_err(|e| fail(&e))?).map_err(|e| fail(&e))?;
                 file.write_vec(&Vector::from_slice(guess).map_err(|e| fail(&e))?).map_err(|e| fail(&e))?;
             }
+            if !root {
+                return Ok(());
+            }
             if info_of(&tmp).exists() {
                 std::fs::rename(info_of(&tmp), info_of(&path)).map_err(|e| fail(&e))?;
             }
             std::fs::rename(&tmp, &path).map_err(|e| fail(&e))
         })();
+        let failed = mpi::any(written.is_err());
         if let Err(e) = written {
             let _ = std::fs::remove_file(&tmp);
             let _ = std::fs::remove_file(info_of(&tmp));
             return Err(e);
         }
+        if failed {
+            return Err(fail(&"rank 0 could not move it into place"));
+        }
         let info = PpeFileInfo {
             scene: scene.to_string(),
             step,
             time_s: time,
-            unknowns: sys.n(),
-            nonzeros: sys.vals.len(),
+            unknowns: mpi::sum_count(sys.n() as u64) as usize,
+            nonzeros: mpi::sum_count(sys.vals.len() as u64) as usize,
             singular: sys.singular,
             atol,
         };
-        let json = serde_json::to_string_pretty(&info).map_err(|e| fail(&e))?;
-        crate::output::files::write_atomic(&path.with_extension("json"), (json + "\n").as_bytes()).map_err(|e| fail(&e))?;
+        if root {
+            let json = serde_json::to_string_pretty(&info).map_err(|e| fail(&e))?;
+            crate::output::files::write_atomic(&path.with_extension("json"), (json + "\n").as_bytes()).map_err(|e| fail(&e))?;
+        }
         self.written.push(path);
         Ok(())
     }
@@ -106,12 +124,13 @@ impl SavedPpe {
         let matrix = file.read_mat().map_err(|e| fail(&e))?;
         let rhs = file.read_vec().and_then(|v| v.to_vec()).map_err(|e| fail(&e))?;
         let guess = file.read_vec().and_then(|v| v.to_vec()).map_err(|e| fail(&e))?;
-        if matrix.size() != info.unknowns || rhs.len() != info.unknowns || guess.len() != info.unknowns {
+        // Under mpirun each rank holds its share of the vectors: the sizes are the sums.
+        let (rhs_n, guess_n) =
+            (crate::petsc::mpi::sum_count(rhs.len() as u64) as usize, crate::petsc::mpi::sum_count(guess.len() as u64) as usize);
+        if matrix.size() != info.unknowns || rhs_n != info.unknowns || guess_n != info.unknowns {
             return Err(fail(&format!(
-                "sizes {} / {} / {} do not match the sidecar's {} unknowns",
+                "sizes {} / {rhs_n} / {guess_n} do not match the sidecar's {} unknowns",
                 matrix.size(),
-                rhs.len(),
-                guess.len(),
                 info.unknowns
             )));
         }
