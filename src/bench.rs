@@ -65,7 +65,7 @@ pub struct StageSeconds {
     pub other: f64,
     /// Under mpirun: migration, rebalancing and ghosts at the step's start.
     pub exchange: f64,
-    /// Under mpirun: the particles gathered on rank 0 for the products.
+    /// Under mpirun: the particles gathered on rank 0 for the output frames.
     pub gather: f64,
     pub total: f64,
 }
@@ -151,7 +151,9 @@ fn run_one(
 ) -> Result<BenchRow> {
     let path = dir.join(format!("{}_{n}.toml", scene.name()));
     std::fs::write(&path, scene.text(n, dim))?;
-    let summary = dir.join(format!("{}_{n}_{every}.json", scene.name()));
+    // One summary a run, none left from an earlier one: a run that fails writes none.
+    let summary = dir.join(format!("{}_{n}_{every}_{ranks}.json", scene.name()));
+    let _ = std::fs::remove_file(&summary);
     let args = ["--max-steps".to_string(), steps.to_string(), "--set".into(), format!("solver.rebuild_preconditioner_every={every}")];
     let out = child_run_on(ranks, &path, &summary, &args, petsc)?.output().context("cannot start a bench run")?;
     let Some(s) = read_summary(&summary) else {
