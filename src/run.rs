@@ -388,27 +388,30 @@ fn run_in<const D: usize>(scene: Scene, opts: &RunOptions) -> Result<(Summary, O
         if frame {
             sim.start_afresh();
         }
-        // Envelopes every step (peaks between frames count), frames at output times: on
-        // the whole layout, which under mpirun rank 0 gathers (the others get None).
+        // Envelopes every step (peaks between frames count): under mpirun each rank bins
+        // its own particles and the bins are combined over the ranks.
+        products.frame(&sim);
+        if let Some(m) = maps.as_mut() {
+            m.update(&sim);
+        }
+        // Frames at output times: on the whole layout, which under mpirun rank 0 gathers
+        // (the others get None).
         let diag = since_frame.frame_diagnostics(rep.dt);
-        let done = sim.on_whole(frame, |sim| -> Result<bool> {
-            products.frame(sim);
-            if let Some(m) = maps.as_mut() {
-                m.update(sim);
-            }
-            if !frame {
-                return Ok(false);
-            }
-            front.push([sim.time, sim.front()]);
-            energy.push([sim.time, sim.kinetic_energy()]);
-            bulk.push([sim.time, sim.kinetic_energy_bulk()]);
-            if let Some(w) = writer.as_mut() {
-                let tw = Instant::now();
-                w.write_frame(sim, &products, maps.as_ref(), &diag).context("writing NetCDF frame")?;
-                output_s += tw.elapsed().as_secs_f64();
-            }
-            Ok(sim.scene.time.stop_at_rest && stop_time(&bulk).is_some())
-        });
+        let done = if !frame {
+            None
+        } else {
+            sim.on_whole(true, |sim| -> Result<bool> {
+                front.push([sim.time, sim.front()]);
+                energy.push([sim.time, sim.kinetic_energy()]);
+                bulk.push([sim.time, sim.kinetic_energy_bulk()]);
+                if let Some(w) = writer.as_mut() {
+                    let tw = Instant::now();
+                    w.write_frame(sim, &products, maps.as_ref(), &diag).context("writing NetCDF frame")?;
+                    output_s += tw.elapsed().as_secs_f64();
+                }
+                Ok(sim.scene.time.stop_at_rest && stop_time(&bulk).is_some())
+            })
+        };
         let (stop, failed) = match done {
             Some(Ok(stop)) => (stop, None),
             Some(Err(e)) => (true, Some(e)),

@@ -58,7 +58,7 @@ pub struct Timings {
     pub other: f64,
     /// Under mpirun: migration, rebalancing and the ghosts gathered at each step's start.
     pub exchange: f64,
-    /// Under mpirun: the particles gathered on rank 0 for the products and output frames.
+    /// Under mpirun: the particles gathered on rank 0 for the output frames.
     pub gather: f64,
     /// Seconds in each non-pressure force of the predictor (part of `other`); only the
     /// forces a scene runs appear.
@@ -375,7 +375,7 @@ impl<const D: usize> Simulation<D> {
     /// 0, with every rank's owned particles gathered into the whole layout in global
     /// order (wall pressures too when `walls`), and None on the other ranks.
     pub fn on_whole<T>(&mut self, walls: bool, f: impl FnOnce(&Simulation<D>) -> T) -> Option<T> {
-        let Some(d) = self.domain.as_ref() else { return Some(f(self)) };
+        let Some(d) = self.domain.as_mut() else { return Some(f(self)) };
         let t0 = Instant::now();
         let records = {
             let c = carried(&mut self.rheology, &mut self.outflow);
@@ -440,6 +440,21 @@ impl<const D: usize> Simulation<D> {
             self.rebuild_neighbours();
         }
         Ok(())
+    }
+
+    /// The fluid particles this rank owns, 0..n (every fluid particle on one process):
+    /// what a quantity summed or maximised over the ranks reads.
+    pub fn owned_fluid(&self) -> usize {
+        self.domain.as_ref().map_or(self.particles.n_fluid, |d| d.halo.n_owned)
+    }
+
+    /// Reduces per-rank partial values element-wise over the ranks, in place, once the
+    /// particles are distributed (before `distribute` every rank holds the whole layout
+    /// and its values are already whole).
+    pub fn combine_over_ranks(&self, values: &mut [f64], op: mpi::Op) {
+        if self.domain.is_some() {
+            mpi::allreduce(values, op);
+        }
     }
 
     /// Largest x of a fluid particle still in the domain.

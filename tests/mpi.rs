@@ -115,6 +115,14 @@ fn dam_break_on_two_ranks_follows_one() {
         let off = x1.iter().zip(&x2).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
         assert!(off < 2.0 * 0.005, "frame {k}: a particle is {off:.4} m from its 1-rank self");
     }
+    // The profile's envelopes, binned on each rank and combined over the ranks, within
+    // the particles' own distance (measured: 2.5e-3 m over 127 bins, dx = 5 mm).
+    let grid = |path: &Path| -> Vec<f64> { netcdf::open(path).unwrap().variable("max_flow_depth").unwrap().get_values(..).unwrap() };
+    let (d1, d2) = (grid(&one), grid(&two));
+    assert_eq!(d1.len(), d2.len());
+    let off = d1.iter().zip(&d2).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    eprintln!("max_flow_depth: {} bins, at most {off:.2e} m apart", d1.len());
+    assert!(d1.iter().filter(|&&d| d > 0.0).count() > 20 && off < 2.0 * 0.005, "max_flow_depth {off} m apart");
 }
 
 /// A gully flow at coarse resolution on 3 ranks: the flow crosses the cuts, the cuts
@@ -134,6 +142,55 @@ fn gully_flow_on_three_ranks_rebalances() {
     let (a, b) = (f1.last().unwrap(), f3.last().unwrap());
     eprintln!("bayi front at 15 s: 1 rank {a:.1} m, 3 ranks {b:.1} m");
     assert!(((a - b) / a).abs() < 0.01, "fronts {a} and {b}");
+}
+
+/// Over a DEM the maps are taken every step from each rank's own particles, the
+/// cells' volumes and maxima combined over the ranks, and the particles are gathered on
+/// rank 0 only for the output frames. On 2 ranks the maps equal the 1-rank maps to the
+/// trajectories' own difference (measured: 7.6e-5 m of depth, 2.6e-6 s of arrival),
+/// and the released volume is all on the map.
+#[test]
+fn dem_maps_on_two_ranks_equal_one_and_gather_only_frames() {
+    let one = common::tmp("mpi", "dem1.nc");
+    let two = common::tmp("mpi", "dem2.nc");
+    let args = ["--set", "time.end=2"];
+    let s1 = run(1, "dem_valley.toml", &one, &args);
+    let s2 = run(2, "dem_valley.toml", &two, &args);
+    let m = &s2["mpi"];
+    eprintln!("dem_valley on 2 ranks: {m}");
+    // The first frame is written before the particles are split.
+    assert_eq!(m["frames_gathered"].as_u64().unwrap() as usize, frames(&two) - 1, "one gather a frame: {m}");
+    assert!(s2["steps"].as_u64().unwrap() > 10 * frames(&two) as u64, "more steps than frames: {s2}");
+    let grid = |path: &Path, name: &str| -> Vec<f64> { netcdf::open(path).unwrap().variable(name).unwrap().get_values(..).unwrap() };
+    // (map, tolerance, cells that must be reached: nonzero, or for the arrival time
+    // finite and after the start)
+    let maps = [
+        ("max_flow_depth", 1e-3, 150),
+        ("max_speed", 1e-2, 150),
+        ("max_pressure", 100.0, 140),
+        ("arrival_time", 1e-2, 15),
+        ("deposit_thickness", 1e-3, 150),
+    ];
+    for (name, tol, cells) in maps {
+        let (a, b) = (grid(&one, name), grid(&two, name));
+        assert_eq!(a.len(), b.len());
+        let mut reached = 0;
+        for (k, (x, y)) in a.iter().zip(&b).enumerate() {
+            assert_eq!(x.is_nan(), y.is_nan(), "{name}: cell {k} is {x} on 1 rank, {y} on 2");
+            if x.is_finite() && *x > 0.0 {
+                reached += 1;
+            }
+            if x.is_finite() {
+                assert!((x - y).abs() < tol, "{name}: cell {k} is {x} on 1 rank, {y} on 2");
+            }
+        }
+        eprintln!("{name}: {reached} cells reached");
+        assert!(reached >= cells, "{name}: {reached} cells reached");
+    }
+    for s in [&s1, &s2] {
+        let e = s["volume"]["relative_error"].as_f64().unwrap();
+        assert!(e.abs() < 1e-12, "volume balance {}", s["volume"]);
+    }
 }
 
 /// A 2-rank output restarts on 1 rank and a 1-rank output on 2, both ending where the

@@ -13,6 +13,7 @@
 
 use crate::gis::Grid;
 use crate::params::{p, Param, Range::Positive};
+use crate::petsc::mpi::Op;
 use crate::simulation::Simulation;
 
 /// The scene keys this module reads, declared once (`params` gathers every module's).
@@ -100,7 +101,10 @@ impl Maps {
         }
     }
 
-    /// Takes the state after a step: the flow depth now, and the envelopes.
+    /// Takes the state after a step: the flow depth now, and the envelopes. Under
+    /// mpirun each rank spreads the particles it owns and the cells' sums and maxima are
+    /// combined over the ranks (over the window of cells any rank touched), so every
+    /// rank holds the same maps (no particle is gathered).
     pub fn update<const D: usize>(&mut self, sim: &Simulation<D>) {
         let p = &sim.particles;
         let n = self.flow_depth.len();
@@ -108,7 +112,8 @@ impl Maps {
         let mut speed_volume = vec![0.0; n];
         let mut pressure = vec![f64::NEG_INFINITY; n];
         let mut cells = Vec::new();
-        for i in 0..p.n_fluid {
+        let (mut lo, mut hi) = (n, 0);
+        for i in 0..sim.owned_fluid() {
             if sim.is_lost(i) {
                 continue;
             }
@@ -118,7 +123,19 @@ impl Maps {
                 volume[k] += wgt * self.volume;
                 speed_volume[k] += wgt * self.volume * s;
                 pressure[k] = pressure[k].max(p.pressure[i]);
+                lo = lo.min(k);
+                hi = hi.max(k + 1);
             }
+        }
+        let mut window = [-(lo as f64), hi as f64];
+        sim.combine_over_ranks(&mut window, Op::Max);
+        let (lo, hi) = ((-window[0]) as usize, window[1] as usize);
+        if lo < hi {
+            let mut sums = [&volume[lo..hi], &speed_volume[lo..hi]].concat();
+            sim.combine_over_ranks(&mut sums, Op::Sum);
+            volume[lo..hi].copy_from_slice(&sums[..hi - lo]);
+            speed_volume[lo..hi].copy_from_slice(&sums[hi - lo..]);
+            sim.combine_over_ranks(&mut pressure[lo..hi], Op::Max);
         }
         let area = self.grid.cell_area();
         self.volume_on_map = volume.iter().sum();

@@ -5,6 +5,7 @@
 //! run along x and take the highest particle across y (a side view of a channel; the
 //! plan-view rasters over a DEM are issue 15's).
 
+use crate::petsc::mpi::Op;
 use crate::simulation::Simulation;
 use serde::Serialize;
 
@@ -87,14 +88,17 @@ impl ProfileProducts {
         }
     }
 
-    /// Takes one frame: surface = highest fluid particle in the bin + dx/2.
+    /// Takes the state after a step: surface = highest fluid particle in the bin + dx/2.
+    /// Under mpirun each rank bins the particles it owns and the bins' maxima are
+    /// combined over the ranks, so every rank holds the same products (no particle is
+    /// gathered).
     pub fn frame<const D: usize>(&mut self, sim: &Simulation<D>) {
         let p = &sim.particles;
         let n = self.out.x.len();
-        let mut surface = vec![f64::NEG_INFINITY; n];
-        let mut speed = vec![0.0f64; n];
-        let mut pressure = vec![0.0f64; n];
-        for i in 0..p.n_fluid {
+        // surface, speed, pressure: maxima over the bin's particles.
+        let mut bins = vec![0.0f64; 3 * n];
+        bins[..n].fill(f64::NEG_INFINITY);
+        for i in 0..sim.owned_fluid() {
             if sim.is_lost(i) {
                 continue;
             }
@@ -103,10 +107,13 @@ impl ProfileProducts {
                 continue;
             }
             let k = k as usize;
-            surface[k] = surface[k].max(p.height(i) + 0.5 * p.spacing);
-            speed[k] = speed[k].max(p.v[i].norm());
-            pressure[k] = pressure[k].max(p.pressure[i]);
+            bins[k] = bins[k].max(p.height(i) + 0.5 * p.spacing);
+            bins[n + k] = bins[n + k].max(p.v[i].norm());
+            bins[2 * n + k] = bins[2 * n + k].max(p.pressure[i]);
         }
+        sim.combine_over_ranks(&mut bins, Op::Max);
+        let (surface, rest) = bins.split_at(n);
+        let (speed, pressure) = rest.split_at(n);
         for k in 0..n {
             let depth = if surface[k].is_finite() { (surface[k] - self.out.bed_z[k]).max(0.0) } else { 0.0 };
             self.out.max_flow_depth[k] = self.out.max_flow_depth[k].max(depth);

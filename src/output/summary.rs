@@ -141,7 +141,10 @@ pub struct MpiSummary {
     /// Megabytes each rank sent to the others in migrations, ghost gathering and ghost
     /// refreshes.
     pub exchanged_mb: Vec<f64>,
-    /// Megabytes each rank sent to rank 0 for the products, maps and frames.
+    /// Times every rank's particles were gathered on rank 0: once an output frame
+    /// (the products and maps are reduced over the ranks every step instead).
+    pub frames_gathered: u32,
+    /// Megabytes each rank sent to rank 0 for the output frames.
     pub gathered_mb: Vec<f64>,
     /// runout's collectives each rank called (reductions, exchanges, gathers).
     pub collectives: u64,
@@ -162,6 +165,7 @@ impl MpiSummary {
             migrated: mpi::sum_count(d.migrated),
             imbalance: d.imbalance,
             exchanged_mb: mpi::allgather(mpi::traffic().0 as f64 * 1e-6),
+            frames_gathered: d.frames_gathered,
             gathered_mb: mpi::allgather(mpi::traffic().1 as f64 * 1e-6),
             collectives: mpi::traffic().2,
         }

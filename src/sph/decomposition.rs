@@ -49,6 +49,8 @@ pub struct DecompositionStats {
     pub gatherings: u32,
     /// Owned particles that changed rank.
     pub migrated: u64,
+    /// Times every rank's particles were gathered on rank 0 (the output frames).
+    pub frames_gathered: u32,
     /// Ghost fluid particles on this rank at the last step.
     pub ghosts: usize,
     /// Largest owned count over its mean at the last step.
@@ -83,10 +85,64 @@ const fn record_width(d: usize) -> usize {
     7 + 5 * d
 }
 
+/// One particle's record as `pack` lays it out: global id, PPE row (-1 for a wall), x,
+/// v, pressure, density, eta', shear rate, whether frozen and where, wall surface point
+/// and normal. Every reader goes through these accessors.
+#[derive(Clone, Copy)]
+struct Record<'a, const D: usize>(&'a [f64]);
+
+impl<const D: usize> Record<'_, D> {
+    fn vector(&self, k: usize) -> Vector<D> {
+        Vector::<D>::from_fn(|a, _| self.0[k + a])
+    }
+    fn gid(&self) -> u64 {
+        self.0[0] as u64
+    }
+    fn row(&self) -> i32 {
+        self.0[1] as i32
+    }
+    fn x(&self) -> Vector<D> {
+        self.vector(2)
+    }
+    fn v(&self) -> Vector<D> {
+        self.vector(2 + D)
+    }
+    fn pressure(&self) -> f64 {
+        self.0[2 + 2 * D]
+    }
+    fn density(&self) -> f64 {
+        self.0[3 + 2 * D]
+    }
+    fn eta(&self) -> f64 {
+        self.0[4 + 2 * D]
+    }
+    fn shear(&self) -> f64 {
+        self.0[5 + 2 * D]
+    }
+    fn frozen(&self) -> Option<Vector<D>> {
+        (self.0[6 + 2 * D] != 0.0).then(|| self.vector(7 + 2 * D))
+    }
+    fn wall_surface(&self) -> WallSurface<D> {
+        WallSurface { point: self.vector(7 + 3 * D), normal: self.vector(7 + 4 * D) }
+    }
+}
+
+/// The records in a buffer of them.
+fn records<const D: usize>(buf: &[f64]) -> Vec<Record<'_, D>> {
+    buf.chunks_exact(record_width(D)).map(Record).collect()
+}
+
+/// The largest owned count over their mean (collective).
+fn imbalance(n_owned: usize) -> f64 {
+    let counts = mpi::allgather(n_owned as f64);
+    let mean = counts.iter().sum::<f64>() / counts.len() as f64;
+    counts.iter().cloned().fold(0.0, f64::max) / mean.max(1.0)
+}
+
 impl<const D: usize> Decomposition<D> {
     /// Splits the whole layout (the same on every rank) into this rank's share.
-    /// `support` is 2h.
-    pub fn new(p: &mut Particles<D>, c: &mut Carried<D>, support: f64, h: f64) -> Result<Decomposition<D>, String> {
+    /// `support` is 2h; `skin`, the ghost width beyond it (a Verlet list's skin: h).
+    pub fn new(p: &mut Particles<D>, c: &mut Carried<D>, support: f64, skin: f64) -> Result<Decomposition<D>, String> {
         let axis = (0..D - 1).find(|&a| p.periods[a].is_none()).ok_or_else(|| {
             "mpirun with more than one rank needs a horizontal axis that is not periodic to cut the domain along".to_string()
         })?;
@@ -95,7 +151,7 @@ impl<const D: usize> Decomposition<D> {
             axis,
             cuts: Vec::new(),
             support,
-            skin: h,
+            skin,
             moved: 0.0,
             halo: Halo::serial(p.n_fluid),
             gid: (0..n as u64).collect(),
@@ -112,8 +168,7 @@ impl<const D: usize> Decomposition<D> {
         let records = d.pack(p, c, &keep);
         d.set_owned(p, c, records);
         d.gather_ghosts(p, c);
-        let counts = mpi::allgather(d.halo.n_owned as f64);
-        d.stats.imbalance = counts.iter().cloned().fold(0.0, f64::max) / (counts.iter().sum::<f64>() / counts.len() as f64).max(1.0);
+        d.stats.imbalance = imbalance(d.halo.n_owned);
         Ok(d)
     }
 
@@ -147,9 +202,7 @@ impl<const D: usize> Decomposition<D> {
         }
         self.moved = 0.0;
         self.stats.gatherings += 1;
-        let counts = mpi::allgather(self.halo.n_owned as f64);
-        let mean = counts.iter().sum::<f64>() / counts.len() as f64;
-        self.stats.imbalance = counts.iter().cloned().fold(0.0, f64::max) / mean.max(1.0);
+        self.stats.imbalance = imbalance(self.halo.n_owned);
         if self.stats.imbalance > 1.0 + REBALANCE_TOLERANCE {
             self.cuts = self.cuts_at_quantiles(p, true);
             self.stats.rebalances += 1;
@@ -173,9 +226,8 @@ impl<const D: usize> Decomposition<D> {
         let counts: Vec<usize> = by_rank.iter().map(|l| l.len() * record_width(D)).collect();
         let send: Vec<f64> = by_rank.iter().flat_map(|l| self.pack(p, c, l)).collect();
         let (arrived, _) = mpi::alltoallv(&send, &counts);
-        let arrived: Vec<&[f64]> = arrived.chunks_exact(record_width(D)).collect();
         let nfg = self.n_fluid_global;
-        let (fluid, walls): (Vec<&[f64]>, Vec<&[f64]>) = arrived.iter().partition(|r| (r[0] as u64) < nfg);
+        let (fluid, walls): (Vec<Record<D>>, Vec<Record<D>>) = records::<D>(&arrived).into_iter().partition(|r| r.gid() < nfg);
         self.edit(p, c, &keep, &fluid, &walls);
         self.halo.n_owned = p.n_fluid;
         self.n_owned_walls = p.n_wall();
@@ -268,41 +320,16 @@ impl<const D: usize> Decomposition<D> {
     /// order), each kind ordered by global id, with no ghost; the rows are numbered.
     fn set_owned(&mut self, p: &mut Particles<D>, c: &mut Carried<D>, records: Vec<f64>) {
         let nfg = self.n_fluid_global;
-        let mut own: Vec<&[f64]> = records.chunks_exact(record_width(D)).collect();
-        own.sort_unstable_by_key(|r| r[0] as u64);
-        let n_fluid = own.partition_point(|r| (r[0] as u64) < nfg);
+        let mut own = self::records::<D>(&records);
+        own.sort_unstable_by_key(|r| r.gid());
+        let n_fluid = own.partition_point(|r| r.gid() < nfg);
+        self.edit(p, c, &vec![false; p.len()], &own[..n_fluid], &own[n_fluid..]);
         self.halo.n_owned = n_fluid;
         self.n_owned_walls = own.len() - n_fluid;
-        self.write_records(p, c, &own, n_fluid);
-        let counts = mpi::allgather(n_fluid as f64);
-        let first = counts[..mpi::rank()].iter().sum::<f64>() as i32;
+        let first = mpi::exclusive_prefix_sum(n_fluid) as i32;
         self.halo.first_row = first;
         self.halo.row = (0..n_fluid as i32).map(|i| first + i).collect();
         self.x_at_build = p.x[..n_fluid].to_vec();
-    }
-
-    /// Replaces the local arrays by `rows` (fluid first, `n_fluid` of them).
-    fn write_records(&mut self, p: &mut Particles<D>, c: &mut Carried<D>, rows: &[&[f64]], n_fluid: usize) {
-        let vec_at = |r: &[f64], k: usize| Vector::<D>::from_fn(|a, _| r[k + a]);
-        p.x = rows.iter().map(|r| vec_at(r, 2)).collect();
-        p.v = rows.iter().map(|r| vec_at(r, 2 + D)).collect();
-        p.pressure = rows.iter().map(|r| r[2 + 2 * D]).collect();
-        p.density = rows.iter().map(|r| r[3 + 2 * D]).collect();
-        p.wall_surface =
-            rows[n_fluid..].iter().map(|r| WallSurface { point: vec_at(r, 7 + 3 * D), normal: vec_at(r, 7 + 4 * D) }).collect();
-        p.n_fluid = n_fluid;
-        self.gid = rows.iter().map(|r| r[0] as u64).collect();
-        self.halo.row = rows[..n_fluid].iter().map(|r| r[1] as i32).collect();
-        let fluid = &rows[..n_fluid];
-        if let Some(eta) = c.eta.as_deref_mut() {
-            *eta = fluid.iter().map(|r| r[4 + 2 * D]).collect();
-        }
-        if let Some(shear) = c.shear.as_deref_mut() {
-            *shear = fluid.iter().map(|r| r[5 + 2 * D]).collect();
-        }
-        if let Some(frozen) = c.frozen.as_deref_mut() {
-            *frozen = fluid.iter().map(|r| (r[6 + 2 * D] != 0.0).then(|| vec_at(r, 7 + 2 * D))).collect();
-        }
     }
 
     /// Sends each owned particle within the ghost width of another rank's slab to that
@@ -330,12 +357,11 @@ impl<const D: usize> Decomposition<D> {
         let counts: Vec<usize> = send.iter().map(|l| l.len() * w).collect();
         let buf: Vec<f64> = send.iter().flat_map(|l| self.pack(p, c, &l.iter().map(|&i| i as usize).collect::<Vec<_>>())).collect();
         let (recv, recv_counts) = mpi::alltoallv(&buf, &counts);
-        let records: Vec<&[f64]> = recv.chunks_exact(w).collect();
+        let records = records::<D>(&recv);
         let nfg = self.n_fluid_global;
-        let is_fluid = |r: &[f64]| (r[0] as u64) < nfg;
+        let is_fluid = |r: &Record<D>| r.gid() < nfg;
         // The new order: owned fluid, ghost fluid (by source rank), owned walls, ghost walls.
-        let ghost_fluid: Vec<&[f64]> = records.iter().copied().filter(|r| is_fluid(r)).collect();
-        let ghost_walls: Vec<&[f64]> = records.iter().copied().filter(|r| !is_fluid(r)).collect();
+        let (ghost_fluid, ghost_walls): (Vec<Record<D>>, Vec<Record<D>>) = records.iter().partition(|r| is_fluid(r));
         let n_ghost_fluid = ghost_fluid.len();
         self.edit(p, c, &vec![true; p.len()], &ghost_fluid, &ghost_walls);
         let n_fluid = p.n_fluid;
@@ -345,7 +371,7 @@ impl<const D: usize> Decomposition<D> {
         let (mut fluid_at, mut wall_at, mut k) = (nf, n_fluid + now, 0);
         for (r, &cnt) in recv_counts.iter().enumerate() {
             for _ in 0..cnt / w {
-                if is_fluid(records[k]) {
+                if is_fluid(&records[k]) {
                     recv_lists[r].push(fluid_at as u32);
                     fluid_at += 1;
                     recv_fluid[r] += 1;
@@ -369,53 +395,59 @@ impl<const D: usize> Decomposition<D> {
 
     /// Rebuilds the local arrays: the particles `keep` marks, in order, with the
     /// `fluid` records after the kept fluid and the `walls` records after the kept walls.
-    fn edit(&mut self, p: &mut Particles<D>, c: &mut Carried<D>, keep: &[bool], fluid: &[&[f64]], walls: &[&[f64]]) {
+    fn edit(&mut self, p: &mut Particles<D>, c: &mut Carried<D>, keep: &[bool], fluid: &[Record<D>], walls: &[Record<D>]) {
         let nf = p.n_fluid;
-        let vec_at = |r: &[f64], k: usize| Vector::<D>::from_fn(|a, _| r[k + a]);
-        fn rebuild<T: Copy>(old: &[T], nf: usize, keep: &[bool], fluid: impl Iterator<Item = T>, walls: impl Iterator<Item = T>) -> Vec<T> {
+        let (fluid_keep, wall_keep) = keep.split_at(nf);
+        // A per-particle array: kept fluid, new fluid, kept walls, new walls.
+        fn all<'r, T: Copy, const D: usize>(
+            old: &[T],
+            nf: usize,
+            keep: &[bool],
+            fluid: &[Record<'r, D>],
+            walls: &[Record<'r, D>],
+            f: impl Fn(&Record<'r, D>) -> T,
+        ) -> Vec<T> {
             let kept = |range: std::ops::Range<usize>| range.filter(|&i| keep[i]).map(|i| old[i]);
             let mut out = Vec::with_capacity(old.len());
-            out.extend(kept(0..nf.min(old.len())));
-            out.extend(fluid);
-            if old.len() > nf {
-                out.extend(kept(nf..old.len()));
-                out.extend(walls);
-            }
+            out.extend(kept(0..nf));
+            out.extend(fluid.iter().map(&f));
+            out.extend(kept(nf..old.len()));
+            out.extend(walls.iter().map(&f));
             out
         }
+        // A fluid-only array: kept fluid, new fluid.
+        fn only_fluid<'r, T: Copy, const D: usize>(
+            old: &[T],
+            keep: &[bool],
+            fluid: &[Record<'r, D>],
+            f: impl Fn(&Record<'r, D>) -> T,
+        ) -> Vec<T> {
+            old.iter().zip(keep).filter(|(_, &k)| k).map(|(v, _)| *v).chain(fluid.iter().map(f)).collect()
+        }
 
-        p.x = rebuild(&p.x, nf, keep, fluid.iter().map(|r| vec_at(r, 2)), walls.iter().map(|r| vec_at(r, 2)));
-        p.v = rebuild(&p.v, nf, keep, fluid.iter().map(|r| vec_at(r, 2 + D)), walls.iter().map(|r| vec_at(r, 2 + D)));
-        p.pressure = rebuild(&p.pressure, nf, keep, fluid.iter().map(|r| r[2 + 2 * D]), walls.iter().map(|r| r[2 + 2 * D]));
-        p.density = rebuild(&p.density, nf, keep, fluid.iter().map(|r| r[3 + 2 * D]), walls.iter().map(|r| r[3 + 2 * D]));
-        self.gid = rebuild(&self.gid, nf, keep, fluid.iter().map(|r| r[0] as u64), walls.iter().map(|r| r[0] as u64));
-        let wall_keep = &keep[nf..];
-        let mut surfaces: Vec<WallSurface<D>> = p.wall_surface.iter().zip(wall_keep).filter(|(_, &k)| k).map(|(s, _)| *s).collect();
-        surfaces.extend(walls.iter().map(|r| WallSurface { point: vec_at(r, 7 + 3 * D), normal: vec_at(r, 7 + 4 * D) }));
-        p.wall_surface = surfaces;
-        let fluid_keep = &keep[..nf];
-        self.halo.row = rebuild(&self.halo.row, nf, fluid_keep, fluid.iter().map(|r| r[1] as i32), std::iter::empty());
+        p.x = all(&p.x, nf, keep, fluid, walls, Record::x);
+        p.v = all(&p.v, nf, keep, fluid, walls, Record::v);
+        p.pressure = all(&p.pressure, nf, keep, fluid, walls, Record::pressure);
+        p.density = all(&p.density, nf, keep, fluid, walls, Record::density);
+        self.gid = all(&self.gid, nf, keep, fluid, walls, Record::gid);
+        p.wall_surface = only_fluid(&p.wall_surface, wall_keep, walls, Record::wall_surface);
+        self.halo.row = only_fluid(&self.halo.row, fluid_keep, fluid, Record::row);
         if let Some(eta) = c.eta.as_deref_mut() {
-            *eta = rebuild(eta, nf, fluid_keep, fluid.iter().map(|r| r[4 + 2 * D]), std::iter::empty());
+            *eta = only_fluid(eta, fluid_keep, fluid, Record::eta);
         }
         if let Some(shear) = c.shear.as_deref_mut() {
-            *shear = rebuild(shear, nf, fluid_keep, fluid.iter().map(|r| r[5 + 2 * D]), std::iter::empty());
+            *shear = only_fluid(shear, fluid_keep, fluid, Record::shear);
         }
         if let Some(frozen) = c.frozen.as_deref_mut() {
-            *frozen = rebuild(
-                frozen,
-                nf,
-                fluid_keep,
-                fluid.iter().map(|r| (r[6 + 2 * D] != 0.0).then(|| vec_at(r, 7 + 2 * D))),
-                std::iter::empty(),
-            );
+            *frozen = only_fluid(frozen, fluid_keep, fluid, Record::frozen);
         }
         p.n_fluid = fluid_keep.iter().filter(|&&k| k).count() + fluid.len();
     }
 
     /// The owned particles of every rank in global-id order, on rank 0: for each global
     /// id, its record (None on the other ranks). `walls`: walls too, else fluid only.
-    pub fn gather(&self, p: &Particles<D>, c: &Carried<D>, walls: bool) -> Option<Vec<f64>> {
+    pub fn gather(&mut self, p: &Particles<D>, c: &Carried<D>, walls: bool) -> Option<Vec<f64>> {
+        self.stats.frames_gathered += 1;
         let nf = self.halo.n_owned;
         let which: Vec<usize> = if walls { (0..nf).chain(p.n_fluid..p.n_fluid + self.n_owned_walls).collect() } else { (0..nf).collect() };
         let all = mpi::gather(&self.pack(p, c, &which))?;
@@ -434,26 +466,24 @@ impl<const D: usize> Decomposition<D> {
     }
 }
 
-/// Reads a gathered record (see `Decomposition::gather`) into particle g of a whole
-/// layout.
-pub fn write_gathered<const D: usize>(p: &mut Particles<D>, c: &mut Carried<D>, records: &[f64]) {
-    let w = record_width(D);
-    let vec_at = |r: &[f64], k: usize| Vector::<D>::from_fn(|a, _| r[k + a]);
-    for r in records.chunks_exact(w) {
-        let g = r[0] as usize;
-        p.x[g] = vec_at(r, 2);
-        p.v[g] = vec_at(r, 2 + D);
-        p.pressure[g] = r[2 + 2 * D];
-        p.density[g] = r[3 + 2 * D];
+/// Reads gathered records (see `Decomposition::gather`) into the particles of a whole
+/// layout, each at its global id.
+pub fn write_gathered<const D: usize>(p: &mut Particles<D>, c: &mut Carried<D>, buf: &[f64]) {
+    for r in records::<D>(buf) {
+        let g = r.gid() as usize;
+        p.x[g] = r.x();
+        p.v[g] = r.v();
+        p.pressure[g] = r.pressure();
+        p.density[g] = r.density();
         if g < p.n_fluid {
             if let Some(eta) = c.eta.as_deref_mut() {
-                eta[g] = r[4 + 2 * D];
+                eta[g] = r.eta();
             }
             if let Some(shear) = c.shear.as_deref_mut() {
-                shear[g] = r[5 + 2 * D];
+                shear[g] = r.shear();
             }
             if let Some(frozen) = c.frozen.as_deref_mut() {
-                frozen[g] = (r[6 + 2 * D] != 0.0).then(|| vec_at(r, 7 + 2 * D));
+                frozen[g] = r.frozen();
             }
         }
     }

@@ -86,8 +86,7 @@ impl ShaoLo {
             &self.deficiency,
         );
         let source = self.source.compute(p, s.neighbours, s.kernel, s.density, rho0, &gravity, s.dt);
-        let sys =
-            PpeSystem::assemble_on(p, s.neighbours, s.kernel, s.density, &surface, &source, rho0, &gravity, self.solver.rows(), s.halo);
+        let sys = PpeSystem::assemble(p, s.neighbours, s.kernel, s.density, &surface, &source, rho0, &gravity, self.solver.rows(), s.halo);
         let guess: Vec<f64> = sys.particle_of.iter().map(|&i| p.pressure[i as usize]).collect();
         (sys, guess)
     }

@@ -78,27 +78,12 @@ impl PpeSystem {
         self.particle_of.len()
     }
 
+    /// The PPE of this rank's share (`Halo::serial` on one process): rows for the owned
+    /// fluid particles, columns numbered over every rank (the ghosts' numbers and P = 0
+    /// flags taken from their owners).
     // The step's state passed piecewise; it becomes one stage context with the named stages (issue 13).
     #[allow(clippy::too_many_arguments)]
     pub fn assemble<const D: usize>(
-        p: &Particles<D>,
-        nl: &NeighbourList,
-        k: &CubicSpline<D>,
-        density: &DensityField,
-        surface: &[SurfaceRow<D>],
-        source: &[f64],
-        rho0: f64,
-        gravity: &Vector<D>,
-        rows: PpeRows,
-    ) -> PpeSystem {
-        PpeSystem::assemble_on(p, nl, k, density, surface, source, rho0, gravity, rows, &Halo::serial(p.n_fluid))
-    }
-
-    /// As `assemble`, for this rank's share under mpirun: rows for the owned fluid
-    /// particles, columns numbered over every rank (the ghosts' numbers and P = 0 flags
-    /// taken from their owners).
-    #[allow(clippy::too_many_arguments)]
-    pub fn assemble_on<const D: usize>(
         p: &Particles<D>,
         nl: &NeighbourList,
         k: &CubicSpline<D>,
@@ -629,7 +614,8 @@ mod tests {
         let (p, nl, k, d) = block::<D>();
         let surface = rows(&p, &nl, &k, &d, SurfaceCondition::Dirichlet);
         let source: Vec<f64> = d.raw.iter().map(|r| (1000.0 - r) / 1000.0 / 1e-6).collect();
-        let sys = PpeSystem::assemble(&p, &nl, &k, &d, &surface, &source, 1000.0, &gravity::<D>(), PpeRows::Unknowns);
+        let sys =
+            PpeSystem::assemble(&p, &nl, &k, &d, &surface, &source, 1000.0, &gravity::<D>(), PpeRows::Unknowns, &Halo::serial(p.n_fluid));
         assert!(sys.n() > 50 && sys.n() < p.n_fluid, "some surface particles are eliminated");
         let (sums, scale) = check_symmetric(&sys);
         let mut surface_rows = 0;
@@ -652,8 +638,20 @@ mod tests {
         let (p, nl, k, d) = block::<2>();
         let surface = rows(&p, &nl, &k, &d, SurfaceCondition::Dirichlet);
         let source: Vec<f64> = d.raw.iter().map(|r| (1000.0 - r) / 1000.0 / 1e-6).collect();
-        let compact = PpeSystem::assemble(&p, &nl, &k, &d, &surface, &source, 1000.0, &gravity::<2>(), PpeRows::Unknowns);
-        let full = PpeSystem::assemble(&p, &nl, &k, &d, &surface, &source, 1000.0, &gravity::<2>(), PpeRows::EveryFluidParticle);
+        let compact =
+            PpeSystem::assemble(&p, &nl, &k, &d, &surface, &source, 1000.0, &gravity::<2>(), PpeRows::Unknowns, &Halo::serial(p.n_fluid));
+        let full = PpeSystem::assemble(
+            &p,
+            &nl,
+            &k,
+            &d,
+            &surface,
+            &source,
+            1000.0,
+            &gravity::<2>(),
+            PpeRows::EveryFluidParticle,
+            &Halo::serial(p.n_fluid),
+        );
         assert_eq!(full.n(), p.n_fluid);
         assert!(compact.n() < full.n(), "the block has P = 0 particles");
         check_symmetric(&full);
@@ -688,7 +686,8 @@ mod tests {
         let robin = surface.iter().filter(|r| matches!(r, SurfaceRow::Robin { .. })).count();
         assert!(robin > 20, "the top rows are Robin rows ({robin})");
         let source = vec![0.0; p.n_fluid];
-        let sys = PpeSystem::assemble(&p, &nl, &k, &d, &surface, &source, 1000.0, &gravity::<D>(), PpeRows::Unknowns);
+        let sys =
+            PpeSystem::assemble(&p, &nl, &k, &d, &surface, &source, 1000.0, &gravity::<D>(), PpeRows::Unknowns, &Halo::serial(p.n_fluid));
         let (sums, scale) = check_symmetric(&sys);
         for (r, sum) in sums.iter().enumerate() {
             let i = sys.particle_of[r] as usize;
