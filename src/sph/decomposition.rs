@@ -488,3 +488,26 @@ pub fn write_gathered<const D: usize>(p: &mut Particles<D>, c: &mut Carried<D>, 
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A rank that holds no wall takes walls in (a rebalance moved a cut over them):
+    /// the per-particle arrays and the wall surfaces grow alike.
+    #[test]
+    fn walls_arriving_at_a_rank_without_walls_are_kept() {
+        let fluid: Vec<Vector<2>> = (0..4).map(|i| Vector::<2>::new(i as f64, 0.5)).collect();
+        let mut p = Particles::for_test(&fluid, &[]);
+        let mut c = Carried { eta: None, shear: None, frozen: None };
+        let mut d = Decomposition::new(&mut p, &mut c, 2.0, 1.0).unwrap();
+        let other = Particles::for_test(&[], &[Vector::<2>::new(9.0, -0.5)]);
+        let buf = d.pack(&other, &c, &[0]);
+        let wall = records::<2>(&buf);
+        d.edit(&mut p, &mut c, &[true; 4], &[], &wall);
+        assert_eq!((p.n_fluid, p.len(), p.wall_surface.len(), d.gid.len()), (4, 5, 1, 5));
+        assert_eq!(p.x[4], Vector::<2>::new(9.0, -0.5));
+        assert_eq!(p.pressure.len(), 5);
+        assert_eq!(p.density.len(), 5);
+    }
+}
