@@ -460,7 +460,7 @@ fn run_in<const D: usize>(scene: Scene, opts: &RunOptions) -> Result<(Summary, O
     };
     let lost = sim.lost_particles();
     let summary = Summary {
-        mpi: sim.decomposition_stats().map(|d| MpiSummary::gathered(d, rayon::current_num_threads())),
+        mpi: sim.decomposition_stats().map(|d| MpiSummary::gathered(d, rayon::current_num_threads(), peak_memory_mb().unwrap_or(f64::NAN))),
         scene: sim.scene.name.clone(),
         particles: ParticleCounts { fluid: sim.particle_counts().0, wall: sim.particle_counts().1, lost: sim.lost_particles() },
         steps: sim.step,

@@ -222,7 +222,13 @@ impl<const D: usize> Simulation<D> {
                 DeficiencyTable::new(&kernel, dx),
             )?),
         };
-        let neighbours = NeighbourList::build_with_walls(&particles.x, particles.n_fluid, kernel.support(), &particles.periods);
+        // Under mpirun each rank builds the list of its own slab (`distribute`): the whole
+        // layout's would cost every rank the one-process list's memory at the start.
+        let neighbours = if mpi::distributed() {
+            NeighbourList::default()
+        } else {
+            NeighbourList::build_with_walls(&particles.x, particles.n_fluid, kernel.support(), &particles.periods)
+        };
         let outflow = Outflow::new(&particles, 2.0 * kernel.h);
         let mut warnings = Vec::new();
         if particles.n_wall() == 0 && g > 0.0 {
@@ -486,8 +492,9 @@ impl<const D: usize> Simulation<D> {
     /// Puts the simulation in a saved state (a restart from an output frame): the fluid
     /// particles' positions, velocities, pressure and density, the time, the step count
     /// and the last step's largest acceleration. The neighbour list is rebuilt at the
-    /// restored positions (the uninterrupted run had it from the last predictor's x*,
-    /// which differs only in pairs at the edge of the support, where W vanishes).
+    /// restored positions (under mpirun by `distribute`, for each slab). The
+    /// uninterrupted run had it from the last predictor's x*, which differs only in pairs
+    /// at the edge of the support, where W vanishes.
     pub fn restore(&mut self, state: &SavedState<D>) -> Result<(), SimError> {
         let p = &mut self.particles;
         let nf = p.n_fluid;
@@ -508,7 +515,9 @@ impl<const D: usize> Simulation<D> {
         self.time = state.time;
         self.step = state.step;
         self.a_max = state.a_max;
-        self.neighbours = NeighbourList::build_with_walls(&p.x, p.n_fluid, self.kernel.support(), &p.periods);
+        if !mpi::distributed() {
+            self.neighbours = NeighbourList::build_with_walls(&p.x, p.n_fluid, self.kernel.support(), &p.periods);
+        }
         if let Some(out) = self.outflow.as_mut() {
             out.freeze(p);
         }
@@ -544,6 +553,8 @@ impl<const D: usize> Simulation<D> {
 
     /// Advances one step, no further than `t_stop`.
     pub fn advance(&mut self, t_stop: f64) -> Result<StepReport, SimError> {
+        // Under mpirun the first step splits the layout if the caller has not.
+        self.distribute()?;
         if self.domain.is_some() {
             self.stage(Stage::Exchange, |s| s.redistribute())?;
         }

@@ -74,6 +74,7 @@ fn hydrostatic_pressures_on_two_ranks_equal_one() {
     let s = run(2, "hydrostatic.toml", &two, &tight);
     assert_eq!(s["mpi"]["ranks"], 2, "the summary reports the ranks: {}", s["mpi"]);
     assert_eq!(s["mpi"]["wait_s"].as_array().unwrap().len(), 2);
+    assert_eq!(s["mpi"]["peak_memory_mb"].as_array().unwrap().len(), 2);
     let nf = s1["particles"]["fluid"].as_u64().unwrap() as usize;
     let last = frames(&one) - 1;
     assert_eq!(frames(&two) - 1, last);

@@ -148,11 +148,13 @@ pub struct MpiSummary {
     pub gathered_mb: Vec<f64>,
     /// runout's collectives each rank called (reductions, exchanges, gathers).
     pub collectives: u64,
+    /// Each rank's peak resident memory (VmHWM), MB.
+    pub peak_memory_mb: Vec<f64>,
 }
 
 impl MpiSummary {
     /// Collective: every rank's figures.
-    pub fn gathered(d: &crate::sph::decomposition::DecompositionStats, threads: usize) -> MpiSummary {
+    pub fn gathered(d: &crate::sph::decomposition::DecompositionStats, threads: usize, peak_memory_mb: f64) -> MpiSummary {
         use crate::petsc::mpi;
         MpiSummary {
             ranks: d.ranks,
@@ -168,6 +170,7 @@ impl MpiSummary {
             frames_gathered: d.frames_gathered,
             gathered_mb: mpi::allgather(mpi::traffic().1 as f64 * 1e-6),
             collectives: mpi::traffic().2,
+            peak_memory_mb: mpi::allgather(peak_memory_mb),
         }
     }
 }
