@@ -400,7 +400,7 @@ fn run_in<const D: usize>(scene: Scene, opts: &RunOptions) -> Result<(Summary, O
         let done = if !frame {
             None
         } else {
-            sim.on_whole(true, |sim| -> Result<bool> {
+            sim.on_whole(|sim| -> Result<bool> {
                 front.push([sim.time, sim.front()]);
                 energy.push([sim.time, sim.kinetic_energy()]);
                 bulk.push([sim.time, sim.kinetic_energy_bulk()]);

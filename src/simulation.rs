@@ -379,13 +379,14 @@ impl<const D: usize> Simulation<D> {
 
     /// Runs `f` on the whole simulation: on one process on `self`; under mpirun on rank
     /// 0, with every rank's owned particles gathered into the whole layout in global
-    /// order (wall pressures too when `walls`), and None on the other ranks.
-    pub fn on_whole<T>(&mut self, walls: bool, f: impl FnOnce(&Simulation<D>) -> T) -> Option<T> {
+    /// order (wall pressures included), and None on the other ranks. Collective: the
+    /// output frames call it.
+    pub fn on_whole<T>(&mut self, f: impl FnOnce(&Simulation<D>) -> T) -> Option<T> {
         let Some(d) = self.domain.as_mut() else { return Some(f(self)) };
         let t0 = Instant::now();
         let records = {
             let c = carried(&mut self.rheology, &mut self.outflow);
-            d.gather(&self.particles, &c, walls)
+            d.gather(&self.particles, &c)
         };
         let Some(records) = records else {
             self.timings.gather += t0.elapsed().as_secs_f64();

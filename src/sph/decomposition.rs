@@ -164,9 +164,10 @@ impl<const D: usize> Decomposition<D> {
         // Every rank holds the whole layout: the cuts come out the same everywhere.
         d.cuts = d.cuts_at_quantiles(p, false);
         let me = mpi::rank();
-        let keep: Vec<usize> = (0..n).filter(|&i| d.owner(p.x[i][axis]) == me).collect();
-        let records = d.pack(p, c, &keep);
-        d.set_owned(p, c, records);
+        // The whole layout's order is the global ids': what this rank keeps stays in it.
+        let mine: Vec<bool> = (0..n).map(|i| d.owner(p.x[i][axis]) == me).collect();
+        d.edit(p, c, &mine, &[], &[]);
+        d.own_local(p);
         d.gather_ghosts(p, c);
         d.stats.imbalance = imbalance(d.halo.n_owned);
         Ok(d)
@@ -229,12 +230,7 @@ impl<const D: usize> Decomposition<D> {
         let nfg = self.n_fluid_global;
         let (fluid, walls): (Vec<Record<D>>, Vec<Record<D>>) = records::<D>(&arrived).into_iter().partition(|r| r.gid() < nfg);
         self.edit(p, c, &keep, &fluid, &walls);
-        self.halo.n_owned = p.n_fluid;
-        self.n_owned_walls = p.n_wall();
-        let first = mpi::exclusive_prefix_sum(p.n_fluid) as i32;
-        self.halo.first_row = first;
-        self.halo.row = (0..p.n_fluid as i32).map(|i| first + i).collect();
-        self.x_at_build = p.x[..p.n_fluid].to_vec();
+        self.own_local(p);
         // No particle lost or doubled on the way: the owned counts add up to the layout's.
         let mut owned = [self.halo.n_owned as f64, self.n_owned_walls as f64];
         mpi::allreduce(&mut owned, mpi::Op::Sum);
@@ -316,20 +312,16 @@ impl<const D: usize> Decomposition<D> {
         out
     }
 
-    /// The local arrays become the owned particles of `records` (fluid and walls, any
-    /// order), each kind ordered by global id, with no ghost; the rows are numbered.
-    fn set_owned(&mut self, p: &mut Particles<D>, c: &mut Carried<D>, records: Vec<f64>) {
-        let nfg = self.n_fluid_global;
-        let mut own = self::records::<D>(&records);
-        own.sort_unstable_by_key(|r| r.gid());
-        let n_fluid = own.partition_point(|r| r.gid() < nfg);
-        self.edit(p, c, &vec![false; p.len()], &own[..n_fluid], &own[n_fluid..]);
-        self.halo.n_owned = n_fluid;
-        self.n_owned_walls = own.len() - n_fluid;
-        let first = mpi::exclusive_prefix_sum(n_fluid) as i32;
+    /// Every local particle is now owned (no ghost, after the split or a migration): the
+    /// owned counts, the rows numbered after the lower ranks', and the positions the skin
+    /// is measured from.
+    fn own_local(&mut self, p: &Particles<D>) {
+        self.halo.n_owned = p.n_fluid;
+        self.n_owned_walls = p.n_wall();
+        let first = mpi::exclusive_prefix_sum(p.n_fluid) as i32;
         self.halo.first_row = first;
-        self.halo.row = (0..n_fluid as i32).map(|i| first + i).collect();
-        self.x_at_build = p.x[..n_fluid].to_vec();
+        self.halo.row = (0..p.n_fluid as i32).map(|i| first + i).collect();
+        self.x_at_build = p.x[..p.n_fluid].to_vec();
     }
 
     /// Sends each owned particle within the ghost width of another rank's slab to that
@@ -415,8 +407,8 @@ impl<const D: usize> Decomposition<D> {
             out.extend(walls.iter().map(&f));
             out
         }
-        // A fluid-only array: kept fluid, new fluid.
-        fn only_fluid<'r, T: Copy, const D: usize>(
+        // An array of one kind (fluid only, or walls only): kept, then new.
+        fn one_kind<'r, T: Copy, const D: usize>(
             old: &[T],
             keep: &[bool],
             fluid: &[Record<'r, D>],
@@ -430,35 +422,35 @@ impl<const D: usize> Decomposition<D> {
         p.pressure = all(&p.pressure, nf, keep, fluid, walls, Record::pressure);
         p.density = all(&p.density, nf, keep, fluid, walls, Record::density);
         self.gid = all(&self.gid, nf, keep, fluid, walls, Record::gid);
-        p.wall_surface = only_fluid(&p.wall_surface, wall_keep, walls, Record::wall_surface);
-        self.halo.row = only_fluid(&self.halo.row, fluid_keep, fluid, Record::row);
+        p.wall_surface = one_kind(&p.wall_surface, wall_keep, walls, Record::wall_surface);
+        self.halo.row = one_kind(&self.halo.row, fluid_keep, fluid, Record::row);
         if let Some(eta) = c.eta.as_deref_mut() {
-            *eta = only_fluid(eta, fluid_keep, fluid, Record::eta);
+            *eta = one_kind(eta, fluid_keep, fluid, Record::eta);
         }
         if let Some(shear) = c.shear.as_deref_mut() {
-            *shear = only_fluid(shear, fluid_keep, fluid, Record::shear);
+            *shear = one_kind(shear, fluid_keep, fluid, Record::shear);
         }
         if let Some(frozen) = c.frozen.as_deref_mut() {
-            *frozen = only_fluid(frozen, fluid_keep, fluid, Record::frozen);
+            *frozen = one_kind(frozen, fluid_keep, fluid, Record::frozen);
         }
         p.n_fluid = fluid_keep.iter().filter(|&&k| k).count() + fluid.len();
     }
 
-    /// The owned particles of every rank in global-id order, on rank 0: for each global
-    /// id, its record (None on the other ranks). `walls`: walls too, else fluid only.
-    pub fn gather(&mut self, p: &Particles<D>, c: &Carried<D>, walls: bool) -> Option<Vec<f64>> {
+    /// The owned particles (fluid and walls) of every rank in global-id order, on rank
+    /// 0: for each global id, its record (None on the other ranks).
+    pub fn gather(&mut self, p: &Particles<D>, c: &Carried<D>) -> Option<Vec<f64>> {
         self.stats.frames_gathered += 1;
         let nf = self.halo.n_owned;
-        let which: Vec<usize> = if walls { (0..nf).chain(p.n_fluid..p.n_fluid + self.n_owned_walls).collect() } else { (0..nf).collect() };
+        let which: Vec<usize> = (0..nf).chain(p.n_fluid..p.n_fluid + self.n_owned_walls).collect();
         let all = mpi::gather(&self.pack(p, c, &which))?;
         let w = record_width(D);
-        let n = (self.n_fluid_global + if walls { self.n_wall_global } else { 0 }) as usize;
+        let n = (self.n_fluid_global + self.n_wall_global) as usize;
         // Each global id exactly once: a migration that lost or doubled a particle is a
         // bug that must not reach the output.
         assert_eq!(all.len(), n * w, "the ranks hold {} particles, not {n}", all.len() / w);
         let mut seen = vec![false; n];
-        for r in all.chunks_exact(w) {
-            let g = r[0] as usize;
+        for r in records::<D>(&all) {
+            let g = r.gid() as usize;
             assert!(g < n && !seen[g], "particle {g} is held by two ranks, or is no particle");
             seen[g] = true;
         }
