@@ -126,40 +126,39 @@ fn dam_break_on_two_ranks_follows_one() {
     assert!(d1.iter().filter(|&&d| d > 0.0).count() > 20 && off < 2.0 * 0.005, "max_flow_depth {off} m apart");
 }
 
+/// A gully at dx = 6 m to 15 s on 1 rank and on `ranks`: the same particles and
+/// frames, and the fronts at 15 s within 1 %. Returns the N-rank summary.
+fn gully_follows_one(scene: &str, ranks: usize) -> serde_json::Value {
+    let name = scene.trim_end_matches(".toml");
+    let one = common::tmp("mpi", &format!("{name}_1.nc"));
+    let many = common::tmp("mpi", &format!("{name}_{ranks}.nc"));
+    let args = ["--set", "resolution.dx=6", "--set", "time.end=15", "--set", "output.interval=5"];
+    let s1 = run(1, scene, &one, &args);
+    let s = run(ranks, scene, &many, &args);
+    eprintln!("{name} on {ranks} ranks: {}", s["mpi"]);
+    assert_eq!(s1["particles"], s["particles"]);
+    assert_eq!(frames(&one), frames(&many));
+    let (a, b) = (*series(&one, "front").last().unwrap(), *series(&many, "front").last().unwrap());
+    eprintln!("{name} front at 15 s: 1 rank {a:.1} m, {ranks} ranks {b:.1} m");
+    assert!(((a - b) / a).abs() < 0.01, "fronts {a} and {b}");
+    s
+}
+
 /// A gully flow at coarse resolution on 3 ranks: the flow crosses the cuts, the cuts
 /// move with it, and the front stays within 1 % of the 1-rank run.
 #[test]
 fn gully_flow_on_three_ranks_rebalances() {
-    let one = common::tmp("mpi", "gully1.nc");
-    let three = common::tmp("mpi", "gully3.nc");
-    let args = ["--set", "resolution.dx=6", "--set", "time.end=15", "--set", "output.interval=5"];
-    run(1, "bayi_gully.toml", &one, &args);
-    let s = run(3, "bayi_gully.toml", &three, &args);
+    let s = gully_follows_one("bayi_gully.toml", 3);
     let m = &s["mpi"];
-    eprintln!("bayi on 3 ranks: {m}");
     assert!(m["rebalances"].as_u64().unwrap() > 0, "the flow moved the cuts: {m}");
     assert!(m["migrated"].as_u64().unwrap() > 10, "particles crossed the cuts: {m}");
-    let (f1, f3) = (series(&one, "front"), series(&three, "front"));
-    let (a, b) = (f1.last().unwrap(), f3.last().unwrap());
-    eprintln!("bayi front at 15 s: 1 rank {a:.1} m, 3 ranks {b:.1} m");
-    assert!(((a - b) / a).abs() < 0.01, "fronts {a} and {b}");
 }
 
 /// The other gully, Wenjia, at coarse resolution on 2 ranks: the front at 15 s within
 /// 1 % of the 1-rank run (measured: 2,596.6 against 2,597.3 m), no particle lost.
 #[test]
 fn wenjia_gully_on_two_ranks_follows_one() {
-    let one = common::tmp("mpi", "wenjia1.nc");
-    let two = common::tmp("mpi", "wenjia2.nc");
-    let args = ["--set", "resolution.dx=6", "--set", "time.end=15", "--set", "output.interval=5"];
-    let s1 = run(1, "wenjia_gully.toml", &one, &args);
-    let s2 = run(2, "wenjia_gully.toml", &two, &args);
-    eprintln!("wenjia on 2 ranks: {}", s2["mpi"]);
-    assert_eq!(s1["particles"], s2["particles"]);
-    assert_eq!(frames(&one), frames(&two));
-    let (a, b) = (*series(&one, "front").last().unwrap(), *series(&two, "front").last().unwrap());
-    eprintln!("wenjia front at 15 s: 1 rank {a:.1} m, 2 ranks {b:.1} m");
-    assert!(((a - b) / a).abs() < 0.01, "fronts {a} and {b}");
+    gully_follows_one("wenjia_gully.toml", 2);
 }
 
 /// Over a DEM the maps are taken every step from each rank's own particles, the
