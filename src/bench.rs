@@ -187,18 +187,18 @@ fn run_one(
         + per("shifting")
         + st.exchange
         + st.gather;
-    let traffic = |k: &str| s["mpi"][k].as_array().map_or(0.0, |w| w.iter().filter_map(|x| x.as_f64()).fold(0.0, f64::max)) / done as f64;
-    let (exchanged_mb, gathered_mb) = (traffic("exchanged_mb"), traffic("gathered_mb"));
-    let wait = s["mpi"]["wait_s"].as_array().map_or(0.0, |w| w.iter().filter_map(|x| x.as_f64()).fold(0.0, f64::max));
+    // A per-rank figure of the summary's `mpi` entry: the largest rank's, per step.
+    let busiest_per_step =
+        |k: &str| s["mpi"][k].as_array().map_or(0.0, |w| w.iter().filter_map(|x| x.as_f64()).fold(0.0, f64::max)) / done as f64;
     let fluid = s["particles"]["fluid"].as_u64().unwrap_or(0);
     let wall = s["particles"]["wall"].as_u64().unwrap_or(0);
     let mem = s["peak_memory_mb"].as_f64().unwrap_or(f64::NAN);
     Ok(BenchRow {
         scene,
         ranks,
-        wait_per_step: wait / done as f64,
-        exchanged_mb_per_step: exchanged_mb,
-        gathered_mb_per_step: gathered_mb,
+        wait_per_step: busiest_per_step("wait_s"),
+        exchanged_mb_per_step: busiest_per_step("exchanged_mb"),
+        gathered_mb_per_step: busiest_per_step("gathered_mb"),
         ghosts: s["mpi"]["ghosts"].as_array().map_or(0, |g| g.iter().filter_map(|x| x.as_u64()).max().unwrap_or(0)),
         fluid,
         wall,
