@@ -4,7 +4,7 @@
 //! the same scene, index by index in the output (particles in their global order).
 mod common;
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
 /// `mpirun -n N runout run SCENE ARGS...`, with what CI needs to run it as root.
@@ -32,6 +32,16 @@ fn run(ranks: usize, scene: &str, out: &Path, args: &[&str]) -> serde_json::Valu
         String::from_utf8_lossy(&o.stdout)
     );
     serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap()
+}
+
+/// The scene run on 1 rank and on `ranks`, its outputs named after `tag`: the two
+/// outputs and summaries.
+fn one_and_many(ranks: usize, scene: &str, tag: &str, args: &[&str]) -> (PathBuf, serde_json::Value, PathBuf, serde_json::Value) {
+    let one = common::tmp("mpi", &format!("{tag}_1.nc"));
+    let many = common::tmp("mpi", &format!("{tag}_{ranks}.nc"));
+    let s1 = run(1, scene, &one, args);
+    let s = run(ranks, scene, &many, args);
+    (one, s1, many, s)
 }
 
 fn values(path: &Path, name: &str, frame: usize) -> Vec<f64> {
@@ -68,10 +78,7 @@ fn front_at(path: &Path, t: f64) -> f64 {
 #[test]
 fn hydrostatic_pressures_on_two_ranks_equal_one() {
     let tight = ["--set", "solver.compression=0", "--set", "solver.rtol=1e-12"];
-    let one = common::tmp("mpi", "hydro1.nc");
-    let two = common::tmp("mpi", "hydro2.nc");
-    let s1 = run(1, "hydrostatic.toml", &one, &tight);
-    let s = run(2, "hydrostatic.toml", &two, &tight);
+    let (one, s1, two, s) = one_and_many(2, "hydrostatic.toml", "hydro", &tight);
     assert_eq!(s["mpi"]["ranks"], 2, "the summary reports the ranks: {}", s["mpi"]);
     assert_eq!(s["mpi"]["wait_s"].as_array().unwrap().len(), 2);
     assert_eq!(s["mpi"]["peak_memory_mb"].as_array().unwrap().len(), 2);
@@ -97,11 +104,7 @@ fn hydrostatic_pressures_on_two_ranks_equal_one() {
 /// the particles in the same order (positions index by index within 2 dx).
 #[test]
 fn dam_break_on_two_ranks_follows_one() {
-    let one = common::tmp("mpi", "dam1.nc");
-    let two = common::tmp("mpi", "dam2.nc");
-    let args = ["--set", "time.end=0.21"];
-    let s1 = run(1, "dam_break.toml", &one, &args);
-    let s2 = run(2, "dam_break.toml", &two, &args);
+    let (one, s1, two, s2) = one_and_many(2, "dam_break.toml", "dam", &["--set", "time.end=0.21"]);
     let t2 = 2.0 / (9.81f64 / 0.1).sqrt();
     let (f1, f2) = (front_at(&one, t2), front_at(&two, t2));
     eprintln!("dam break front at T = 2: 1 rank {f1:.5} m, 2 ranks {f2:.5} m ({:+.3} %)", 100.0 * (f2 - f1) / f1);
@@ -130,11 +133,8 @@ fn dam_break_on_two_ranks_follows_one() {
 /// frames, and the fronts at 15 s within 1 %. Returns the N-rank summary.
 fn gully_follows_one(scene: &str, ranks: usize) -> serde_json::Value {
     let name = scene.trim_end_matches(".toml");
-    let one = common::tmp("mpi", &format!("{name}_1.nc"));
-    let many = common::tmp("mpi", &format!("{name}_{ranks}.nc"));
     let args = ["--set", "resolution.dx=6", "--set", "time.end=15", "--set", "output.interval=5"];
-    let s1 = run(1, scene, &one, &args);
-    let s = run(ranks, scene, &many, &args);
+    let (one, s1, many, s) = one_and_many(ranks, scene, name, &args);
     eprintln!("{name} on {ranks} ranks: {}", s["mpi"]);
     assert_eq!(s1["particles"], s["particles"]);
     assert_eq!(frames(&one), frames(&many));
@@ -168,11 +168,7 @@ fn wenjia_gully_on_two_ranks_follows_one() {
 /// and the released volume is all on the map.
 #[test]
 fn dem_maps_on_two_ranks_equal_one_and_gather_only_frames() {
-    let one = common::tmp("mpi", "dem1.nc");
-    let two = common::tmp("mpi", "dem2.nc");
-    let args = ["--set", "time.end=2"];
-    let s1 = run(1, "dem_valley.toml", &one, &args);
-    let s2 = run(2, "dem_valley.toml", &two, &args);
+    let (one, s1, two, s2) = one_and_many(2, "dem_valley.toml", "dem", &["--set", "time.end=2"]);
     let m = &s2["mpi"];
     eprintln!("dem_valley on 2 ranks: {m}");
     // The first frame is written before the particles are split.
