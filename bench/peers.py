@@ -1,4 +1,5 @@
-"""runout beside SPlisHSPlasH (DFSPH) and PySPH (IISPH) on a 2D dam break.
+"""runout beside SPlisHSPlasH (DFSPH) and PySPH (IISPH) on a 2D dam break, and beside
+SPlisHSPlasH on its 3D dam break (--dim 3).
 
 Each code runs its own 2D dam-break scene at matched fluid particle counts and the same
 simulated time on this machine's cores, and we report the wall time per simulated second
@@ -20,6 +21,12 @@ density). Scenes:
   back. What no setting reverts: the matrix now goes to PETSc without a copy (13 ms a
   step at 20,000 unknowns before), so `runout_before` is that much faster than the old
   binary was.
+
+In 3D (--dim 3, codes splishsplash and runout): SPlisHSPlasH's own DamBreakModel.json,
+a 1 m cube column in a 4 x 3 x 1.5 m tank (3 m high), with the particle radius set for
+the count, against runout's defaults on the same geometry (z up: the tank 4 x 1.5 m in
+plan and 3 m high, its walls on every side but the top, the column 0.05 m off the end
+wall and the floor as SPlisHSPlasH places it, centred across the tank).
 
 Run it through bench/peers.sh, which installs the peers into .venv-peers.
 """
@@ -74,16 +81,17 @@ def read_vtk(path):
     return pts, rho
 
 
-def splash(n_target, t_end, work):
+def splash(n_target, t_end, work, dim=2):
     data = VENV / "bin" / "data"
-    scene = json.loads((data / "Scenes" / "DamBreakModel_2D.json").read_text())
-    side = round(math.sqrt(n_target))
-    r = 1.5 / side / 2.0
+    scene = json.loads((data / "Scenes" / ("DamBreakModel.json" if dim == 3 else "DamBreakModel_2D.json")).read_text())
+    side = round(n_target ** (1.0 / 3.0)) if dim == 3 else round(math.sqrt(n_target))
+    r = (1.0 if dim == 3 else 1.5) / side / 2.0
     c = scene["Configuration"]
     c.update({"pause": False, "particleRadius": r, "stopAt": t_end, "enableVTKExport": True,
               "enablePartioExport": False, "dataExportFPS": 1.0 / t_end, "particleAttributes": "velocity;density"})
     scene["RigidBodies"][0]["geometryFile"] = str(data / "models" / "UnitBox.obj")
-    scene["FluidBlocks"][0]["translation"] = [r, r, 0.0]
+    if dim == 2:
+        scene["FluidBlocks"][0]["translation"] = [r, r, 0.0]
     work.mkdir(parents=True, exist_ok=True)
     path = work / "scene.json"
     path.write_text(json.dumps(scene, indent=1))
@@ -94,7 +102,7 @@ def splash(n_target, t_end, work):
     rho0 = scene["Materials"][0]["density0"]
     log = (work / "log.txt").read_text()
     step_s = float(re.search(r"Time sum: SimStep: ([0-9.eE+-]+) ms", log).group(1)) / 1e3
-    return {"code": "SPlisHSPlasH 2.19 DFSPH", "fluid": len(rho), "sim_time_s": t_end, "wall_s": wall, "step_s": step_s,
+    return {"code": f"SPlisHSPlasH 2.19 DFSPH {dim}D", "fluid": len(rho), "sim_time_s": t_end, "wall_s": wall, "step_s": step_s,
             **errors(rho, rho0), "settings": "maxError 0.1 % (mean), CFL 1, dt <= 5 ms"}
 
 
@@ -122,10 +130,10 @@ def pysph(n_target, t_end, work):
 
 
 # ---------------------------------------------------------------- runout
-def cubic(r, h):
+def cubic(r, h, dim=2):
     q = r / h
     w = np.where(q < 1.0, 2.0 / 3.0 - q * q + 0.5 * q ** 3, np.where(q < 2.0, (2.0 - q) ** 3 / 6.0, 0.0))
-    return 15.0 / (7.0 * math.pi * h * h) * w
+    return (15.0 / (7.0 * math.pi * h * h) if dim == 2 else 3.0 / (2.0 * math.pi * h ** 3)) * w
 
 
 # The defaults before issue 14, as scene keys and PETSc options.
@@ -190,6 +198,62 @@ sides = ["left", "right", "bottom"]
             "stages_s": {k: v for k, v in t.items() if k != "forces"}}
 
 
+def runout3d(n_target, t_end, work, sets=(), petsc=(), label="defaults"):
+    """runout on SPlisHSPlasH's DamBreakModel.json geometry (z up), its defaults."""
+    import netCDF4
+    side = round(n_target ** (1.0 / 3.0))
+    dx = 1.0 / side
+    work.mkdir(parents=True, exist_ok=True)
+    scene = work / "dam_break_peers_3d.toml"
+    scene.write_text(f"""name = "dam_break_peers_3d"
+description = "SPlisHSPlasH's DamBreakModel.json geometry: a 1 m cube column in a 4 x 1.5 x 3 m tank (z up)."
+dim = 3
+[fluid]
+density = 1000.0
+viscosity = 1.0e-3
+[resolution]
+dx = {dx!r}
+[time]
+end = {t_end}
+[output]
+interval = {t_end}
+[[fluid_block]]
+min = [0.05, 0.25, 0.05]
+max = [1.05, 1.25, 1.05]
+[[box]]
+min = [0.0, 0.0, 0.0]
+max = [4.0, 1.5, 3.0]
+sides = ["left", "right", "bottom", "front", "back"]
+""")
+    out = work / "out.nc"
+    cmd = [RUNOUT, "run", scene, "--force", "--quiet", "--out", out, "--summary", work / "summary.json"]
+    for kv in sets:
+        cmd += ["--set", kv]
+    if petsc:
+        cmd += ["--", *petsc]
+    wall = timed(cmd, work, log=work / "log.txt")
+    summary = json.loads((work / "summary.json").read_text())
+    with netCDF4.Dataset(out) as f:
+        pts = np.column_stack([f[v][-1, :].data for v in ("x", "y", "z")])
+        kind = f["kind"][:].data
+        h = float(f.getncattr("h_over_dx")) * dx
+    rho0 = 1000.0
+    k = np.arange(-4, 5)
+    grid = np.meshgrid(k * dx, k * dx, k * dx)
+    mass = rho0 / cubic(np.sqrt(sum(g * g for g in grid)), h, 3).sum()
+    fluid = np.flatnonzero(kind == 0)
+    tree = cKDTree(pts)
+    pairs = tree.query_ball_point(pts[fluid], 2.0 * h)
+    rho = np.array([mass * cubic(np.linalg.norm(pts[p] - pts[i], axis=1), h, 3).sum() for i, p in zip(fluid, pairs)])
+    t = summary["timings"]
+    step_s = sum(v for k, v in t.items() if k not in ("output", "forces"))
+    return {"code": f"runout 3D {summary['petsc_options']['ksp_type']} + {summary['petsc_options']['pc_type']}",
+            "fluid": int(len(fluid)), "wall": summary["particles"]["wall"], "sim_time_s": t_end, "wall_s": wall, "step_s": step_s,
+            **errors(rho, rho0), "settings": f"{label}, h/dx {h / dx:.2g}, {summary['steps']} steps, {summary['ppe']['iterations_mean']:.1f} PPE iterations per step",
+            "ppe_iterations_mean": summary["ppe"]["iterations_mean"], "steps": summary["steps"],
+            "stages_s": {k: v for k, v in t.items() if k != "forces"}}
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", default="5000,20000")
@@ -197,13 +261,21 @@ def main():
     ap.add_argument("--codes", default="splishsplash,pysph,runout,runout_before")
     ap.add_argument("--work", default=str(ROOT / "target" / "peers"))
     ap.add_argument("--json", help="also write the rows here")
+    ap.add_argument("--dim", type=int, default=2, choices=(2, 3), help="3: SPlisHSPlasH's 3D dam break (codes splishsplash, runout, runout_h13)")
     a = ap.parse_args()
-    runners = {"splishsplash": splash, "pysph": pysph, "runout": runout,
-               "runout_before": lambda n, t, w: runout(n, t, w, BEFORE_SETS, BEFORE_PETSC, "defaults before issue 14")}
+    if a.dim == 3:
+        # runout_h13: h = 1.3 dx (the default is the paper's 2 dx), on the same binary.
+        runners = {"splishsplash": lambda n, t, w: splash(n, t, w, 3), "runout": runout3d,
+                   "runout_h13": lambda n, t, w: runout3d(n, t, w, ["resolution.h_factor=1.3"], (), "h = 1.3 dx")}
+        if a.codes == ap.get_default("codes"):
+            a.codes = "splishsplash,runout"
+    else:
+        runners = {"splishsplash": splash, "pysph": pysph, "runout": runout,
+                   "runout_before": lambda n, t, w: runout(n, t, w, BEFORE_SETS, BEFORE_PETSC, "defaults before issue 14")}
     rows = []
     for n in map(int, a.sizes.split(",")):
         for code in a.codes.split(","):
-            work = Path(a.work) / f"{code}_{n}"
+            work = Path(a.work) / f"{code}_{a.dim}d_{n}"
             shutil.rmtree(work, ignore_errors=True)
             print(f"peers: {code} at about {n} fluid particles, {a.time} s simulated", file=sys.stderr, flush=True)
             try:

@@ -43,7 +43,7 @@ def snap(v, dx):
     return round(v / dx) * dx
 
 
-def scene(dx, end):
+def scene(dx, end, h_factor=None):
     lx, ly, lz = (snap(v, dx) for v in TANK)
     col_x, col_z = snap(COLUMN[0], dx), snap(COLUMN[1], dx)
     (bx0, bx1), (by0, by1), bz = BOX
@@ -53,6 +53,7 @@ def scene(dx, end):
     bx0 = bx1 - bl
     by0 = 0.5 * ly - 0.5 * bw
     g = lambda v: f"{v:.6g}"
+    h_line = "" if h_factor is None else f"h_factor = {h_factor}\n"
     return f"""name = "spheric_test2"
 description = "SPHERIC test 2 at dx = {dx} (bench/spheric2.py; extents snapped to the lattice)"
 dim = 3
@@ -61,8 +62,7 @@ density = 1000.0
 viscosity = 1.0e-3
 [resolution]
 dx = {dx}
-h_factor = 2.0
-[time]
+{h_line}[time]
 end = {end}
 [output]
 interval = 0.01
@@ -108,6 +108,7 @@ def main():
     ap.add_argument("--dx", default="0.055,0.0367,0.0275")
     ap.add_argument("--end", type=float, default=2.0)
     ap.add_argument("--dir", default="spheric2")
+    ap.add_argument("--h-factor", type=float, help="resolution.h_factor (h/dx; absent: the scene default, 2)")
     ap.add_argument("--reuse", action="store_true", help="take the runs already in DIR (no new run)")
     args = ap.parse_args()
     os.makedirs(args.dir, exist_ok=True)
@@ -117,7 +118,7 @@ def main():
     ref = {name: data[:, k] for k, name in enumerate(head)}
     rows = []
     for dx in [float(v) for v in args.dx.split(",")]:
-        text, ly = scene(dx, args.end)
+        text, ly = scene(dx, args.end, args.h_factor)
         path = os.path.join(args.dir, f"spheric2_{dx}.toml")
         open(path, "w").write(text)
         nc = os.path.join(args.dir, f"spheric2_{dx}.nc")

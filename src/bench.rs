@@ -29,8 +29,8 @@ impl BenchScene {
 
     /// The scene at about `fluid` fluid particles, in 2D or 3D (a cube column in a
     /// channel periodic across y, one column wide: the 3D numerics and neighbour counts
-    /// at a quarter of a closed tank's wall particles).
-    pub fn text(self, fluid: usize, dim: usize) -> String {
+    /// at a quarter of a closed tank's wall particles), at h = `h_factor` dx.
+    pub fn text(self, fluid: usize, dim: usize, h_factor: f64) -> String {
         let a = 1.0;
         let dx = if dim == 3 { a / (fluid as f64).cbrt().round() } else { a / (fluid as f64).sqrt().round() };
         let material = match self {
@@ -46,7 +46,7 @@ impl BenchScene {
         };
         format!(
             "name = \"bench_{name}\"\ndescription = \"runout bench: {name} {shape} column, a = {a} m, dx = {dx:e} m\"\ndim = {dim}\n\n{material}\n\
-             [resolution]\ndx = {dx:e}\nh_factor = 2.0\n\n[time]\nend = 10.0\ncfl = 0.1\n\n[output]\ninterval = 1.0\n\n{geometry}",
+             [resolution]\ndx = {dx:e}\nh_factor = {h_factor:?}\n\n[time]\nend = 10.0\ncfl = 0.1\n\n[output]\ninterval = 1.0\n\n{geometry}",
             name = self.name(),
             shape = if dim == 3 { "cube" } else { "square" }
         )
@@ -88,6 +88,8 @@ pub struct BenchRow {
     pub steps: u64,
     /// solver.rebuild_preconditioner_every of the run.
     pub rebuild_every: u32,
+    /// h/dx of the run.
+    pub h_factor: f64,
     pub ppe_iterations_mean: f64,
     pub ppe_iterations_max: u64,
     pub viscous_iterations_mean: Option<f64>,
@@ -108,6 +110,7 @@ pub fn run(
     scenes: &[BenchScene],
     steps: u64,
     rebuild_every: &[u32],
+    h_factors: &[f64],
     dim: usize,
     ranks: &[usize],
     petsc: &[String],
@@ -119,15 +122,17 @@ pub fn run(
     let result = (|| {
         for &scene in scenes {
             for &n in sizes {
-                for &every in rebuild_every {
-                    for &r in ranks {
-                        if progress {
-                            crate::errln!(
-                                "bench: {} at {n} fluid particles ({dim}D) on {r} rank(s), {steps} steps, preconditioner rebuilt every {every} step(s)",
-                                scene.name()
-                            );
+                for &h in h_factors {
+                    for &every in rebuild_every {
+                        for &r in ranks {
+                            if progress {
+                                crate::errln!(
+                                    "bench: {} at {n} fluid particles ({dim}D, h/dx = {h}) on {r} rank(s), {steps} steps, preconditioner rebuilt every {every} step(s)",
+                                    scene.name()
+                                );
+                            }
+                            rows.push(run_one(&dir, scene, n, steps, every, h, dim, r, petsc)?);
                         }
-                        rows.push(run_one(&dir, scene, n, steps, every, dim, r, petsc)?);
                     }
                 }
             }
@@ -145,14 +150,15 @@ fn run_one(
     n: usize,
     steps: u64,
     every: u32,
+    h_factor: f64,
     dim: usize,
     ranks: usize,
     petsc: &[String],
 ) -> Result<BenchRow> {
     let path = dir.join(format!("{}_{n}.toml", scene.name()));
-    std::fs::write(&path, scene.text(n, dim))?;
+    std::fs::write(&path, scene.text(n, dim, h_factor))?;
     // One summary a run, none left from an earlier one: a run that fails writes none.
-    let summary = dir.join(format!("{}_{n}_{every}_{ranks}.json", scene.name()));
+    let summary = dir.join(format!("{}_{n}_{every}_{h_factor}_{ranks}.json", scene.name()));
     let _ = std::fs::remove_file(&summary);
     let args = ["--max-steps".to_string(), steps.to_string(), "--set".into(), format!("solver.rebuild_preconditioner_every={every}")];
     let out = child_run_on(ranks, &path, &summary, &args, petsc)?.output().context("cannot start a bench run")?;
@@ -204,6 +210,7 @@ fn run_one(
         wall,
         steps: done,
         rebuild_every: every,
+        h_factor,
         ppe_iterations_mean: s["ppe"]["iterations_mean"].as_f64().unwrap_or(f64::NAN),
         ppe_iterations_max: s["ppe"]["iterations_max"].as_u64().unwrap_or(0),
         viscous_iterations_mean: s["viscous"]["iterations_mean"].as_f64(),
@@ -218,8 +225,9 @@ fn run_one(
 
 pub fn table(rows: &[BenchRow]) -> String {
     let mut out = format!(
-        "{:<10} {:>5} {:>9} {:>7} {:>5} {:>4} {:>6} {:>4} {:>6} | {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} | {:>11} {:>8} {:>7}\n",
+        "{:<10} {:>4} {:>5} {:>9} {:>7} {:>5} {:>4} {:>6} {:>4} {:>6} | {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} | {:>11} {:>8} {:>7}\n",
         "scene",
+        "h/dx",
         "ranks",
         "fluid",
         "wall",
@@ -244,8 +252,9 @@ pub fn table(rows: &[BenchRow]) -> String {
     for r in rows {
         let ps = &r.per_step;
         out.push_str(&format!(
-            "{:<10} {:>5} {:>9} {:>7} {:>5} {:>4} {:>6.1} {:>4} {:>6} | {:>8.4} {:>8.4} {:>8.4} {:>8.4} {:>8.4} {:>8.4} {:>8.4} {:>8.4} {:>9.4} | {:>11.3e} {:>8.0} {:>7.0}\n",
+            "{:<10} {:>4} {:>5} {:>9} {:>7} {:>5} {:>4} {:>6.1} {:>4} {:>6} | {:>8.4} {:>8.4} {:>8.4} {:>8.4} {:>8.4} {:>8.4} {:>8.4} {:>8.4} {:>9.4} | {:>11.3e} {:>8.0} {:>7.0}\n",
             r.scene.name(),
+            r.h_factor,
             r.ranks,
             r.fluid,
             r.wall,
@@ -271,23 +280,27 @@ pub fn table(rows: &[BenchRow]) -> String {
     out
 }
 
-/// The issue's scale targets, one line each, from the rows rebuilt every step: under
-/// 2 KB a particle in 2D, 4 KB in 3D.
+/// The issues' scale targets, one line each, from the rows rebuilt every step at each
+/// h/dx: under 2 KB a particle in 2D, 3 KB in 3D.
 pub fn targets(rows: &[BenchRow], dim: usize) -> Vec<String> {
-    let (limit, limit_text) = if dim == 3 { (4096.0, "4 KB") } else { (2048.0, "2 KB") };
+    let (limit, limit_text) = if dim == 3 { (3072.0, "3 KB") } else { (2048.0, "2 KB") };
     let mut lines = Vec::new();
-    for scene in [BenchScene::Newtonian, BenchScene::Bingham] {
-        let mut rs: Vec<&BenchRow> = rows.iter().filter(|r| r.scene == scene && r.rebuild_every == 1).collect();
+    let mut hs: Vec<f64> = rows.iter().map(|r| r.h_factor).collect();
+    hs.sort_by(f64::total_cmp);
+    hs.dedup();
+    for (scene, h) in [BenchScene::Newtonian, BenchScene::Bingham].into_iter().flat_map(|s| hs.iter().map(move |&h| (s, h))) {
+        let mut rs: Vec<&BenchRow> = rows.iter().filter(|r| r.scene == scene && r.rebuild_every == 1 && r.h_factor == h).collect();
         rs.sort_by_key(|r| r.fluid);
         if rs.len() < 2 {
             continue;
         }
+        let label = format!("{} at h/dx = {h}", scene.name());
         let (small, large) = (rs[0], rs[rs.len() - 1]);
         let verdict = |ok: bool| if ok { "meets" } else { "MISSES" };
         let it = large.ppe_iterations_mean / small.ppe_iterations_mean;
         lines.push(format!(
             "{}: PPE iterations at {} / at {} = {it:.2} ({} the 1.5 x target)",
-            scene.name(),
+            label,
             large.fluid,
             small.fluid,
             verdict(it <= 1.5)
@@ -297,7 +310,7 @@ pub fn targets(rows: &[BenchRow], dim: usize) -> Vec<String> {
             let c = large.s_per_particle_step / mid.s_per_particle_step;
             lines.push(format!(
                 "{}: seconds per particle-step at {} / at {} = {c:.2} ({} the 1.5 x target)",
-                scene.name(),
+                label,
                 large.fluid,
                 mid.fluid,
                 verdict(c <= 1.5)
@@ -307,7 +320,7 @@ pub fn targets(rows: &[BenchRow], dim: usize) -> Vec<String> {
         let b = large.bytes_per_particle;
         lines.push(format!(
             "{}: peak memory at {} particles {b:.0} bytes per particle ({} the {limit_text} target)",
-            scene.name(),
+            label,
             large.fluid + large.wall,
             verdict(b < limit)
         ));
@@ -338,6 +351,10 @@ pub struct BenchArgs {
     /// 2 (a square column) or 3 (a cube column in a channel periodic across y).
     #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u8).range(2..=3))]
     pub dim: u8,
+    /// h/dx values to run each size at (resolution.h_factor), e.g. 2,1.3 to see what the
+    /// smoothing length costs.
+    #[arg(long = "h-factor", value_delimiter = ',', value_name = "H", default_value = "2")]
+    pub h_factor: Vec<f64>,
     /// Print JSON instead of a table.
     #[arg(long)]
     pub json: bool,
@@ -349,7 +366,7 @@ pub struct BenchArgs {
 /// `runout bench`: runs the command; the exit code says whether it succeeded.
 pub fn command(args: BenchArgs) -> anyhow::Result<std::process::ExitCode> {
     use std::process::ExitCode;
-    let BenchArgs { sizes, ranks, steps, scenes, reuse, dim, json, petsc } = args;
+    let BenchArgs { sizes, ranks, steps, scenes, reuse, dim, h_factor, json, petsc } = args;
     let dim = dim as usize;
     crate::petsc::check_options(&petsc, "the command line after --").map_err(anyhow::Error::msg)?;
     let scenes = scenes
@@ -362,7 +379,7 @@ pub fn command(args: BenchArgs) -> anyhow::Result<std::process::ExitCode> {
         .collect::<Result<Vec<_>>>()?;
     let mut every = vec![1];
     every.extend(reuse.filter(|&n| n > 1));
-    let rows = run(&sizes, &scenes, steps, &every, dim, &ranks, &petsc, !json)?;
+    let rows = run(&sizes, &scenes, steps, &every, &h_factor, dim, &ranks, &petsc, !json)?;
     if json {
         crate::outln!("{}", serde_json::to_string_pretty(&rows)?);
     } else {

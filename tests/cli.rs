@@ -606,4 +606,28 @@ fn bench_reports_stages_memory_and_iterations() {
     }
     assert!(rows[2]["viscous_iterations_mean"].as_f64().unwrap() >= 1.0, "the Bingham column solves its viscous step implicitly");
     assert!(rows[0]["viscous_iterations_mean"].is_null());
+    assert!(rows.iter().all(|r| r["h_factor"] == 2.0), "the scene default, h = 2 dx");
+}
+
+#[test]
+fn bench_runs_each_size_at_each_h_factor() {
+    // A 3D cube column at h = 2 and 1.3 dx: the smaller kernel needs ceil(2h/dx) = 3
+    // wall layers instead of 4, and its neighbour lists are about 3.6 x shorter.
+    let out = runout()
+        .args(["bench", "--dim", "3", "--sizes", "1000", "--scenes", "newtonian", "--steps", "1", "--h-factor", "2,1.3", "--json"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let rows: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let rows = rows.as_array().unwrap();
+    assert_eq!(rows.len(), 2, "one size at two h/dx");
+    assert_eq!((rows[0]["h_factor"].as_f64(), rows[1]["h_factor"].as_f64()), (Some(2.0), Some(1.3)));
+    assert_eq!(rows[0]["fluid"], rows[1]["fluid"]);
+    let walls = |r: &serde_json::Value| r["wall"].as_f64().unwrap();
+    assert!(
+        (walls(&rows[1]) / walls(&rows[0]) - 0.75).abs() < 0.05,
+        "3 wall layers against 4: {} and {}",
+        walls(&rows[1]),
+        walls(&rows[0])
+    );
 }
