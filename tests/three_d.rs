@@ -56,9 +56,10 @@ fn hydrostatic_pressure_and_rest_in_3d() {
 }
 
 /// The same tank at h = 1.3 dx (about 75 neighbours instead of 270) to 3 s. With the
-/// Robin depth interpolated between the lattice rows its top row grew a mode from 1 s
-/// on (alternate particles sinking 0.17 dx, 2.8e-3 sqrt(gH) at 3.1 s); with the depth
-/// kept to the rows it rests (3e-5 sqrt(gH) from 1.2 s, L2 0.08 %).
+/// Robin depth interpolated linearly between the lattice rows its top row grew a mode
+/// from 1 s on (alternate particles sinking 0.17 dx, 2.8e-3 sqrt(gH) at 3.1 s); with the
+/// depth flat at each row (a smoothstep between rows) it rests (6.7e-5 sqrt(gH) over
+/// 1-3 s, L2 0.10 % at 3 s).
 #[test]
 fn a_narrow_kernel_tank_rests_too() {
     let _petsc = common::init();

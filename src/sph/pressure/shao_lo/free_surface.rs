@@ -9,14 +9,15 @@
 //! its PPE row asks the pressure to fall linearly to zero there,
 //!   sum_j c_ij (P_i - P_j) + kappa_i P_i = 0,  kappa_i = sum_j c_ij (x_i - x_j).n / delta_i,
 //! which holds exactly for any linear field vanishing at delta_i. Only the diagonal
-//! changes, so the matrix stays symmetric positive definite. delta_i is the depth of the
-//! lattice row whose kernel deficiency is nearest the particle's (the flat-surface
-//! relation of the lattice: dx/2 for the top row, 3 dx/2 for the next), and n comes
-//! from the gradient of the number density. The depth is taken row by row, not
-//! interpolated between rows: a top-row particle that sinks a little would otherwise
-//! read a deeper delta, a higher pressure, and, through the one-sided gradient at the
-//! surface, a push further down. At h = 1.3 dx that feedback grew a mode of the top
-//! row in a tank at rest (alternate particles 0.17 dx down, 2.8e-3 sqrt(gH));
+//! changes, so the matrix stays symmetric positive definite. delta_i comes from the
+//! particle's kernel deficiency through the flat-surface relation of the lattice (dx/2
+//! for the top row, 3 dx/2 for the next), flat at each row and joined between rows by
+//! a smoothstep; n comes from the gradient of the number density. Interpolated
+//! linearly instead, a top-row particle that sinks a little reads a deeper delta, a
+//! higher pressure, and, through the one-sided gradient at the surface, a push further
+//! down: at h = 1.3 dx that grew a mode of the top row in a tank at rest (alternate
+//! particles 0.17 dx down, 2.8e-3 sqrt(gH)). A jump from row to row would let
+//! round-off flip a particle between depths (2 ranks against 1 differed by 3e-4).
 //! docs/BENCHMARKS.md, issue 26. `dirichlet` (P = 0 on every surface particle,
 //! the paper) stays available; very sparse particles (splashes) always get P = 0.
 
@@ -87,10 +88,14 @@ impl DeficiencyTable {
         DeficiencyTable { dx, ratio }
     }
 
-    /// Depth below the surface (m) of the lattice row (dx/2, 3 dx/2, ...) whose ratio
-    /// is nearest r: the Robin condition's delta.
+    /// The Robin condition's delta (m): the lattice rows' depths (dx/2, 3 dx/2, ...)
+    /// joined by a smoothstep in the ratio, so that delta does not move to first order
+    /// when a particle moves a little off its row (no feedback through the pressure),
+    /// and is still continuous between rows (no jump for round-off to flip).
     pub fn row_depth(&self, r: f64) -> f64 {
-        ((self.depth(r) / self.dx - 0.5).round() + 0.5) * self.dx
+        let d = self.depth(r) / self.dx - 0.5;
+        let (k, t) = (d.floor(), d - d.floor());
+        (k + t * t * (3.0 - 2.0 * t) + 0.5) * self.dx
     }
 
     /// Depth below the surface (m) of a particle with raw density ratio r, interpolated
@@ -167,14 +172,18 @@ mod tests {
         let mid = 0.5 * (t.ratio[0] + t.ratio[1]);
         assert!((t.depth(mid) - dx).abs() < 1e-12);
         assert!(t.depth(1.0) >= 2.5 * dx);
-        // The Robin depth keeps to the rows: a top-row particle pressed 40 % of the way
-        // towards the next row's deficiency is still dx/2 deep, at 60 % it is 3 dx/2.
+        // The Robin depth keeps to the rows: flat at each row (a top-row particle pressed
+        // 5 % of the way towards the next row's deficiency moves delta by 0.7 % of dx,
+        // not 5 %), halfway at the midpoint, continuous throughout.
         let between = |f: f64| t.ratio[0] + f * (t.ratio[1] - t.ratio[0]);
         assert!((t.row_depth(t.ratio[0]) - 0.5 * dx).abs() < 1e-12);
-        assert!((t.row_depth(between(0.4)) - 0.5 * dx).abs() < 1e-12);
-        assert!((t.row_depth(between(0.6)) - 1.5 * dx).abs() < 1e-12);
+        assert!((t.row_depth(between(0.05)) - 0.5 * dx).abs() < 0.008 * dx);
+        assert!((t.row_depth(between(0.5)) - dx).abs() < 1e-12);
+        assert!((t.row_depth(between(0.95)) - 1.5 * dx).abs() < 0.008 * dx);
         assert!((t.row_depth(t.ratio[1]) - 1.5 * dx).abs() < 1e-12);
         assert!((t.row_depth(0.3) - 0.5 * dx).abs() < 1e-12);
+        let steps: Vec<f64> = (0..=100).map(|k| t.row_depth(between(k as f64 / 100.0))).collect();
+        assert!(steps.windows(2).all(|w| w[1] >= w[0] && w[1] - w[0] < 0.02 * dx), "continuous and rising");
     }
 
     #[test]
