@@ -10,15 +10,8 @@
 //!   sum_j c_ij (P_i - P_j) + kappa_i P_i = 0,  kappa_i = sum_j c_ij (x_i - x_j).n / delta_i,
 //! which holds exactly for any linear field vanishing at delta_i. Only the diagonal
 //! changes, so the matrix stays symmetric positive definite. delta_i comes from the
-//! particle's kernel deficiency through the flat-surface relation of the lattice (dx/2
-//! for the top row, 3 dx/2 for the next), flat at each row and joined between rows by
-//! a smoothstep; n comes from the gradient of the number density. Interpolated
-//! linearly instead, a top-row particle that sinks a little reads a deeper delta, a
-//! higher pressure, and, through the one-sided gradient at the surface, a push further
-//! down: at h = 1.3 dx that grew a mode of the top row in a tank at rest (alternate
-//! particles 0.17 dx down, 2.8e-3 sqrt(gH)). A jump from row to row would let
-//! round-off flip a particle between depths (2 ranks against 1 differed by 3e-4).
-//! docs/BENCHMARKS.md, issue 26. `dirichlet` (P = 0 on every surface particle,
+//! particle's kernel deficiency through the flat-surface relation of the lattice, and n
+//! from the gradient of the number density. `dirichlet` (P = 0 on every surface particle,
 //! the paper) stays available; very sparse particles (splashes) always get P = 0.
 
 use crate::sph::core::kernel::CubicSpline;
@@ -88,18 +81,7 @@ impl DeficiencyTable {
         DeficiencyTable { dx, ratio }
     }
 
-    /// The Robin condition's delta (m): the lattice rows' depths (dx/2, 3 dx/2, ...)
-    /// joined by a smoothstep in the ratio, so that delta does not move to first order
-    /// when a particle moves a little off its row (no feedback through the pressure),
-    /// and is still continuous between rows (no jump for round-off to flip).
-    pub fn row_depth(&self, r: f64) -> f64 {
-        let d = self.depth(r) / self.dx - 0.5;
-        let (k, t) = (d.floor(), d - d.floor());
-        (k + t * t * (3.0 - 2.0 * t) + 0.5) * self.dx
-    }
-
-    /// Depth below the surface (m) of a particle with raw density ratio r, interpolated
-    /// between the lattice rows.
+    /// Depth below the surface (m) of a particle with raw density ratio r.
     pub fn depth(&self, r: f64) -> f64 {
         let f = &self.ratio;
         if r <= f[0] {
@@ -149,7 +131,7 @@ pub fn classify<const D: usize>(
             if norm * k.h.powi(D as i32) < 1e-3 {
                 return SurfaceRow::Dirichlet;
             }
-            SurfaceRow::Robin { delta: table.row_depth(ratio), normal: -g / norm }
+            SurfaceRow::Robin { delta: table.depth(ratio), normal: -g / norm }
         })
         .collect()
 }
@@ -172,18 +154,6 @@ mod tests {
         let mid = 0.5 * (t.ratio[0] + t.ratio[1]);
         assert!((t.depth(mid) - dx).abs() < 1e-12);
         assert!(t.depth(1.0) >= 2.5 * dx);
-        // The Robin depth keeps to the rows: flat at each row (a top-row particle pressed
-        // 5 % of the way towards the next row's deficiency moves delta by 0.7 % of dx,
-        // not 5 %), halfway at the midpoint, continuous throughout.
-        let between = |f: f64| t.ratio[0] + f * (t.ratio[1] - t.ratio[0]);
-        assert!((t.row_depth(t.ratio[0]) - 0.5 * dx).abs() < 1e-12);
-        assert!((t.row_depth(between(0.05)) - 0.5 * dx).abs() < 0.008 * dx);
-        assert!((t.row_depth(between(0.5)) - dx).abs() < 1e-12);
-        assert!((t.row_depth(between(0.95)) - 1.5 * dx).abs() < 0.008 * dx);
-        assert!((t.row_depth(t.ratio[1]) - 1.5 * dx).abs() < 1e-12);
-        assert!((t.row_depth(0.3) - 0.5 * dx).abs() < 1e-12);
-        let steps: Vec<f64> = (0..=100).map(|k| t.row_depth(between(k as f64 / 100.0))).collect();
-        assert!(steps.windows(2).all(|w| w[1] >= w[0] && w[1] - w[0] < 0.02 * dx), "continuous and rising");
     }
 
     #[test]
