@@ -32,11 +32,11 @@ RUNOUT = os.path.join(ROOT, "target/release/runout")
 G = 9.81
 
 
-def run(scene, name, h, d, extra=()):
+def run(scene, name, h, d):
     nc = os.path.join(d, f"{name}_h{h}.nc")
     js = os.path.join(d, f"{name}_h{h}.json")
     t0 = time.time()
-    subprocess.run([RUNOUT, "run", scene, "-q", "--force", "--out", nc, "--summary", js, "--set", f"resolution.h_factor={h}", *extra], check=True)
+    subprocess.run([RUNOUT, "run", scene, "-q", "--force", "--out", nc, "--summary", js, "--set", f"resolution.h_factor={h}"], check=True)
     wall = time.time() - t0
     s = json.load(open(js))
     n = s["particles"]["fluid"] + s["particles"]["wall"]
@@ -92,9 +92,9 @@ def slope(h, d):
     depth = 0.1 - tau_y / (1000.0 * 4.905)
     exact = 1000.0 * 4.905 * depth**2 / 20.0
     nc, cost = run(slope_scene(d, tau_y, 1.5), "slope_flow", h, d)
-    z, u, w = last(nc, "z", "u", "w")
+    z, u = last(nc, "z", "u")
     plug = float(u[z > 0.06].mean())
-    nc, cost_rest = run(slope_scene(d, drive / 0.8, 1.0), "slope_rest", h, d)
+    nc, _ = run(slope_scene(d, drive / 0.8, 1.0), "slope_rest", h, d)
     u, v, w = last(nc, "u", "v", "w")
     rest = float(np.max(np.sqrt(u**2 + v**2 + w**2)))
     return {"plug_m_s": round(plug, 4), "exact_m_s": round(exact, 4), "plug_error_pct": round(100 * (plug - exact) / exact, 1),

@@ -143,69 +143,12 @@ BEFORE_PETSC = ["-pc_hypre_boomeramg_relax_type_down", "symmetric-SOR/Jacobi", "
                 "-pc_hypre_boomeramg_agg_nl", "0", "-pc_hypre_boomeramg_P_max", "0"]
 
 
-def runout(n_target, t_end, work, sets=(), petsc=(), label="defaults"):
-    import netCDF4
-    side = round(math.sqrt(n_target))
-    dx = 1.5 / side
-    work.mkdir(parents=True, exist_ok=True)
-    scene = work / "dam_break_peers.toml"
-    scene.write_text(f"""name = "dam_break_peers"
-description = "SPlisHSPlasH's DamBreakModel_2D geometry: 1.5 m square column, 4 m tank."
-[fluid]
-density = 1000.0
-viscosity = 1.0e-3
-[resolution]
-dx = {dx!r}
-h_factor = 2.0
-[time]
-end = {t_end}
-[output]
-interval = {t_end}
-[[fluid_block]]
-min = [0.0, 0.0]
-max = [1.5, 1.5]
-[[box]]
-min = [0.0, 0.0]
-max = [4.0, 4.0]
-sides = ["left", "right", "bottom"]
-""")
-    out = work / "out.nc"
-    cmd = [RUNOUT, "run", scene, "--force", "--quiet", "--out", out, "--summary", work / "summary.json"]
-    for kv in sets:
-        cmd += ["--set", kv]
-    if petsc:
-        cmd += ["--", *petsc]
-    wall = timed(cmd, work, log=work / "log.txt")
-    summary = json.loads((work / "summary.json").read_text())
-    with netCDF4.Dataset(out) as f:
-        x, z, kind = f["x"][-1, :].data, f["z"][-1, :].data, f["kind"][:].data
-        h = 2.0 * dx
-    rho0 = 1000.0
-    k = np.arange(-5, 6)
-    lattice = cubic(np.hypot(*np.meshgrid(k * dx, k * dx)), h).sum()
-    mass = rho0 / lattice
-    pts = np.column_stack([x, z])
-    fluid = np.flatnonzero(kind == 0)
-    tree = cKDTree(pts)
-    pairs = tree.query_ball_point(pts[fluid], 2.0 * h)
-    rho = np.array([mass * cubic(np.hypot(*(pts[p] - pts[i]).T), h).sum() for i, p in zip(fluid, pairs)])
-    t = summary["timings"]
-    step_s = sum(v for k, v in t.items() if k not in ("output", "forces"))
-    return {"code": f"runout {summary['petsc_options']['ksp_type']} + {summary['petsc_options']['pc_type']}",
-            "fluid": int(len(fluid)), "sim_time_s": t_end, "wall_s": wall, "step_s": step_s, **errors(rho, rho0),
-            "settings": f"{label}, {summary['steps']} steps, {summary['ppe']['iterations_mean']:.1f} PPE iterations per step",
-            "ppe_iterations_mean": summary["ppe"]["iterations_mean"], "steps": summary["steps"],
-            "stages_s": {k: v for k, v in t.items() if k != "forces"}}
-
-
-def runout3d(n_target, t_end, work, sets=(), petsc=(), label="defaults"):
-    """runout on SPlisHSPlasH's DamBreakModel.json geometry (z up), its defaults."""
-    import netCDF4
-    side = round(n_target ** (1.0 / 3.0))
-    dx = 1.0 / side
-    work.mkdir(parents=True, exist_ok=True)
-    scene = work / "dam_break_peers_3d.toml"
-    scene.write_text(f"""name = "dam_break_peers_3d"
+def peers_scene(n_target, t_end, dim):
+    """runout's scene on SPlisHSPlasH's geometry at about n_target fluid particles: its
+    name, TOML text and dx."""
+    if dim == 3:
+        dx = 1.0 / round(n_target ** (1.0 / 3.0))
+        return "dam_break_peers_3d", f"""name = "dam_break_peers_3d"
 description = "SPlisHSPlasH's DamBreakModel.json geometry: a 1 m cube column in a 4 x 1.5 x 3 m tank (z up)."
 dim = 3
 [fluid]
@@ -224,7 +167,37 @@ max = [1.05, 1.25, 1.05]
 min = [0.0, 0.0, 0.0]
 max = [4.0, 1.5, 3.0]
 sides = ["left", "right", "bottom", "front", "back"]
-""")
+""", dx
+    dx = 1.5 / round(math.sqrt(n_target))
+    return "dam_break_peers", f"""name = "dam_break_peers"
+description = "SPlisHSPlasH's DamBreakModel_2D geometry: 1.5 m square column, 4 m tank."
+[fluid]
+density = 1000.0
+viscosity = 1.0e-3
+[resolution]
+dx = {dx!r}
+h_factor = 2.0
+[time]
+end = {t_end}
+[output]
+interval = {t_end}
+[[fluid_block]]
+min = [0.0, 0.0]
+max = [1.5, 1.5]
+[[box]]
+min = [0.0, 0.0]
+max = [4.0, 4.0]
+sides = ["left", "right", "bottom"]
+""", dx
+
+
+def runout(n_target, t_end, work, sets=(), petsc=(), label="defaults", dim=2):
+    """runout on SPlisHSPlasH's geometry (2D, or 3D with z up), with `sets` and `petsc`."""
+    import netCDF4
+    name, text, dx = peers_scene(n_target, t_end, dim)
+    work.mkdir(parents=True, exist_ok=True)
+    scene = work / f"{name}.toml"
+    scene.write_text(text)
     out = work / "out.nc"
     cmd = [RUNOUT, "run", scene, "--force", "--quiet", "--out", out, "--summary", work / "summary.json"]
     for kv in sets:
@@ -234,22 +207,23 @@ sides = ["left", "right", "bottom", "front", "back"]
     wall = timed(cmd, work, log=work / "log.txt")
     summary = json.loads((work / "summary.json").read_text())
     with netCDF4.Dataset(out) as f:
-        pts = np.column_stack([f[v][-1, :].data for v in ("x", "y", "z")])
+        pts = np.column_stack([f[v][-1, :].data for v in (("x", "y", "z") if dim == 3 else ("x", "z"))])
         kind = f["kind"][:].data
         h = float(f.getncattr("h_over_dx")) * dx
     rho0 = 1000.0
-    k = np.arange(-4, 5)
-    grid = np.meshgrid(k * dx, k * dx, k * dx)
-    mass = rho0 / cubic(np.sqrt(sum(g * g for g in grid)), h, 3).sum()
+    k = np.arange(-5, 6) * dx
+    mass = rho0 / cubic(np.sqrt(sum(g * g for g in np.meshgrid(*[k] * dim))), h, dim).sum()
     fluid = np.flatnonzero(kind == 0)
     tree = cKDTree(pts)
     pairs = tree.query_ball_point(pts[fluid], 2.0 * h)
-    rho = np.array([mass * cubic(np.linalg.norm(pts[p] - pts[i], axis=1), h, 3).sum() for i, p in zip(fluid, pairs)])
+    rho = np.array([mass * cubic(np.linalg.norm(pts[p] - pts[i], axis=1), h, dim).sum() for i, p in zip(fluid, pairs)])
     t = summary["timings"]
     step_s = sum(v for k, v in t.items() if k not in ("output", "forces"))
-    return {"code": f"runout 3D {summary['petsc_options']['ksp_type']} + {summary['petsc_options']['pc_type']}",
-            "fluid": int(len(fluid)), "wall": summary["particles"]["wall"], "sim_time_s": t_end, "wall_s": wall, "step_s": step_s,
-            **errors(rho, rho0), "settings": f"{label}, h/dx {h / dx:.2g}, {summary['steps']} steps, {summary['ppe']['iterations_mean']:.1f} PPE iterations per step",
+    petsc_names = f"{summary['petsc_options']['ksp_type']} + {summary['petsc_options']['pc_type']}"
+    settings = f"{label}, " + (f"h/dx {h / dx:.2g}, " if dim == 3 else "")
+    return {"code": f"runout {'3D ' if dim == 3 else ''}{petsc_names}", "fluid": int(len(fluid)), "wall": summary["particles"]["wall"],
+            "sim_time_s": t_end, "wall_s": wall, "step_s": step_s, **errors(rho, rho0),
+            "settings": f"{settings}{summary['steps']} steps, {summary['ppe']['iterations_mean']:.1f} PPE iterations per step",
             "ppe_iterations_mean": summary["ppe"]["iterations_mean"], "steps": summary["steps"],
             "stages_s": {k: v for k, v in t.items() if k != "forces"}}
 
@@ -265,8 +239,8 @@ def main():
     a = ap.parse_args()
     if a.dim == 3:
         # runout_h13: h = 1.3 dx (the default is the paper's 2 dx), on the same binary.
-        runners = {"splishsplash": lambda n, t, w: splash(n, t, w, 3), "runout": runout3d,
-                   "runout_h13": lambda n, t, w: runout3d(n, t, w, ["resolution.h_factor=1.3"], (), "h = 1.3 dx")}
+        runners = {"splishsplash": lambda n, t, w: splash(n, t, w, 3), "runout": lambda n, t, w: runout(n, t, w, dim=3),
+                   "runout_h13": lambda n, t, w: runout(n, t, w, ["resolution.h_factor=1.3"], (), "h = 1.3 dx", 3)}
         if a.codes == ap.get_default("codes"):
             a.codes = "splishsplash,runout"
     else:
