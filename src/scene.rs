@@ -4,7 +4,7 @@
 
 use crate::rheology::Rheology;
 pub use crate::sph::effects::shifting::ShiftModel;
-use crate::sph::pressure::shao_lo::free_surface::SurfaceCondition;
+use crate::sph::pressure::shao_lo::free_surface::{SurfaceCondition, SurfaceDepth};
 use crate::sph::pressure::shao_lo::source::SourceKind;
 use crate::terrain::{release_between, release_sites, Profile};
 use serde::{Deserialize, Serialize};
@@ -544,6 +544,14 @@ pub struct FreeSurface {
     /// (P = 0 on every surface particle, the paper).
     #[serde(default = "default_condition")]
     pub condition: SurfaceCondition,
+    /// Where a robin row's depth comes from: "auto" (neighbours in 3D, own in 2D),
+    /// "neighbours" or "own".
+    #[serde(default = "default_surface_depth")]
+    pub depth: SurfaceDepth,
+}
+
+fn default_surface_depth() -> SurfaceDepth {
+    default_of("free_surface.depth")
 }
 
 fn default_condition() -> SurfaceCondition {
@@ -556,7 +564,7 @@ fn default_threshold() -> f64 {
 
 impl Default for FreeSurface {
     fn default() -> Self {
-        FreeSurface { threshold: default_threshold(), condition: default_condition() }
+        FreeSurface { threshold: default_threshold(), condition: default_condition(), depth: default_surface_depth() }
     }
 }
 

@@ -112,6 +112,9 @@ pub struct Simulation<const D: usize> {
     pub dump: Option<PpeDump>,
     /// PPE iterations summed over the run.
     pub ppe_iterations_total: u64,
+    /// How many of the run's PPE solves each converged reason ended (`runout study`
+    /// says which criterion stopped them).
+    pub ppe_stops: std::collections::BTreeMap<String, u64>,
     rho0: f64,
     /// |g|, m/s^2.
     g: f64,
@@ -259,6 +262,7 @@ impl<const D: usize> Simulation<D> {
                 scene.pressure.gradient,
                 scene.free_surface.threshold,
                 scene.free_surface.condition,
+                scene.free_surface.depth,
                 DeficiencyTable::new(&kernel, dx),
             )?),
         };
@@ -302,6 +306,7 @@ impl<const D: usize> Simulation<D> {
             warnings,
             dump: None,
             ppe_iterations_total: 0,
+            ppe_stops: Default::default(),
             rho0,
             g,
             gravity,
@@ -858,6 +863,9 @@ impl<const D: usize> Simulation<D> {
         self.timings.ppe_solve += t.solve_s;
         self.timings.other += t.correct_s;
         self.ppe_iterations_total += report.iterations as u64;
+        if !report.stopped_by.is_empty() {
+            *self.ppe_stops.entry(report.stopped_by.clone()).or_default() += 1;
+        }
         Ok(report)
     }
 

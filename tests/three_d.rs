@@ -55,6 +55,42 @@ fn hydrostatic_pressure_and_rest_in_3d() {
     }
 }
 
+/// The same tank at h = 1.3 dx (about 75 neighbours instead of 270) to 3 s. With each
+/// Robin row's depth read from its own kernel sum, its top row grew a mode from 1 s on
+/// (alternate particles sinking 0.17 dx, 2.8e-3 sqrt(gH) at 3.1 s); with the depth its
+/// nearest surface neighbours give, it rests.
+#[test]
+fn a_narrow_kernel_tank_rests_too() {
+    let _petsc = common::init();
+    let mut scene = common::load("hydrostatic_3d.toml");
+    scene.resolution.h_factor = 1.3;
+    let (dx, rho0, g) = (scene.resolution.dx, scene.fluid.density, -scene.gravity[2]);
+    let surface = scene.fluid_blocks[0].max[2];
+    let u_ref = (g * surface).sqrt();
+    let end = 3.0;
+    let mut sim = Simulation::<3>::new(scene).unwrap();
+    let mut late = 0.0f64;
+    while sim.time < end - 1e-12 {
+        sim.advance(end).unwrap();
+        if sim.time > 1.0 {
+            late = late.max(sim.u_max());
+        }
+    }
+    let p = &sim.particles;
+    let (num, den) = (0..p.n_fluid).filter(|&i| surface - p.x[i][2] > 2.0 * dx).fold((0.0, 0.0), |(n, d), i| {
+        let exact = rho0 * g * (surface - p.x[i][2]);
+        (n + (p.pressure[i] - exact).powi(2), d + exact * exact)
+    });
+    let l2 = (num / den).sqrt();
+    println!(
+        "hydrostatic 3D at h = 1.3 dx: largest |u| over 1-3 s {:.2e} sqrt(gH), L2 pressure error {:.2} % at 3 s",
+        late / u_ref,
+        100.0 * l2
+    );
+    assert!(late < 1e-3 * u_ref, "largest |u| over 1-3 s = {late} m/s vs sqrt(gH) = {u_ref}");
+    assert!(l2 < 0.01, "L2 pressure error {l2}");
+}
+
 /// Front x_front / a of a run at the times T = t sqrt(g / a) in `at`.
 fn fronts<const D: usize>(mut sim: Simulation<D>, a: f64, at: &[f64]) -> Vec<f64> {
     let g = 9.81;

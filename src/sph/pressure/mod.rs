@@ -71,6 +71,9 @@ pub struct ProjectionReport {
     pub iterations: u32,
     pub residual: f64,
     pub reused: bool,
+    /// What ended the solve, PETSc's converged reason (CONVERGED_RTOL, CONVERGED_ATOL,
+    /// ...; empty when there was nothing to solve).
+    pub stopped_by: String,
     /// The largest acceleration of the step (the next step's force limit).
     pub a_max: f64,
     pub times: SchemeTimes,

@@ -10,8 +10,10 @@
 //!   sum_j c_ij (P_i - P_j) + kappa_i P_i = 0,  kappa_i = sum_j c_ij (x_i - x_j).n / delta_i,
 //! which holds exactly for any linear field vanishing at delta_i. Only the diagonal
 //! changes, so the matrix stays symmetric positive definite. delta_i comes from the
-//! particle's kernel deficiency through the flat-surface relation of the lattice, and n
-//! from the gradient of the number density. `dirichlet` (P = 0 on every surface particle,
+//! kernel deficiency through the flat-surface relation of the lattice: the particle's
+//! own (`free_surface.depth = "own"`, 2D's default) or, in 3D by default, its nearest
+//! surface neighbours' each carried to it (`surface_depth`); n comes from the gradient
+//! of the number density. `dirichlet` (P = 0 on every surface particle,
 //! the paper) stays available; very sparse particles (splashes) always get P = 0.
 
 use crate::sph::core::kernel::CubicSpline;
@@ -28,7 +30,35 @@ use crate::params::{p, Param, Range};
 pub const PARAMS: &[Param] = &[
     p("free_surface.threshold", "number", "0.99", Some(Range::open(0.0, 1.0)), "1", "a particle is on the surface when its raw summation density is below threshold rho0"),
     p("free_surface.condition", "robin | dirichlet", "\"robin\"", None, "", "P = 0 at the surface's estimated position (robin) or on every surface particle (dirichlet, the paper)"),
+    p("free_surface.depth", "auto | neighbours | own", "\"auto\"", None, "", "a robin row's depth below the surface: from its nearest surface neighbours (neighbours), from its own kernel sum (own), or auto: neighbours in 3D (own grows a top-row mode there at h <= 1.6 dx), own in 2D"),
 ];
+
+/// Where a Robin row's depth below the surface comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SurfaceDepth {
+    /// Neighbours in 3D, own in 2D.
+    Auto,
+    /// The depth the nearest surface neighbours give (`surface_depth`).
+    Neighbours,
+    /// The particle's own kernel sum through the flat-surface table.
+    Own,
+}
+
+impl SurfaceDepth {
+    /// `Auto` made definite for a run in `dim` dimensions. Measured: in 3D the own
+    /// estimate grows a top-row mode in a resting tank at h <= 1.6 dx; in 2D it does
+    /// not (the tank at h = 1.3 dx settles to 1.3e-4 sqrt(gH) by 3 s), and there the
+    /// neighbours' estimate moves the viscoplastic slope plug by 2 %, so 2D keeps its
+    /// validated results.
+    pub fn resolve(self, dim: usize) -> SurfaceDepth {
+        match self {
+            SurfaceDepth::Auto if dim == 3 => SurfaceDepth::Neighbours,
+            SurfaceDepth::Auto => SurfaceDepth::Own,
+            definite => definite,
+        }
+    }
+}
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -108,8 +138,22 @@ pub fn classify<const D: usize>(
     rho0: f64,
     threshold: f64,
     condition: SurfaceCondition,
+    depth: SurfaceDepth,
     table: &DeficiencyTable,
 ) -> Vec<SurfaceRow<D>> {
+    let neighbours = depth.resolve(D) == SurfaceDepth::Neighbours;
+    // Each surface particle's own depth estimate, from its kernel deficiency alone.
+    let own_depth: Vec<Option<f64>> = if neighbours {
+        (0..p.n_fluid)
+            .into_par_iter()
+            .map(|i| {
+                let ratio = raw[i] / rho0;
+                (ratio >= SPLASH_RATIO && ratio < threshold).then(|| table.depth(ratio))
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
     (0..p.n_fluid)
         .into_par_iter()
         .map(|i| {
@@ -131,9 +175,57 @@ pub fn classify<const D: usize>(
             if norm * k.h.powi(D as i32) < 1e-3 {
                 return SurfaceRow::Dirichlet;
             }
-            SurfaceRow::Robin { delta: table.depth(ratio), normal: -g / norm }
+            let normal = -g / norm;
+            let delta = if neighbours { surface_depth(p, nl, k, i, &normal, &own_depth) } else { table.depth(ratio) };
+            SurfaceRow::Robin { delta, normal }
         })
         .collect()
+}
+
+/// The surface neighbours whose view of the surface a particle takes lie within this
+/// many dx: the nearest shell of the lattice (dx and sqrt(2) dx). A neighbour's height
+/// above i is measured along i's normal, whose error multiplies the lateral distance:
+/// with every neighbour in the support (up to 4 dx at h = 2 dx) a Bingham slump never
+/// came to rest (`tests/rest.rs`).
+const NEAREST_SHELL: f64 = 1.5;
+
+/// Depth of particle i below the surface along `normal`: where its nearest surface
+/// neighbours place the surface, kernel-weighted, each at its own depth estimate plus
+/// its height above i. Not i's own estimate: a particle that sinks between its
+/// neighbours raises its own kernel sum far faster than the flat-surface table assumes,
+/// so its own estimate (and with it its pressure) would grow with the sinking, and the
+/// corrected gradient, one-sided at the surface, would push it further down (a top-row
+/// mode at h <= 1.6 dx in 3D). Its neighbours keep the surface where it is: the
+/// sinking particle's depth grows by exactly what it sank. Alone, it keeps its own
+/// estimate.
+fn surface_depth<const D: usize>(
+    p: &Particles<D>,
+    nl: &NeighbourList,
+    k: &CubicSpline<D>,
+    i: usize,
+    normal: &Vector<D>,
+    own_depth: &[Option<f64>],
+) -> f64 {
+    let (mut sum, mut weight) = (0.0, 0.0);
+    let radius = NEAREST_SHELL * p.spacing;
+    for pair in p.pairs(nl, k, i) {
+        if pair.j == i || pair.j >= p.n_fluid || pair.dist > radius {
+            continue;
+        }
+        if let Some(d) = own_depth[pair.j] {
+            // r_ij = x_i - x_j: j stands -r_ij.n above i.
+            let w = pair.w();
+            sum += w * (d - pair.r.dot(normal));
+            weight += w;
+        }
+    }
+    let own = own_depth[i].unwrap_or(0.5 * p.spacing);
+    if weight > 0.0 {
+        // Never above the particle itself: half a spacing is the shallowest a row lies.
+        (sum / weight).max(0.5 * p.spacing)
+    } else {
+        own
+    }
 }
 
 #[cfg(test)]
@@ -166,5 +258,44 @@ mod tests {
         assert!(t.ratio[0] > 0.5 && t.ratio[0] < 0.75, "{:?}", t.ratio);
         assert!(t.ratio.windows(2).all(|w| w[1] >= w[0]), "{:?}", t.ratio);
         assert!((t.ratio[4] - 1.0).abs() < 1e-12, "{:?}", t.ratio);
+    }
+
+    /// A top-row particle that sinks by 0.1 dx into a resting 3D lattice at h = 1.3 dx:
+    /// its Robin depth grows by what it sank (its neighbours keep the surface where it
+    /// is), while its own kernel sum alone would put it far deeper. Its undisturbed
+    /// neighbours keep dx/2.
+    #[test]
+    fn a_sinking_surface_particle_is_as_deep_as_it_sank() {
+        use crate::sph::core::density::DensityField;
+        let (n, layers, h) = (9i32, 6i32, 1.3);
+        let k = CubicSpline::<3>::new(h);
+        let mut sites = Vec::new();
+        for a in 0..n {
+            for b in 0..n {
+                for c in 0..layers {
+                    sites.push(Vector::<3>::new(a as f64, b as f64, c as f64));
+                }
+            }
+        }
+        let centre = sites.iter().position(|x| *x == Vector::<3>::new(4.0, 4.0, (layers - 1) as f64)).unwrap();
+        let beside = sites.iter().position(|x| *x == Vector::<3>::new(6.0, 4.0, (layers - 1) as f64)).unwrap();
+        sites[centre][2] -= 0.1;
+        let mut p = Particles::for_test(&sites, &[]);
+        p.mass = 1000.0 / k.lattice_sum(1.0);
+        let nl = NeighbourList::build(&p.x, k.support());
+        let table = DeficiencyTable::new(&k, 1.0);
+        let d = DensityField::compute(&p, &nl, &k, 1000.0, 0.99);
+        let rows = classify(&p, &nl, &k, &d.raw, 1000.0, 0.99, SurfaceCondition::Robin, SurfaceDepth::Neighbours, &table);
+        let delta = |i: usize| match rows[i] {
+            SurfaceRow::Robin { delta, .. } => delta,
+            other => panic!("particle {i} is {other:?}"),
+        };
+        let own = match classify(&p, &nl, &k, &d.raw, 1000.0, 0.99, SurfaceCondition::Robin, SurfaceDepth::Own, &table)[centre] {
+            SurfaceRow::Robin { delta, .. } => delta,
+            other => panic!("{other:?}"),
+        };
+        assert!((delta(centre) - 0.6).abs() < 0.02, "sank 0.1 dx: depth {} (its own kernel sum: {own})", delta(centre));
+        assert!(own > 0.65, "the kernel sum alone puts it about twice as deep as it sank: {own}");
+        assert!((delta(beside) - 0.5).abs() < 1e-9, "{}", delta(beside));
     }
 }

@@ -17,7 +17,7 @@ use crate::sph::core::neighbours::NeighbourList;
 use crate::sph::core::particles::Particles;
 use crate::sph::core::space::Vector;
 use crate::sph::error::SimError;
-use free_surface::{DeficiencyTable, SurfaceCondition};
+use free_surface::{DeficiencyTable, SurfaceCondition, SurfaceDepth};
 use ppe::{pressure_acceleration, pressure_acceleration_corrected, PpeSystem, PressureSolver};
 use source::SourceTerm;
 use std::time::Instant;
@@ -50,6 +50,7 @@ pub struct ShaoLo {
     gradient: GradientKind,
     surface_threshold: f64,
     surface_condition: SurfaceCondition,
+    surface_depth: SurfaceDepth,
     deficiency: DeficiencyTable,
     /// `solver.compression`: the rms density change the solve's residual may leave.
     compression: f64,
@@ -63,6 +64,7 @@ impl ShaoLo {
         gradient: GradientKind,
         surface_threshold: f64,
         surface_condition: SurfaceCondition,
+        surface_depth: SurfaceDepth,
         deficiency: DeficiencyTable,
     ) -> crate::petsc::Result<ShaoLo> {
         Ok(ShaoLo {
@@ -71,6 +73,7 @@ impl ShaoLo {
             gradient,
             surface_threshold,
             surface_condition,
+            surface_depth,
             deficiency,
             compression: solver.compression,
         })
@@ -87,6 +90,7 @@ impl ShaoLo {
             rho0,
             self.surface_threshold,
             self.surface_condition,
+            self.surface_depth,
             &self.deficiency,
         );
         let source = self.source.compute(p, s.neighbours, s.kernel, s.density, rho0, &gravity, s.dt);
@@ -132,6 +136,7 @@ impl ShaoLo {
         report.iterations = sol.stats.iterations;
         report.residual = sol.residual;
         report.reused = sol.reused_preconditioner;
+        report.stopped_by = sol.stats.reason_text.clone();
         Ok(())
     }
 
@@ -180,8 +185,16 @@ impl ShaoLo {
 impl<const D: usize> PressureScheme<D> for ShaoLo {
     fn describe(&self) -> String {
         format!(
-            "pressure projection (source {:?}, gradient {:?}), free surface ({:?}, threshold {})",
-            self.source.kind, self.gradient, self.surface_condition, self.surface_threshold
+            "pressure projection (source {:?}, gradient {:?}), free surface ({:?}{}, threshold {})",
+            self.source.kind,
+            self.gradient,
+            self.surface_condition,
+            if self.surface_condition == SurfaceCondition::Robin {
+                format!(", depth from {:?}", self.surface_depth.resolve(D))
+            } else {
+                String::new()
+            },
+            self.surface_threshold
         )
         .to_lowercase()
     }

@@ -595,7 +595,7 @@ mod tests {
         condition: SurfaceCondition,
     ) -> Vec<SurfaceRow<D>> {
         let table = DeficiencyTable::new(k, 0.01);
-        free_surface::classify(p, nl, k, &d.raw, 1000.0, 0.99, condition, &table)
+        free_surface::classify(p, nl, k, &d.raw, 1000.0, 0.99, condition, free_surface::SurfaceDepth::Auto, &table)
     }
 
     #[test]
