@@ -9,7 +9,8 @@
 //! A PPE solve stops at rtol or at the compression target (solver.compression),
 //! whichever it meets first, and the default target ends most solves before any rtol
 //! matters. So an rtol axis without a compression axis turns the compression stop off,
-//! and every row says what stopped its solves (PETSc's converged reasons, counted).
+//! and every row says what stopped its solves (PETSc's converged reasons, counted; a
+//! "warm start" is a solve the previous pressures already satisfied).
 
 use crate::reference::{self, Measured};
 use crate::scene::Scene;
@@ -78,7 +79,8 @@ pub fn parse_vary(text: &str) -> Result<(String, Vec<String>), String> {
     Ok((key.trim().to_string(), values))
 }
 
-/// "rtol 97% compression 3%" from PETSc's converged reasons counted over a run.
+/// "rtol 97% compression 3%" from PETSc's converged reasons counted over a run ("warm
+/// start": the previous step's pressures met the target, so no iteration ran).
 fn stops_text(stops: &std::collections::BTreeMap<String, u64>, compression: f64) -> String {
     let total: u64 = stops.values().sum();
     if total == 0 {
@@ -86,7 +88,10 @@ fn stops_text(stops: &std::collections::BTreeMap<String, u64>, compression: f64)
     }
     let mut named: Vec<(String, u64)> = Vec::new();
     for (reason, &n) in stops {
-        let name = if reason.starts_with("CONVERGED_RTOL") {
+        let name = if reason.contains("warm start") {
+            // runout's own check: the previous pressures already met the target.
+            "warm start".to_string()
+        } else if reason.starts_with("CONVERGED_RTOL") {
             "rtol".to_string()
         } else if reason.starts_with("CONVERGED_ATOL") {
             // The compression target is the solve's atol when it is set.
@@ -196,13 +201,18 @@ pub fn run(path: &Path, axes: &Axes, progress: bool) -> Result<Study> {
     Ok(Study { scene: base.name, measure: what, varied_keys: axes.vary.iter().map(|(k, _)| k.clone()).collect(), stop_note, rows })
 }
 
-/// Marks the rows no faster row beats on error.
+/// A slower run is on the front only when its error is below every faster one's by
+/// more than this share: runs whose solves differ only in their last digits (rtol 1e-2
+/// against 1e-8 on a steady flow: 2.4900 % against 2.4899 %) are the same answer.
+const PARETO_MARGIN: f64 = 0.01;
+
+/// Marks the rows no faster row beats on error (within `PARETO_MARGIN`).
 fn mark_pareto(rows: &mut [StudyRow]) {
     let mut order: Vec<usize> = (0..rows.len()).collect();
     order.sort_by(|&a, &b| rows[a].wall_s.total_cmp(&rows[b].wall_s));
     let mut best = f64::INFINITY;
     for k in order {
-        if rows[k].error < best {
+        if rows[k].error < best * (1.0 - PARETO_MARGIN) {
             best = rows[k].error;
             rows[k].best = true;
         }
@@ -210,19 +220,19 @@ fn mark_pareto(rows: &mut [StudyRow]) {
 }
 
 pub fn table(study: &Study) -> String {
-    let mut out = format!("{}: error = {}; * = Pareto front (no faster run is more accurate)\n", study.scene, study.measure);
+    let mut out = format!("{}: error = {}; * = Pareto front (no faster run is as accurate, to 1 %)\n", study.scene, study.measure);
     out.push_str(&format!("PPE: {}; \"stopped by\" counts what ended the solves\n", study.stop_note));
     let width = |k: &String| k.len().max(8);
     let varied_head: String = study.varied_keys.iter().map(|k| format!(" {:>w$}", k, w = width(k))).collect();
     out.push_str(&format!(
-        "{:>10} {:>5} {:>8} {:>8} {:>5} {:>17}{} {:>7} {:>6} {:>7} {:>22} {:>9} {:>9}\n",
+        "{:>10} {:>5} {:>8} {:>8} {:>5} {:>17}{} {:>7} {:>6} {:>7} {:>33} {:>9} {:>9}\n",
         "dx (m)", "h/dx", "rtol", "compr.", "cfl", "source", varied_head, "fluid", "steps", "PPE it", "stopped by", "wall (s)", "error"
     ));
     for r in &study.rows {
         let varied: String = study.varied_keys.iter().zip(&r.varied).map(|(k, v)| format!(" {:>w$}", v, w = width(k))).collect();
         let compression = if r.compression > 0.0 { format!("{:.0e}", r.compression) } else { "off".into() };
         out.push_str(&format!(
-            "{:>10} {:>5} {:>8.0e} {:>8} {:>5} {:>17}{} {:>7} {:>6} {:>7.1} {:>22} {:>9.2} {:>8.2}%{}\n",
+            "{:>10} {:>5} {:>8.0e} {:>8} {:>5} {:>17}{} {:>7} {:>6} {:>7.1} {:>33} {:>9.2} {:>8.2}%{}\n",
             r.dx,
             r.h_factor,
             r.rtol,
@@ -410,4 +420,45 @@ pub fn command(args: StudyArgs) -> anyhow::Result<std::process::ExitCode> {
         crate::outln!("wrote {}", path.display());
     }
     Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(wall_s: f64, error: f64) -> StudyRow {
+        StudyRow {
+            dx: 0.01,
+            h_factor: 2.0,
+            rtol: 1e-8,
+            compression: 0.0,
+            stopped_by: String::new(),
+            varied: Vec::new(),
+            cfl: 0.1,
+            source: "mixed".into(),
+            fluid: 1,
+            steps: 1,
+            ppe_iterations_mean: 0.0,
+            wall_s,
+            error,
+            best: false,
+        }
+    }
+
+    #[test]
+    fn the_front_skips_slower_runs_that_are_the_same_answer() {
+        let mut rows = vec![row(3.0, 0.05), row(1.0, 0.1), row(2.0, 0.0999), row(4.0, 0.06)];
+        mark_pareto(&mut rows);
+        let marked: Vec<bool> = rows.iter().map(|r| r.best).collect();
+        assert_eq!(marked, [true, true, false, false]);
+    }
+
+    #[test]
+    fn stops_name_the_criterion() {
+        let stops =
+            [("CONVERGED_ATOL".to_string(), 3u64), ("CONVERGED_RTOL".to_string(), 1), ("CONVERGED_ATOL (warm start)".to_string(), 4)];
+        let stops: std::collections::BTreeMap<String, u64> = stops.into_iter().collect();
+        assert_eq!(stops_text(&stops, 1e-6), "warm start 50% compression 38% rtol 12%");
+        assert_eq!(stops_text(&stops, 0.0), "warm start 50% atol 38% rtol 12%");
+    }
 }

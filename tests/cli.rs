@@ -578,6 +578,46 @@ fn study_measures_error_against_the_reference_and_plots_it() {
     }
     assert!(rows.iter().any(|r| r[8] == "true"), "a Pareto front");
     assert!(std::fs::metadata(dir.join("study.png")).unwrap().len() > 10_000);
+    // An rtol axis alone turns the compression stop off, so that the tolerance is what
+    // ends each solve (with it on, both halves of the table were the same runs); the
+    // table says so, and --vary adds any scene key as a column.
+    let out = runout()
+        .args(["study", &case("dam_break.toml"), "--dx", "0.02", "--rtol", "1e-2,1e-8", "--vary", "walls.repulsion=true,false"])
+        .args(["--dir", dir.to_str().unwrap(), "--force"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("compression stop is off"));
+    let csv = std::fs::read_to_string(dir.join("study.csv")).unwrap();
+    let mut lines = csv.lines().filter(|l| !l.starts_with('#'));
+    assert!(lines.next().unwrap().ends_with(",compression,stopped_by,walls.repulsion"), "{csv}");
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 4);
+    let its = |rtol: &str, walls: &str| -> f64 { rows.iter().find(|r| r[2] == rtol && r[13] == walls).unwrap()[5].parse().unwrap() };
+    for r in &rows {
+        assert_eq!((r[11], r[12]), ("0e0", "rtol 100%"), "{r:?}");
+    }
+    for walls in ["true", "false"] {
+        assert!(its("1e-8", walls) > its("1e-2", walls) + 1.0, "rtol changes the iterations: {csv}");
+    }
+    // A bad value on an axis is refused before any run, naming the key.
+    let out = runout()
+        .args([
+            "study",
+            &case("dam_break.toml"),
+            "--dx",
+            "0.02",
+            "--vary",
+            "walls.repulsion=true,maybe",
+            "--dir",
+            dir.to_str().unwrap(),
+            "--force",
+        ])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("walls.repulsion") && !err.contains("study: "), "{err}");
     // A scene without a reference says so.
     let out = runout().args(["study", &case("hydrostatic.toml"), "--dx", "0.05"]).output().unwrap();
     assert!(!out.status.success());

@@ -49,7 +49,7 @@ impl SurfaceDepth {
     /// `Auto` made definite for a run in `dim` dimensions. Measured: in 3D the own
     /// estimate grows a top-row mode in a resting tank at h <= 1.6 dx; in 2D it does
     /// not (the tank at h = 1.3 dx settles to 1.3e-4 sqrt(gH) by 3 s), and there the
-    /// neighbours' estimate moves the viscoplastic slope plug by 2 %, so 2D keeps its
+    /// neighbours' estimate moves the viscoplastic slope plug by 3.8 %, so 2D keeps its
     /// validated results.
     pub fn resolve(self, dim: usize) -> SurfaceDepth {
         match self {
