@@ -182,12 +182,20 @@ pub fn classify<const D: usize>(
         .collect()
 }
 
-/// The surface neighbours whose view of the surface a particle takes lie within this
-/// many dx: the nearest shell of the lattice (dx and sqrt(2) dx). A neighbour's height
-/// above i is measured along i's normal, whose error multiplies the lateral distance:
-/// with every neighbour in the support (up to 4 dx at h = 2 dx) a Bingham slump never
-/// came to rest (`tests/rest.rs`).
-const NEAREST_SHELL: f64 = 1.5;
+/// The surface neighbours whose view of the surface a particle takes: those of the
+/// lattice's nearest shell (dx and sqrt(2) dx) at full weight, out to `SHELL_FULL` dx,
+/// and none beyond `SHELL_EDGE` dx, with a smoothstep between so that the depth is
+/// continuous in the positions. A neighbour's height above i is measured along i's
+/// normal, whose error multiplies the lateral distance: with every neighbour in the
+/// support (up to 4 dx at h = 2 dx) a Bingham slump never came to rest (`tests/rest.rs`).
+const SHELL_FULL: f64 = 1.45;
+const SHELL_EDGE: f64 = 1.6;
+
+/// 1 inside `SHELL_FULL` dx, 0 beyond `SHELL_EDGE` dx, smooth between.
+fn shell_weight(dist: f64, dx: f64) -> f64 {
+    let t = ((SHELL_EDGE * dx - dist) / ((SHELL_EDGE - SHELL_FULL) * dx)).clamp(0.0, 1.0);
+    t * t * (3.0 - 2.0 * t)
+}
 
 /// Depth of particle i below the surface along `normal`: where its nearest surface
 /// neighbours place the surface, kernel-weighted, each at its own depth estimate plus
@@ -207,24 +215,27 @@ fn surface_depth<const D: usize>(
     own_depth: &[Option<f64>],
 ) -> f64 {
     let (mut sum, mut weight) = (0.0, 0.0);
-    let radius = NEAREST_SHELL * p.spacing;
     for pair in p.pairs(nl, k, i) {
-        if pair.j == i || pair.j >= p.n_fluid || pair.dist > radius {
+        if pair.j == i || pair.j >= p.n_fluid || pair.dist >= SHELL_EDGE * p.spacing {
             continue;
         }
         if let Some(d) = own_depth[pair.j] {
             // r_ij = x_i - x_j: j stands -r_ij.n above i.
-            let w = pair.w();
+            let w = pair.w() * shell_weight(pair.dist, p.spacing);
             sum += w * (d - pair.r.dot(normal));
             weight += w;
         }
     }
     let own = own_depth[i].unwrap_or(0.5 * p.spacing);
-    if weight > 0.0 {
+    // A neighbour at the shell's edge alone (weight -> 0) would switch i abruptly to
+    // its own estimate: blend towards it as the shell empties.
+    let full = k.w(p.spacing) * 1e-3;
+    if weight >= full {
         // Never above the particle itself: half a spacing is the shallowest a row lies.
         (sum / weight).max(0.5 * p.spacing)
     } else {
-        own
+        let a = weight / full;
+        a * (sum / weight.max(f64::MIN_POSITIVE)).max(0.5 * p.spacing) + (1.0 - a) * own
     }
 }
 
