@@ -153,14 +153,11 @@ pub fn run(path: &Path, axes: &Axes, progress: bool) -> Result<Study> {
     if rtol_alone {
         combinations.iter_mut().for_each(|sets| sets.push("solver.compression=0".into()));
     }
-    // Every combination is checked before the first run: a bad value is refused at once.
-    for sets in &combinations {
-        Scene::from_file_with(path, sets)?;
-    }
+    // Every combination is read before the first run: a bad value is refused at once.
+    let scenes = combinations.into_iter().map(|sets| Ok((Scene::from_file_with(path, &sets)?.0, sets))).collect::<Result<Vec<_>>>()?;
     let mut rows = Vec::new();
     let mut what = String::new();
-    for sets in combinations {
-        let (scene, _) = Scene::from_file_with(path, &sets)?;
+    for (scene, sets) in scenes {
         let label = if sets.is_empty() { "the scene as it is".to_string() } else { sets.join(", ") };
         if progress {
             crate::errln!("study: {label}");

@@ -176,7 +176,8 @@ pub fn classify<const D: usize>(
                 return SurfaceRow::Dirichlet;
             }
             let normal = -g / norm;
-            let delta = if neighbours { surface_depth(p, nl, k, i, &normal, &own_depth) } else { table.depth(ratio) };
+            let own = table.depth(ratio);
+            let delta = if neighbours { surface_depth(p, nl, k, i, &normal, &own_depth, own) } else { own };
             SurfaceRow::Robin { delta, normal }
         })
         .collect()
@@ -205,7 +206,7 @@ fn shell_weight(dist: f64, dx: f64) -> f64 {
 /// corrected gradient, one-sided at the surface, would push it further down (a top-row
 /// mode at h <= 1.6 dx in 3D). Its neighbours keep the surface where it is: the
 /// sinking particle's depth grows by exactly what it sank. Alone, it keeps its own
-/// estimate.
+/// estimate `own`.
 fn surface_depth<const D: usize>(
     p: &Particles<D>,
     nl: &NeighbourList,
@@ -213,6 +214,7 @@ fn surface_depth<const D: usize>(
     i: usize,
     normal: &Vector<D>,
     own_depth: &[Option<f64>],
+    own: f64,
 ) -> f64 {
     let (mut sum, mut weight) = (0.0, 0.0);
     for pair in p.pairs(nl, k, i) {
@@ -226,17 +228,15 @@ fn surface_depth<const D: usize>(
             weight += w;
         }
     }
-    let own = own_depth[i].unwrap_or(0.5 * p.spacing);
+    if weight == 0.0 {
+        return own;
+    }
+    // Never above the particle itself: half a spacing is the shallowest a row lies.
+    let from_neighbours = (sum / weight).max(0.5 * p.spacing);
     // A neighbour at the shell's edge alone (weight -> 0) would switch i abruptly to
     // its own estimate: blend towards it as the shell empties.
-    let full = k.w(p.spacing) * 1e-3;
-    if weight >= full {
-        // Never above the particle itself: half a spacing is the shallowest a row lies.
-        (sum / weight).max(0.5 * p.spacing)
-    } else {
-        let a = weight / full;
-        a * (sum / weight.max(f64::MIN_POSITIVE)).max(0.5 * p.spacing) + (1.0 - a) * own
-    }
+    let a = (weight / (k.w(p.spacing) * 1e-3)).min(1.0);
+    a * from_neighbours + (1.0 - a) * own
 }
 
 #[cfg(test)]
