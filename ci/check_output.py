@@ -7,7 +7,7 @@ Opens the file with xarray with every warning an error, checks the dimensions, t
 CF attributes and the units, and recomputes the run-out from the data alone: the
 front (largest x of a fluid particle still in the domain) and the deposit toe (the
 largest distance where the gridded flow depth is at least 2 dx), which must equal the
-summary's `runout_m` and `deposit_toe_m`.
+summary's `runout_m` and `deposit_toe_m` (over a DEM: the summary's map figures equal the maps').
 """
 import json
 import sys
@@ -80,15 +80,19 @@ def main(nc, summary_path):
     margin = 2.0 * ds.attrs["dx_m"] * ds.attrs["h_over_dx"]
     in_domain = (x >= wx.min() - margin) & (x <= wx.max() + margin) & (z >= wz.min() - margin)
     front = x[in_domain].max()
-    if abs(front - summary["runout_m"]) > 1e-9:
-        fail(f"front from the data {front} != summary runout_m {summary['runout_m']}")
     if not np.all(np.isfinite(x)) or np.abs(np.hypot(u, w)).max() > 1e3:
         fail("non-finite or absurd fluid state in the last frame")
     if maps:
+        # Over a DEM the figures along x (an easting) are left out; the maps' are given.
+        for key in ["runout_m", "travel_m", "deposit_toe_m", "toe_travel_m", "along_x"]:
+            if key in summary:
+                fail(f"a DEM run's summary carries {key}, a figure along easting")
         check_maps(ds, summary, nc)
-        print(f"check_output: OK: {nc}: {ds.sizes['time']} frames, {int(fluid.sum())} fluid particles, "
-              f"front {front:.4f} m equals the summary's; maps {ds.sizes['easting']} x {ds.sizes['northing']} on the DEM's grid")
+        print(f"check_output: OK: {nc}: {ds.sizes['time']} frames, {int(fluid.sum())} fluid particles; "
+              f"the summary's map figures equal the maps'; maps {ds.sizes['easting']} x {ds.sizes['northing']} on the DEM's grid")
         return
+    if abs(front - summary["runout_m"]) > 1e-9:
+        fail(f"front from the data {front} != summary runout_m {summary['runout_m']}")
     depth = last["flow_depth"].values
     thick = np.nonzero(depth >= 2.0 * ds.attrs["dx_m"] - 1e-9)[0]
     spacing = float(ds["distance"][1] - ds["distance"][0])
@@ -110,6 +114,8 @@ def check_maps(ds, summary, nc):
         var = ds[name]
         if var.dims != ("northing", "easting") or var.attrs.get("grid_mapping") != "crs":
             fail(f"map {name} is on {var.dims} with grid_mapping {var.attrs.get('grid_mapping')!r}")
+        if var.encoding.get("zlib") is not True:
+            fail(f"map {name} is not deflate compressed: {var.encoding}")
     if "crs_wkt" not in ds["crs"].attrs or ds["easting"].attrs.get("standard_name") != "projection_x_coordinate":
         fail("the maps have no CF grid mapping (crs_wkt, projection_x_coordinate)")
     area = abs(float(ds["easting"][1] - ds["easting"][0]) * float(ds["northing"][1] - ds["northing"][0]))
@@ -119,6 +125,13 @@ def check_maps(ds, summary, nc):
         fail(f"the last flow depth integrates to {on_map} m^3, the summary says {v['on_map_m3']}")
     if abs(v["relative_error"]) > 0.02:
         fail(f"volume balance off by {100 * v['relative_error']:.2f} %: {v}")
+    m = summary["map"]
+    for key, data in [("max_flow_depth_m", float(ds["max_flow_depth"].max())), ("deposit_volume_m3", on_map)]:
+        if abs(m[key] - data) > 1e-9 * max(1.0, abs(data)):
+            fail(f"the summary's map {key} {m[key]} != {data} from the maps")
+    reached = float((ds["max_flow_depth"] >= m["depth_threshold_m"]).sum()) * area
+    if abs(m["reached_area_m2"] - reached) > 1e-6:
+        fail(f"the summary's reached area {m['reached_area_m2']} != {reached} m^2 from max_flow_depth")
     info = lambda path: json.loads(subprocess.run(["gdalinfo", "-json", path], capture_output=True, text=True, check=True).stdout)
     dem = info(os.path.join("cases", ds.attrs["dem"]))
     for name in ["max_flow_depth", "deposit_thickness", "arrival_time"]:

@@ -47,14 +47,16 @@ fn check_in<const D: usize>(s: Scene, args: &CheckArgs) -> Result<()> {
         let g = &dem.surface.grid;
         let [x0, y0, x1, y1] = dem.surface.extent();
         crate::outln!(
-            "terrain    DEM {}: {} x {} cells of {} x {} m in {}{}, cell centres x {x0} to {x1}, y {y0} to {y1}",
+            "terrain    DEM {}: {} x {} cells of {} x {} m in {}{}, cell centres x {x0} to {x1}, y {y0} to {y1}, elevations {:.2} to {:.2} m",
             dem.file,
             g.width,
             g.height,
             g.transform[1],
             g.transform[5].abs(),
             dem.crs.name,
-            dem.crs.epsg.map(|e| format!(" (EPSG:{e})")).unwrap_or_default()
+            dem.crs.epsg.map(|e| format!(" (EPSG:{e})")).unwrap_or_default(),
+            g.values.iter().cloned().fold(f64::INFINITY, f64::min),
+            g.values.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
         );
         let released = p.n_fluid as f64 * p.particle_volume();
         let volume = if released >= 1.0 { format!("{released:.1}") } else { format!("{released:.3e}") };
@@ -65,6 +67,7 @@ fn check_in<const D: usize>(s: Scene, args: &CheckArgs) -> Result<()> {
     let end = sim.scene.time.end;
     let n_steps = (end / dt).ceil();
     crate::outln!("time step  {dt:.3e} s, limited by {} (about {n_steps:.0} steps to t = {end} s)", limit.as_str());
+    crate::outln!("output     {}", output_estimate(&sim));
     let started = std::time::Instant::now();
     let mut done = 0;
     while done < args.steps && sim.time < end {
@@ -84,4 +87,44 @@ fn check_in<const D: usize>(s: Scene, args: &CheckArgs) -> Result<()> {
         per_step * n_steps
     );
     Ok(())
+}
+
+/// The size of `--out` for the whole run: the live classic file (uncompressed, what the
+/// disk must hold while it runs; the NetCDF-4 rewrite at the end deflates it).
+fn output_estimate<const D: usize>(sim: &crate::simulation::Simulation<D>) -> String {
+    use crate::output::variables::{written, Shape};
+    let frames = (sim.scene.time.end / sim.scene.output.interval).floor() + 1.0;
+    let rheology = sim.rheology_fields().is_some();
+    let maps = sim.scene.dem.as_ref();
+    let particles = sim.particles.len() as f64;
+    let (cells, bins) = match maps {
+        Some(d) => ((d.surface.grid.width * d.surface.grid.height) as f64, 0.0),
+        None => (0.0, crate::output::products::ProfileProducts::new(sim).current().x.len() as f64),
+    };
+    let (mut per_frame, mut fixed) = (0.0, 0.0);
+    for v in written::<D>(maps.is_some()).filter(|v| rheology || !v.rheology) {
+        match v.shape {
+            Shape::Particle => per_frame += 8.0 * particles,
+            Shape::Frame => per_frame += 8.0,
+            Shape::GridFrame => per_frame += 8.0 * bins,
+            Shape::Grid => fixed += 8.0 * bins,
+            Shape::MapFrame => per_frame += 8.0 * cells,
+            Shape::Map => fixed += 8.0 * cells,
+        }
+    }
+    // bed_elevation, written once beside the maps.
+    let total = frames * per_frame + fixed + 8.0 * cells;
+    let mb = |b: f64| if b >= 1e9 { format!("{:.1} GB", b / 1e9) } else { format!("{:.1} MB", b / 1e6) };
+    let mut text = format!("about {} for {frames:.0} frames ({} a frame", mb(total), mb(per_frame));
+    if fixed > 0.0 {
+        text.push_str(&format!(", {} of maps", mb(fixed)));
+    }
+    text.push_str("), uncompressed while it runs");
+    if total > 2e9 {
+        text.push_str(": a large file; raise output.interval");
+        if maps.is_some() {
+            text.push_str(" or clip the DEM to where the flow can go (terrain.clip)");
+        }
+    }
+    text
 }

@@ -51,7 +51,11 @@ fn main() -> ExitCode {
     match real_main() {
         Ok(code) => code,
         Err(e) => {
-            runout::errln!("error: {}", error_text(&e));
+            // Under mpirun every rank reads the same scene and meets the same error: it is
+            // said once, by rank 0.
+            if runout::petsc::mpi::launch_rank() == 0 {
+                runout::errln!("error: {}", error_text(&e));
+            }
             ExitCode::FAILURE
         }
     }
@@ -77,6 +81,27 @@ fn error_text(e: &anyhow::Error) -> String {
 
 fn real_main() -> Result<ExitCode> {
     let cli = Cli::parse();
+    // Commands that share no work out over ranks would each do the whole of it, racing
+    // for the same output files: refused under mpirun, in one line.
+    let one_process = match &cli.command {
+        Command::Plot(_) => Some("plot"),
+        Command::Export(_) => Some("export"),
+        Command::Profile(_) => Some("profile"),
+        Command::Sweep(_) => Some("sweep"),
+        Command::Study(_) => Some("study"),
+        Command::Bench(_) => Some("bench"),
+        _ => None,
+    };
+    if let Some(name) = one_process.filter(|_| runout::petsc::mpi::launch_size() > 1) {
+        anyhow::bail!(
+            "`runout {name}` runs on one process: run it without mpirun{}",
+            if matches!(name, "sweep" | "study" | "bench") {
+                " (it starts its own runs; `bench --ranks` runs them under mpirun)"
+            } else {
+                ""
+            }
+        );
+    }
     match cli.command {
         Command::Sweep(args) => runout::sweep::command(args),
         Command::Solvers(args) => runout::solvers::command(args),

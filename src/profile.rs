@@ -36,6 +36,18 @@ pub fn command(args: ProfileArgs) -> Result<std::process::ExitCode> {
         bail!("--spacing must be a positive distance in m, got {spacing}");
     }
     let path = crate::gis::read_line(&line, &crs).map_err(anyhow::Error::msg)?;
+    // Bounded before any point is sampled: 1e-5 m along a 200 m line was 361 MB of CSV
+    // that no scene reads (inputs are capped at 64 MB).
+    let length: f64 = path.windows(2).map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1])).sum();
+    let count = length / spacing;
+    if count > MAX_PROFILE_POINTS as f64 {
+        bail!(
+            "--spacing {spacing} m gives {count:.0} points over the line's {length:.1} m, more than the {MAX_PROFILE_POINTS} a profile holds (a scene reads at most {} MB of it); the DEM's cells are {} m, and a spacing finer than them adds nothing the bilinear surface holds: leave --spacing out (one point a cell), or give at least {:.3e} m",
+            crate::output::files::MAX_INPUT_BYTES >> 20,
+            grid.transform[1].abs(),
+            length / MAX_PROFILE_POINTS as f64
+        );
+    }
     let surface = crate::dem::Dem::new(grid);
     let points = surface.sample_line(&path, spacing).map_err(|e| anyhow::anyhow!("{}: {e}", line.display()))?;
     let text = csv(&points, &path, &crs, &dem.display().to_string(), &line.display().to_string(), spacing);
@@ -51,6 +63,10 @@ pub fn command(args: ProfileArgs) -> Result<std::process::ExitCode> {
     crate::outln!("the scene's [georeference] (also at the top of the CSV):\n{}", georeference(&path, &crs));
     Ok(std::process::ExitCode::SUCCESS)
 }
+
+/// The most points `runout profile` writes: about 22 MB of CSV, a third of what a scene
+/// reads.
+pub const MAX_PROFILE_POINTS: usize = 1_000_000;
 
 /// The `[georeference]` table of a profile along `path`.
 fn georeference(path: &[[f64; 2]], crs: &crate::gis::Crs) -> String {

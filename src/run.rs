@@ -4,7 +4,7 @@
 use crate::output::maps::Maps;
 use crate::output::netcdf::{read_restart, rewrite, Format, FrameDiagnostics, FrameWriter, OutputMeta};
 use crate::output::products::ProfileProducts;
-use crate::output::summary::{MpiSummary, ParticleCounts, PetscOptions, PpeSummary, RestCriterion, Summary, ViscousSummary};
+use crate::output::summary::{MapSummary, MpiSummary, ParticleCounts, PetscOptions, PpeSummary, RestCriterion, Summary, ViscousSummary};
 use crate::petsc::mpi;
 use crate::scene::{Scene, DEFAULT_SCENE};
 use crate::simulation::{SimError, Simulation, StepReport};
@@ -182,14 +182,41 @@ fn print_report(sum: &Summary, origin: &str, out: Option<&std::path::Path>) {
         sum.ppe.iterations_mean,
         sum.ppe.iterations_max
     );
-    crate::outln!(
-        "run-out    {:.4} m (front of the fluid at the last frame); deposit toe {:.4} m, moved {:.4} m",
-        sum.runout_m,
-        sum.deposit_toe_m,
-        sum.toe_travel_m
-    );
+    match (&sum.map, sum.runout_m) {
+        (Some(m), _) => {
+            crate::outln!(
+                "reached    {:.0} m^2 (depth >= {} m); largest depth {:.2} m, speed {:.2} m/s, pressure {:.3e} Pa",
+                m.reached_area_m2,
+                m.depth_threshold_m,
+                m.max_flow_depth_m,
+                m.max_speed_m_s,
+                m.max_pressure_pa
+            );
+            crate::outln!(
+                "deposit    {:.1} m^3 on the map over {:.0} m^2, thickest {:.2} m, median {:.2} m",
+                m.deposit_volume_m3,
+                m.deposit_area_m2,
+                m.deposit_max_thickness_m,
+                m.deposit_median_thickness_m
+            );
+            crate::outln!(
+                "travel     mass centre moved {:.1} m (along its path {:.1} m), dropped {:.1} m (travel angle {:.1} deg); farthest reach {:.1} m from the release's centre",
+                m.mass_centre_travel_m,
+                m.mass_centre_path_m,
+                m.mass_centre_drop_m,
+                m.travel_angle_deg,
+                m.farthest_reach_m
+            );
+        }
+        (None, Some(front)) => crate::outln!(
+            "run-out    {front:.4} m (front of the fluid at the last frame); deposit toe {:.4} m, moved {:.4} m",
+            sum.deposit_toe_m.unwrap_or(f64::NAN),
+            sum.toe_travel_m.unwrap_or(f64::NAN)
+        ),
+        (None, None) => {}
+    }
     if let Some(t) = sum.stopped_at_s {
-        crate::outln!("at rest    from t = {t:.3} s (kinetic energy below 1e-3 of its peak)");
+        crate::outln!("at rest    from t = {t:.3} s ({})", sum.rest_test);
     }
     if sum.particles.lost > 0 {
         crate::outln!("lost       {} fluid particles left the domain", sum.particles.lost);
@@ -267,7 +294,7 @@ fn run_in<const D: usize>(scene: Scene, opts: &RunOptions) -> Result<(Summary, O
     let mut maps = Maps::new(&sim);
     let end = sim.scene.time.end;
     let interval = sim.scene.output.interval;
-    let (mut front, mut energy, mut speeds);
+    let (mut front, mut energy, mut speeds, mut centre);
     let rest = RestCriterion::new(sim.gravity_magnitude(), sim.release_height());
     let mut writer = match &opts.restart {
         Some(from) => {
@@ -290,6 +317,14 @@ fn run_in<const D: usize>(scene: Scene, opts: &RunOptions) -> Result<(Summary, O
             front = r.front;
             energy = r.energy;
             speeds = r.bulk_speed;
+            centre = r.mass_centre;
+            if centre.is_empty() {
+                centre.push(sim.mass_centre_record());
+            }
+            if let Some(msg) = &r.skipped {
+                crate::errln!("warning: restart: {msg}");
+                sim.warnings.push(format!("restart: {msg}"));
+            }
             for w in &r.warnings {
                 let msg = format!("restart: the scene's {w} since {} was written", from.display());
                 crate::errln!("warning: {msg}");
@@ -328,6 +363,7 @@ fn run_in<const D: usize>(scene: Scene, opts: &RunOptions) -> Result<(Summary, O
             front = vec![[0.0, sim.front()]];
             energy = vec![[0.0, sim.kinetic_energy()]];
             speeds = vec![[0.0, sim.bulk_speed()]];
+            centre = vec![sim.mass_centre_record()];
             match &opts.out {
                 Some(path) => {
                     let petsc_options = crate::petsc::all_options();
@@ -403,6 +439,7 @@ fn run_in<const D: usize>(scene: Scene, opts: &RunOptions) -> Result<(Summary, O
         } else {
             sim.on_whole(|sim| -> Result<bool> {
                 front.push([sim.time, sim.front()]);
+                centre.push(sim.mass_centre_record());
                 energy.push([sim.time, sim.kinetic_energy()]);
                 speeds.push([sim.time, sim.bulk_speed()]);
                 if let Some(w) = writer.as_mut() {
@@ -460,6 +497,7 @@ fn run_in<const D: usize>(scene: Scene, opts: &RunOptions) -> Result<(Summary, O
         )),
     };
     let lost = sim.lost_particles();
+    let flat = maps.is_none();
     let summary = Summary {
         mpi: sim.decomposition_stats().map(|d| MpiSummary::gathered(d, rayon::current_num_threads(), peak_memory_mb().unwrap_or(f64::NAN))),
         scene: sim.scene.name.clone(),
@@ -469,16 +507,18 @@ fn run_in<const D: usize>(scene: Scene, opts: &RunOptions) -> Result<(Summary, O
         wall_time_s: started.elapsed().as_secs_f64(),
         dt_min_s: if totals.dt_min.is_finite() { totals.dt_min } else { 0.0 },
         dt_max_s: totals.dt_max,
-        runout_m: front.last().map(|f| f[1]).unwrap_or(0.0),
-        travel_m: front.last().map(|f| f[1] - front[0][1]).unwrap_or(0.0),
-        // Over a DEM the toe along x across y is no measure: the maps are.
-        deposit_toe_m: if maps.is_some() { f64::NAN } else { along.deposit_toe_x },
-        toe_travel_m: if maps.is_some() { f64::NAN } else { along.deposit_toe_x - along.initial_toe_x },
-        front,
+        // Over a DEM x is an easting and the flow goes where the terrain takes it: the
+        // figures along x are no measure there, the maps and the mass's path are.
+        runout_m: flat.then(|| front.last().map(|f| f[1]).unwrap_or(0.0)),
+        travel_m: flat.then(|| front.last().map(|f| f[1] - front[0][1]).unwrap_or(0.0)),
+        deposit_toe_m: flat.then_some(along.deposit_toe_x),
+        toe_travel_m: flat.then_some(along.deposit_toe_x - along.initial_toe_x),
+        map: maps.as_ref().map(|m| MapSummary::of(m, centre)),
+        front: if flat { front } else { Vec::new() },
         stopped_at_s: rest.stop_time(&speeds),
         rest_test: rest.describe(),
         kinetic_energy: energy,
-        along_x: along,
+        along_x: flat.then_some(along),
         volume: maps.as_ref().map(|m| m.balance(lost as f64 * sim.particles.particle_volume())),
         ppe: PpeSummary {
             iterations_mean: sim.ppe_iterations_total as f64 / steps as f64,

@@ -653,6 +653,9 @@ pub struct Release {
     /// the scene file; reprojected into the DEM's CRS.
     #[serde(default)]
     pub polygon_file: Option<String>,
+    /// 3D: the layer of polygon_file that outlines the release, when it has several.
+    #[serde(default)]
+    pub polygon_layer: Option<String>,
     /// 3D: a uniform release depth, m.
     #[serde(default)]
     pub depth: Option<f64>,
@@ -669,6 +672,9 @@ pub struct Release {
     /// The loaded pre-failure surface.
     #[serde(skip)]
     pub pre_failure_surface: Option<crate::dem::Dem>,
+    /// What reading its files skipped (features without a geometry), for the run's warnings.
+    #[serde(skip)]
+    pub input_warnings: Vec<String>,
 }
 
 impl Release {
@@ -729,8 +735,8 @@ pub struct Georeference {
     /// it): x is the horizontal distance along it from its first vertex.
     #[serde(default, deserialize_with = "points")]
     pub path: Option<Vec<[f64; 2]>>,
-    /// EPSG code of the map projection: WGS 84 / UTM, 32601-32660 (north) or
-    /// 32701-32760 (south); the Wenchuan area is zone 48N, 32648.
+    /// EPSG code of the map projection: any projected CRS in metres but a Mercator one
+    /// (WGS 84 / UTM, ETRS89 / UTM, a national grid); the Wenchuan area is UTM 48N, 32648.
     pub epsg: u32,
 }
 
@@ -763,39 +769,18 @@ impl Georeference {
         (o[0] + x * a.sin(), o[1] + x * a.cos())
     }
 
-    /// CF grid_mapping attributes for the EPSG code.
-    pub fn grid_mapping(&self) -> Result<Vec<(&'static str, GridMappingValue)>, String> {
-        utm_grid_mapping(self.epsg)
+    /// The CRS of the EPSG code (any projected CRS in metres but a Mercator one).
+    pub fn crs(&self) -> Result<crate::gis::Crs, String> {
+        crate::gis::crs_of_epsg(self.epsg)
     }
 }
 
-/// CF grid_mapping attributes of a WGS 84 / UTM EPSG code; an error for any other.
-pub fn utm_grid_mapping(epsg: u32) -> Result<Vec<(&'static str, GridMappingValue)>, String> {
-    let (zone, south) = match epsg {
-        32601..=32660 => (epsg - 32600, false),
-        32701..=32760 => (epsg - 32700, true),
-        e => return Err(format!("EPSG:{e} is not supported: give a WGS 84 / UTM code, 32601-32660 (north) or 32701-32760 (south)")),
-    };
-    use GridMappingValue::{Number, Text};
-    Ok(vec![
-        ("grid_mapping_name", Text("transverse_mercator".into())),
-        ("longitude_of_central_meridian", Number(-183.0 + 6.0 * zone as f64)),
-        ("latitude_of_projection_origin", Number(0.0)),
-        ("scale_factor_at_central_meridian", Number(0.9996)),
-        ("false_easting", Number(500000.0)),
-        ("false_northing", Number(if south { 10000000.0 } else { 0.0 })),
-        ("semi_major_axis", Number(6378137.0)),
-        ("inverse_flattening", Number(298.257223563)),
-        ("epsg_code", Text(format!("EPSG:{}", epsg))),
-        ("long_name", Text(format!("WGS 84 / UTM zone {zone}{}", if south { "S" } else { "N" }))),
-    ])
-}
+pub use crate::gis::GridMappingValue;
 
-#[derive(Debug, Clone, PartialEq)]
-pub enum GridMappingValue {
-    Number(f64),
-    Text(String),
-}
+/// Every scene key that names a file (relative to the scene file): what a copy of the
+/// scene elsewhere (`runout sweep`'s variants) must make absolute.
+pub const PATH_KEYS: &[&str] =
+    &["terrain.profile", "terrain.dem", "release[].pre_failure", "release[].polygon_file", "release[].pre_failure_dem", "reference.data"];
 
 #[derive(Debug, Clone, Copy, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -1066,7 +1051,12 @@ impl Scene {
                 message,
                 at: String::new(),
             };
-            if r.polygon_file.is_some() || r.pre_failure_dem.is_some() || r.depth.is_some() || r.depth_along.is_some() {
+            if r.polygon_file.is_some()
+                || r.polygon_layer.is_some()
+                || r.pre_failure_dem.is_some()
+                || r.depth.is_some()
+                || r.depth_along.is_some()
+            {
                 let Some(dem) = &scene.dem else {
                     return Err(invalid(
                         "",
@@ -1095,10 +1085,31 @@ impl Scene {
                     (None, Some(_), None) => return Err(invalid(".depth_along", "measures a depth: give release depth too".into())),
                     _ => return Err(invalid("", "needs exactly one of `depth` (with depth_along) or `pre_failure_dem`".into())),
                 }
-                r.polygons = crate::gis::read_polygons(&base.join(file), &dem.crs).map_err(|m| invalid(".polygon_file", m))?;
+                let (polygons, skipped) = crate::gis::read_polygons(&base.join(file), &dem.crs, r.polygon_layer.as_deref())
+                    .map_err(|m| invalid(".polygon_file", m))?;
+                r.polygons = polygons;
+                r.input_warnings = skipped.into_iter().map(|w| format!("release[{k}].polygon_file {w}")).collect();
                 if let Some(pre) = &r.pre_failure_dem {
-                    let grid = crate::gis::read_surface(&base.join(pre), &dem.crs).map_err(|m| invalid(".pre_failure_dem", m))?;
-                    r.pre_failure_surface = Some(crate::dem::Dem::new(grid));
+                    let vertices = || r.polygons.iter().flat_map(|p| p.outer.iter());
+                    let bound = |k: usize, f: fn(f64, f64) -> f64, start: f64| vertices().map(|v| v[k]).fold(start, f);
+                    let window = [
+                        bound(0, f64::min, f64::INFINITY),
+                        bound(1, f64::min, f64::INFINITY),
+                        bound(0, f64::max, f64::NEG_INFINITY),
+                        bound(1, f64::max, f64::NEG_INFINITY),
+                    ];
+                    let grid = crate::gis::read_surface(&base.join(pre), &dem.crs, window).map_err(|m| invalid(".pre_failure_dem", m))?;
+                    let surface = crate::dem::Dem::new(grid);
+                    // A surface that stops inside a polygon would cut the release short
+                    // where it has no elevations, silently.
+                    let [a, b, c, d] = surface.extent();
+                    if let Some(v) = vertices().find(|v| !(a..=c).contains(&v[0]) || !(b..=d).contains(&v[1])) {
+                        return Err(invalid(
+                            ".pre_failure_dem",
+                            format!("{pre}: covers only part of the release polygons: vertex ({:.2}, {:.2}) of {file} lies outside it, whose cell centres span x {a} to {c}, y {b} to {d}; the release would be cut to where it has elevations. Extend it over the whole polygon, or cut the polygon to it", v[0], v[1]),
+                        ));
+                    }
+                    r.pre_failure_surface = Some(surface);
                 }
                 let [x0, y0, x1, y1] = dem.surface.extent();
                 for poly in &r.polygons {
@@ -1207,6 +1218,23 @@ impl Scene {
         if self.periodic.is_some_and(|p| p.x.is_none() && p.y.is_none()) {
             return bad("periodic", "names no periodic axis: give x = [x0, x1] (or y in 3D)".into());
         }
+        // Output keys of the other kind of run: maps on a DEM's grid, or products along x.
+        let over_dem = self.terrain.as_ref().is_some_and(|t| t.dem.is_some());
+        let o = &self.output;
+        for (key, given) in [("output.arrival_depth", o.arrival_depth.is_some()), ("output.map_smoothing", o.map_smoothing.is_some())] {
+            if given && !over_dem {
+                return bad(
+                    key,
+                    "sets the maps of a DEM run (dim = 3 with terrain.dem), which this scene is not: its products lie along x (output.grid_spacing)".into(),
+                );
+            }
+        }
+        if over_dem && o.grid_spacing.is_some() {
+            return bad(
+                "output.grid_spacing",
+                "sets the bins of the products along x, which a DEM run does not write: its maps lie on the DEM's grid (output.map_smoothing spreads each particle over it)".into(),
+            );
+        }
         Ok(())
     }
 
@@ -1304,9 +1332,16 @@ impl Scene {
             if let Err((key, message)) = geo.check() {
                 return bad(key, message);
             }
-            if let Err(e) = geo.grid_mapping() {
+            if let Err(e) = geo.crs() {
                 return bad("georeference.epsg", e);
             }
+        }
+        if let Some(per) = self.periodic.filter(|_| self.terrain.as_ref().is_some_and(|t| t.dem.is_some())) {
+            let axis = if per.x.is_some() { "x" } else { "y" };
+            return bad(
+                &format!("periodic.{axis}"),
+                "cannot be periodic over a DEM: the terrain does not repeat, so the flow would wrap round under it at the DEM's far side; leave [periodic] out (a flow reaching the DEM's edge leaves through it)".into(),
+            );
         }
         if let Some(per) = &self.periodic {
             for (axis, span) in per.axes() {
@@ -1498,6 +1533,13 @@ fn parse_message(e: &toml::de::Error, text: &str) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn every_path_key_is_a_declared_key() {
+        for key in PATH_KEYS {
+            assert_eq!(crate::params::param(key).kind, "string", "{key}");
+        }
+    }
 
     #[test]
     fn default_scene_parses() {

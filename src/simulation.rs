@@ -223,7 +223,7 @@ impl<const D: usize> Simulation<D> {
         let splitting = scene.viscous.splitting.unwrap_or_default();
         let viscous_sees_pressure =
             splitting == ViscousSplitting::PressureIncrement && rheology.as_ref().is_some_and(|r| r.implicit.is_some());
-        let mut warnings = Vec::new();
+        let mut warnings: Vec<String> = scene.releases.iter().flat_map(|r| r.input_warnings.iter().cloned()).collect();
         if splitting == ViscousSplitting::PressureIncrement && !viscous_sees_pressure {
             warnings.push("viscous.splitting = \"pressure_increment\" applies to the implicit viscous step only; this scene has none, so it is ignored".to_string());
         }
@@ -537,6 +537,25 @@ impl<const D: usize> Simulation<D> {
     pub fn front(&self) -> f64 {
         let p = &self.particles;
         (0..p.n_fluid).filter(|&i| !self.is_lost(i)).map(|i| p.x[i][0]).fold(f64::NEG_INFINITY, f64::max)
+    }
+
+    /// The centre of mass of the fluid in the domain (equal masses: the mean position,
+    /// as stored: a periodic axis's wrapped one); NaN when no fluid is left. On the whole
+    /// layout (`on_whole`).
+    pub fn mass_centre(&self) -> Vector<D> {
+        let p = &self.particles;
+        let (sum, n) = (0..p.n_fluid).filter(|&i| !self.is_lost(i)).fold((Vector::<D>::zeros(), 0usize), |(s, n), i| (s + p.x[i], n + 1));
+        if n == 0 {
+            Vector::<D>::from_element(f64::NAN)
+        } else {
+            sum / n as f64
+        }
+    }
+
+    /// The centre of mass as [t, x, y, z] (y = 0 in 2D), the summary's record.
+    pub fn mass_centre_record(&self) -> [f64; 4] {
+        let c = self.mass_centre();
+        [self.time, c[0], if D == 3 { c[1] } else { 0.0 }, c[D - 1]]
     }
 
     /// Whether fluid particle i has left the domain (see `sph::outflow`).

@@ -83,6 +83,8 @@ pub struct SweepRow {
     pub travel_m: Option<f64>,
     pub wall_s: f64,
     pub error: Option<String>,
+    /// The figures are a DEM run's: the farthest reach and the mass centre's travel.
+    pub over_dem: bool,
 }
 
 /// Runs the base scene and every variant; returns the base first.
@@ -90,23 +92,11 @@ pub struct SweepRow {
 pub fn run(scene: &Path, variations: &[Variation], jobs: usize, dx: Option<f64>, petsc: &[String]) -> Result<Vec<SweepRow>> {
     let text = std::fs::read_to_string(scene).with_context(|| format!("cannot read {}", scene.display()))?;
     let mut doc: toml::Value = toml::from_str(&text).with_context(|| format!("{} is not valid TOML", scene.display()))?;
-    // Variant files live elsewhere: make the CSV paths the scene names absolute.
-    let base_dir = scene.parent().unwrap_or(Path::new(".")).canonicalize().unwrap_or_else(|_| PathBuf::from("."));
-    let absolute = |p: &mut toml::Value| {
-        if let Some(s) = p.as_str() {
-            *p = toml::Value::String(base_dir.join(s).display().to_string());
-        }
-    };
-    if let Some(p) = doc.get_mut("terrain").and_then(|t| t.get_mut("profile")) {
-        absolute(p);
-    }
-    if let Some(releases) = doc.get_mut("release").and_then(|r| r.as_array_mut()) {
-        for r in releases {
-            if let Some(p) = r.get_mut("pre_failure") {
-                absolute(p);
-            }
-        }
-    }
+    // Variant files live elsewhere: every file the scene names becomes an absolute path
+    // (a bare scene name's folder is the current one).
+    let folder = scene.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let base_dir = folder.canonicalize().with_context(|| format!("cannot resolve the folder of {}", scene.display()))?;
+    absolute_paths(&mut doc, &base_dir);
     if let Some(dx) = dx {
         if !(dx.is_finite() && dx > 0.0) {
             bail!("--dx must be a positive length in m, got {dx}");
@@ -162,9 +152,12 @@ pub fn run(scene: &Path, variations: &[Variation], jobs: usize, dx: Option<f64>,
                         }
                         error = Some(msg.trim().lines().last().unwrap_or("failed").to_string());
                     }
-                    let runout_m = summary.as_ref().and_then(|s| s["runout_m"].as_f64());
-                    let travel_m = summary.as_ref().and_then(|s| s["toe_travel_m"].as_f64());
-                    rows[k] = Some(SweepRow { label: variants[k].0.clone(), runout_m, travel_m, wall_s, error });
+                    // Over a DEM: the farthest reach and the mass centre's travel.
+                    let figure = |flat: &str, map: &str| summary.as_ref().and_then(|s| s[flat].as_f64().or_else(|| s["map"][map].as_f64()));
+                    let runout_m = figure("runout_m", "farthest_reach_m");
+                    let travel_m = figure("toe_travel_m", "mass_centre_travel_m");
+                    let over_dem = summary.as_ref().is_some_and(|s| s.get("map").is_some());
+                    rows[k] = Some(SweepRow { label: variants[k].0.clone(), runout_m, travel_m, wall_s, error, over_dem });
                 }
             }
         }
@@ -172,6 +165,25 @@ pub fn run(scene: &Path, variations: &[Variation], jobs: usize, dx: Option<f64>,
     }
     let _ = std::fs::remove_dir_all(&dir);
     Ok(rows.into_iter().map(|r| r.unwrap()).collect())
+}
+
+/// Makes every file path of a scene document (`crate::scene::PATH_KEYS`) absolute
+/// against `base`, where the scene file lies.
+fn absolute_paths(doc: &mut toml::Value, base: &Path) {
+    for key in crate::scene::PATH_KEYS {
+        let (table, field) = key.rsplit_once('.').expect("a path key names its table");
+        let targets: Vec<&mut toml::Value> = match table.strip_suffix("[]") {
+            Some(array) => doc.get_mut(array).and_then(|a| a.as_array_mut()).map(|a| a.iter_mut().collect()).unwrap_or_default(),
+            None => doc.get_mut(table).into_iter().collect(),
+        };
+        for t in targets {
+            if let Some(p) = t.get_mut(field) {
+                if let Some(s) = p.as_str() {
+                    *p = toml::Value::String(base.join(s).display().to_string());
+                }
+            }
+        }
+    }
 }
 
 /// The table: variant, run-out, change against the base, wall time.
@@ -196,6 +208,11 @@ pub fn table(rows: &[SweepRow]) -> String {
             out.push_str("  (ran to the end; no deposit toe: nowhere is the fluid at least 2 dx thick)");
         }
         out.push('\n');
+    }
+    if rows.iter().any(|r| r.over_dem) {
+        out.push_str(
+            "over a DEM: front is the farthest reached cell from the release's centre of mass, run-out the centre of mass's travel\n",
+        );
     }
     out
 }
@@ -254,9 +271,16 @@ mod tests {
     #[test]
     fn a_finished_run_without_a_toe_is_not_a_failure() {
         let rows = [
-            SweepRow { label: "base".into(), runout_m: Some(1.0), travel_m: Some(0.5), wall_s: 1.0, error: None },
-            SweepRow { label: "viscosity x2".into(), runout_m: Some(1.2), travel_m: None, wall_s: 1.0, error: None },
-            SweepRow { label: "viscosity x5".into(), runout_m: None, travel_m: None, wall_s: 1.0, error: Some("blew up".into()) },
+            SweepRow { label: "base".into(), runout_m: Some(1.0), travel_m: Some(0.5), wall_s: 1.0, error: None, over_dem: false },
+            SweepRow { label: "viscosity x2".into(), runout_m: Some(1.2), travel_m: None, wall_s: 1.0, error: None, over_dem: false },
+            SweepRow {
+                label: "viscosity x5".into(),
+                runout_m: None,
+                travel_m: None,
+                wall_s: 1.0,
+                error: Some("blew up".into()),
+                over_dem: false,
+            },
         ];
         let t = table(&rows);
         let lines: Vec<&str> = t.lines().collect();

@@ -23,6 +23,7 @@ pub const PARAMS: &[Param] = &[
     p("terrain.dem", "string", "-", None, "", "3D: elevation raster (GeoTIFF, ESRI ASCII grid, any GDAL format) in a projected CRS in metres, relative to the scene file; its CRS is the run's"),
     p("terrain.clip", "[xmin, ymin, xmax, ymax]", "-", None, "m", "3D: map window of the DEM to keep (cells whose centres lie inside)"),
     p("release[].polygon_file", "string", "-", None, "", "3D: release outline, a polygon file OGR reads (GeoJSON, Shapefile, GeoPackage), reprojected onto the DEM's CRS; a file without a CRS is refused"),
+    p("release[].polygon_layer", "string", "-", None, "", "3D: the layer of polygon_file to read when the file has several (a GeoPackage); a file with several and no layer named is refused, naming them"),
     p("release[].depth", "number", "-", None, "m", "3D: uniform release depth inside the polygons (or pre_failure_dem)"),
     p("release[].depth_along", "\"vertical\" or \"normal\"", "-", None, "", "3D: how depth is measured: straight up, or along the terrain normal (perpendicular to the slope)"),
     p("release[].pre_failure_dem", "string", "-", None, "", "3D: pre-failure elevation raster in the DEM's CRS: the fluid is the mass between it and the DEM inside the polygons"),

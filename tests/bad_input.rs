@@ -247,6 +247,9 @@ fn dimension_errors_name_the_key() {
     // What only 2D scenes have is refused in 3D, not ignored.
     refuses_scene(channel_with("[periodic]", "[terrain]\npoints = [[0.0, 0.0], [1.0, 0.0]]\n\n[periodic]"), &["terrain", "2D scenes only"]);
     refuses_scene(channel_with("[periodic]\ny = [0.0, 0.04]", "[periodic]"), &["periodic", "names no periodic axis"]);
+    // The maps' keys are a DEM run's: refused in 2D, and in 3D without a DEM.
+    refuses_scene(dam_break_with("[output]\n", "[output]\narrival_depth = 0.01\n"), &["output.arrival_depth", "DEM run"]);
+    refuses_scene(channel_with("[output]\n", "[output]\nmap_smoothing = 0.01\n"), &["output.map_smoothing", "DEM run"]);
 }
 
 #[test]

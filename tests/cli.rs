@@ -399,7 +399,7 @@ fn georeferenced_gridded_products_carry_easting_northing_and_a_grid_mapping() {
     assert_eq!(attr("longitude_of_central_meridian"), netcdf::AttributeValue::Double(105.0));
     let depth = f.variable("flow_depth").unwrap();
     assert_eq!(depth.attribute("grid_mapping").unwrap().value().unwrap(), netcdf::AttributeValue::Str("crs".into()));
-    // An EPSG code that is not WGS 84 / UTM is refused with the key.
+    // A geographic EPSG code is refused with the key.
     let bad = runout()
         .args([
             "run",
@@ -416,6 +416,31 @@ fn georeferenced_gridded_products_carry_easting_northing_and_a_grid_mapping() {
         .unwrap();
     let err = String::from_utf8_lossy(&bad.stderr);
     assert!(!bad.status.success() && err.contains("georeference.epsg") && err.contains("EPSG:4326"), "{err}");
+    assert!(err.contains("not a projected CRS"), "{err}");
+    // Any projected CRS in metres: ETRS89 / UTM 32N (which `runout profile` printed and
+    // a scene refused), with its CF grid mapping and WKT; Web Mercator is refused.
+    let run_with = |epsg: u32, nc: &std::path::Path| {
+        runout()
+            .args(["run", &case("slope_release.toml"), "-q", "--force", "--out", nc.to_str().unwrap(), "--set", "time.end=0.05"])
+            .args(["--set", "georeference.origin=[500000.0, 5400000.0]", "--set", "georeference.azimuth_deg=0.0"])
+            .args(["--set", &format!("georeference.epsg={epsg}")])
+            .output()
+            .unwrap()
+    };
+    let nc = tmp("geo_etrs.nc");
+    let o = run_with(25832, &nc);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let f = netcdf::open(&nc).unwrap();
+    let crs = f.variable("crs").unwrap();
+    let attr = |k: &str| crs.attribute(k).unwrap().value().unwrap();
+    assert_eq!(attr("grid_mapping_name"), netcdf::AttributeValue::Str("transverse_mercator".into()));
+    assert_eq!(attr("longitude_of_central_meridian"), netcdf::AttributeValue::Double(9.0));
+    assert_eq!(attr("inverse_flattening"), netcdf::AttributeValue::Double(298.257222101), "GRS 80");
+    let netcdf::AttributeValue::Str(wkt) = attr("crs_wkt") else { panic!("no crs_wkt") };
+    assert!(wkt.contains("ETRS89") && wkt.contains("UTM zone 32N"), "{wkt}");
+    let o = run_with(3857, &tmp("geo_3857.nc"));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("georeference.epsg") && err.contains("Mercator"), "{err}");
 }
 
 #[test]

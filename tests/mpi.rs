@@ -264,6 +264,31 @@ fn solvers_on_a_scene_under_mpirun_is_refused() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("without mpirun"), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
+/// Commands that share out no work are refused under mpirun in one line, and a scene
+/// error is said once, not once a rank.
+#[test]
+fn one_process_commands_and_scene_errors_under_mpirun() {
+    let nc = common::tmp("mpi", "never.nc");
+    for args in [
+        vec!["export", nc.to_str().unwrap(), "--geotiff", "tifs"],
+        vec!["plot", nc.to_str().unwrap()],
+        vec!["profile", "--dem", "a.tif", "--line", "b.geojson", "--out", "c.csv"],
+    ] {
+        let o = mpirun(2).args(&args).output().unwrap();
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{args:?}");
+        assert_eq!(e.matches("error:").count(), 1, "{args:?}: {e}");
+        assert!(e.contains(&format!("`runout {}` runs on one process", args[0])) && e.contains("without mpirun"), "{e}");
+    }
+    let bad = common::tmp("mpi", "bad.toml");
+    let text = std::fs::read_to_string(common::case("hydrostatic.toml")).unwrap();
+    std::fs::write(&bad, text.replacen("h_factor = 2.0", "h_factor = 9.0", 1)).unwrap();
+    let o = mpirun(2).args(["run", bad.to_str().unwrap(), "-q"]).output().unwrap();
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert_eq!(e.matches("resolution.h_factor").count(), 1, "said once: {e}");
+}
+
 /// `--dump-ppe` under mpirun saves one file per step, in global row order: the same
 /// system size as one process's at the same step (each rebuilding its preconditioner
 /// every step, so both eliminate the P = 0 rows), and it loads and solves on 1 rank.

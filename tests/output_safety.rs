@@ -345,6 +345,44 @@ fn a_frame_cut_short_is_never_read() {
 }
 
 #[test]
+fn a_restart_takes_the_last_whole_frame_and_says_which() {
+    // A copy cut short or a full disk can leave a frame whose time is written but some
+    // of whose data holds fill values: the restart read it and failed in the solver.
+    let dir = folder("damaged");
+    let (half, full) = (slope(&dir, 0.25, ""), slope(&dir, 0.5, ""));
+    let reference = dir.join("reference.nc");
+    assert!(runout().args(["run", s(&full), "-q", "--out", s(&reference)]).status().unwrap().success());
+    let first = dir.join("first.nc");
+    assert!(runout().args(["run", s(&half), "-q", "--out", s(&first)]).status().unwrap().success());
+    let damaged = dir.join("damaged.nc");
+    runout::output::netcdf::rewrite(&first, &damaged, runout::output::netcdf::Format::Classic, 6, &[]).unwrap();
+    let spoil = |frames: std::ops::Range<usize>| {
+        let mut f = netcdf::append(&damaged).unwrap();
+        let n = f.dimension("particle").unwrap().len();
+        for k in frames {
+            f.variable_mut("density").unwrap().put_values(&vec![9.969_209_968_386_869e36f64; n], (k, ..)).unwrap();
+        }
+        f.close().unwrap();
+    };
+    spoil(5..6);
+    let resumed = dir.join("resumed.nc");
+    let o = runout().args(["run", s(&full), "-q", "--restart", s(&damaged), "--out", s(&resumed)]).output().unwrap();
+    let e = stderr(&o);
+    assert!(o.status.success(), "{e}");
+    assert!(e.contains("frame 4") && e.contains("t = 0.2") && e.contains("frame 5") && e.contains("damaged"), "says which: {e}");
+    let (a, b) = (netcdf::open(&reference).unwrap(), netcdf::open(&resumed).unwrap());
+    let (xa, xb): (Vec<f64>, Vec<f64>) =
+        (a.variable("x").unwrap().get_values((10, ..)).unwrap(), b.variable("x").unwrap().get_values((10, ..)).unwrap());
+    let worst = xa.iter().zip(&xb).map(|(p, q)| (p - q).abs()).fold(0.0, f64::max);
+    assert!(worst < 1e-6, "frame 10 differs from the uninterrupted run by {worst} m");
+    // With no whole frame left, a refusal in one line.
+    spoil(0..5);
+    let o = runout().args(["run", s(&full), "-q", "--restart", s(&damaged), "--out", s(&dir.join("none.nc"))]).output().unwrap();
+    refused(&o, &["damaged.nc", "no frame", "whole"]);
+    assert_eq!(stderr(&o).trim().lines().count(), 1, "{}", stderr(&o));
+}
+
+#[test]
 fn a_restart_refuses_another_layout_and_warns_of_changed_physics() {
     let dir = folder("restart");
     let first = dir.join("first.nc");
@@ -419,4 +457,26 @@ fn regex_replace_viscosity(text: &str) -> String {
         })
         .collect::<Vec<_>>()
         .join("\n")
+}
+
+#[test]
+fn an_output_in_a_folder_not_yet_made_gets_its_folder() {
+    // The README's `runout run cases/dem_valley.toml --out out/valley.nc` in a fresh clone.
+    let dir = folder("fresh");
+    let out = dir.join("out/run.nc");
+    let summary = dir.join("out/summary.json");
+    let o = runout()
+        .args(["run", s(&slope(&dir, 0.1, "")), "-q", "--max-steps", "1", "--out", s(&out), "--summary", s(&summary)])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(out.is_file() && summary.is_file());
+    // A folder that cannot be made is refused before the run, naming it.
+    std::fs::write(dir.join("a_file"), "").unwrap();
+    let o = runout().args(["run", s(&slope(&dir, 0.1, "")), "-q", "--out", s(&dir.join("a_file/sub/run.nc"))]).output().unwrap();
+    refused(&o, &["a_file/sub/run.nc", "cannot make its folder"]);
+    // One level only: a folder under one that is missing too is a mistyped path.
+    let o = runout().args(["run", s(&slope(&dir, 0.1, "")), "-q", "--out", s(&dir.join("typo/out/run.nc"))]).output().unwrap();
+    refused(&o, &["typo/out/run.nc", "cannot make its folder"]);
+    assert!(!dir.join("typo").exists());
 }

@@ -129,6 +129,14 @@ impl OutputFile {
                 bail!("{what} {} exists; pass --force to overwrite it", path.display());
             }
         }
+        // `--out out/run.nc` in a fresh clone: the folder is made, as `export` makes its
+        // own; one level only (mkdir, not mkdir -p), so that a mistyped path is refused.
+        let missing = |p: &Path| std::fs::symlink_metadata(p).is_err();
+        if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty() && missing(p)) {
+            std::fs::create_dir(parent).map_err(|e| {
+                anyhow::anyhow!("cannot write {what} {}: cannot make its folder {}: {}", path.display(), parent.display(), io_text(&e))
+            })?;
+        }
         let real = real_path(path)?;
         let dir = real.parent().expect("a real path has a folder").to_path_buf();
         probe_writable(&dir, path)?;

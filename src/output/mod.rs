@@ -17,5 +17,5 @@ pub const PARAMS: &[Param] = &[
     p("georeference.origin", "[easting, northing]", "-", None, "m", "map position of x = 0 of a straight profile, with azimuth_deg (the table is optional)"),
     p("georeference.azimuth_deg", "number", "-", None, "degree", "direction of +x, clockwise from grid north"),
     p("georeference.path", "[[easting, northing], ...]", "-", None, "m", "or the map polyline the profile follows (x: distance along it; `runout profile` writes it)"),
-    p("georeference.epsg", "integer", "", None, "", "WGS 84 / UTM EPSG code, 32601-32660 or 32701-32760"),
+    p("georeference.epsg", "integer", "", None, "", "EPSG code of the map's CRS: any projected CRS in metres but a Mercator one (e.g. 32648, WGS 84 / UTM 48N; 25832, ETRS89 / UTM 32N)"),
 ];

@@ -210,7 +210,8 @@ fn define_products<const D: usize>(
             statics.push((name.to_string(), data));
         }
         let mut crs = file.add_variable::<i32>("crs", &[])?;
-        put_grid_mapping(&mut crs, geo.grid_mapping().map_err(anyhow::Error::msg)?)?;
+        let map_crs = geo.crs().map_err(anyhow::Error::msg)?;
+        put_crs(&mut crs, &map_crs)?;
     }
     let annotate = |v: &mut netcdf::VariableMut| -> Result<()> {
         if let Some(c) = coords {
@@ -274,15 +275,7 @@ fn define_maps<const D: usize>(
     }
     {
         let mut crs = file.add_variable::<i32>("crs", &[])?;
-        if let Some(epsg) = dem.crs.epsg {
-            if let Ok(attrs) = crate::scene::utm_grid_mapping(epsg) {
-                put_grid_mapping(&mut crs, attrs)?;
-            } else {
-                put_text(&mut crs, "epsg_code", &format!("EPSG:{epsg}"))?;
-            }
-        }
-        put_text(&mut crs, "long_name", &dem.crs.name)?;
-        put_text(&mut crs, "crs_wkt", &dem.crs.wkt)?;
+        put_crs(&mut crs, &dem.crs)?;
         // GDAL's own names: its netCDF driver and rioxarray read these.
         put_text(&mut crs, "spatial_ref", &dem.crs.wkt)?;
         let t = maps.grid.transform;
@@ -475,8 +468,12 @@ pub fn rewrite(src: &Path, dst: &Path, format: Format, frames: usize, history: &
             1 => out.add_variable::<i32>(&name, &dim_refs)?,
             _ => out.add_variable::<f64>(&name, &dim_refs)?,
         };
-        if format == Format::Compressed && dims.len() >= 2 && dims[0] == "time" {
-            let chunk: Vec<usize> = std::iter::once(1).chain(len[1..].iter().map(|&l| l.max(1))).collect();
+        // Frames chunked one at a time; the static maps (northing, easting) whole. Both
+        // deflated: a DEM run's maps are mostly zeros outside the flow's path (a 3,000 x
+        // 3,000 DEM's six static maps were 433 MB uncompressed).
+        if format == Format::Compressed && dims.len() >= 2 {
+            let timed = dims[0] == "time";
+            let chunk: Vec<usize> = len.iter().enumerate().map(|(k, &l)| if timed && k == 0 { 1 } else { l.max(1) }).collect();
             o.set_chunking(&chunk)?;
             o.set_compression(4, true)?;
         }
@@ -543,13 +540,24 @@ pub fn variable_text_attribute(var: &netcdf::Variable, name: &str) -> Option<Str
 }
 
 /// Writes grid-mapping attributes onto the `crs` variable.
-fn put_grid_mapping(crs: &mut netcdf::VariableMut, attrs: Vec<(&'static str, GridMappingValue)>) -> Result<()> {
+/// The `crs` variable's attributes: CF's grid mapping where CF defines the projection
+/// (else the EPSG code and name alone), and the WKT, which defines it in every case.
+fn put_crs(var: &mut netcdf::VariableMut, crs: &crate::gis::Crs) -> Result<()> {
+    let attrs = crate::gis::cf_grid_mapping(crs).unwrap_or_else(|_| {
+        let mut a = vec![("long_name", GridMappingValue::Text(crs.name.clone()))];
+        if let Some(e) = crs.epsg {
+            a.push(("epsg_code", GridMappingValue::Text(format!("EPSG:{e}"))));
+        }
+        a
+    });
     for (k, val) in attrs {
         match val {
-            GridMappingValue::Number(x) => crs.put_attribute(k, x)?,
-            GridMappingValue::Text(t) => crs.put_attribute(k, t.as_str())?,
+            GridMappingValue::Number(x) => var.put_attribute(k, x)?,
+            GridMappingValue::Numbers(x) => var.put_attribute(k, x)?,
+            GridMappingValue::Text(t) => var.put_attribute(k, t.as_str())?,
         };
     }
+    put_text(var, "crs_wkt", &crs.wkt)?;
     Ok(())
 }
 
@@ -580,6 +588,9 @@ pub struct Restart<const D: usize> {
     pub energy: Vec<[f64; 2]>,
     /// The bulk's largest speed at each frame (the rest criterion's history).
     pub bulk_speed: Vec<[f64; 2]>,
+    /// [t, x, y, z] of the fluid's centre of mass at each frame (from the last frame
+    /// only, for files written before it was recorded).
+    pub mass_centre: Vec<[f64; 4]>,
     pub max_flow_depth: Vec<f64>,
     pub max_speed: Vec<f64>,
     pub max_pressure: Vec<f64>,
@@ -588,6 +599,8 @@ pub struct Restart<const D: usize> {
     pub initial_toe_x: f64,
     /// What the scene changed since the file was written (physics keys), one per line.
     pub warnings: Vec<String>,
+    /// Set when the last complete frames were damaged: which frame the restart takes.
+    pub skipped: Option<String>,
 }
 
 /// Reads the state at the last complete frame of `path` for a restart of the scene `sim`
@@ -634,8 +647,31 @@ pub fn read_restart<const D: usize>(path: &Path, sim: &Simulation<D>, scene_text
             .with_context(|| format!("{} has no `{name}`: not a runout output", path.display()))?
             .get_values::<f64, _>(..)?)
     };
-    let frames = complete_frames(&f);
-    let Some(k) = frames.checked_sub(1) else { bail!("{} holds no complete frame to restart from", path.display()) };
+    let complete = complete_frames(&f);
+    let Some(last) = complete.checked_sub(1) else { bail!("{} holds no complete frame to restart from", path.display()) };
+    // The last frame whose every particle field a restart reads is whole: a copy cut
+    // short, or a disk that filled, can leave fill values under a written time.
+    let restart_fields: Vec<&str> = of_shape::<D>(Shape::Particle).filter(|v| v.restart).map(|v| v.name).collect();
+    let whole = |k: usize| {
+        restart_fields.iter().all(|name| {
+            f.variable(name)
+                .and_then(|v| v.get_values::<f64, _>((k, ..)).ok())
+                .is_some_and(|v| v.len() >= n_fluid && v[..n_fluid].iter().all(|x| x.is_finite() && x.abs() < 1e30))
+        })
+    };
+    let Some(k) = (0..=last).rev().find(|&k| whole(k)) else {
+        bail!("{}: no frame of its {complete} holds a whole particle state (every one has missing or non-finite values): the file is damaged beyond a restart", path.display())
+    };
+    let frames = k + 1;
+    let skipped = (k < last).then(|| {
+        let t: Vec<f64> = f.variable("time").and_then(|v| v.get_values::<f64, _>(..).ok()).unwrap_or_default();
+        let dropped = if k + 1 == last { format!("frame {last} is") } else { format!("frames {} to {last} are", k + 1) };
+        format!(
+            "{}: restarting from frame {k} (t = {} s), the last whole one: {dropped} damaged (missing or non-finite values) and dropped",
+            path.display(),
+            t.get(k).copied().unwrap_or(f64::NAN)
+        )
+    });
     // Walls never move: the file's wall particles must be the scene's.
     let axes = crate::sph::core::space::axis_names(D);
     let first: Vec<Vec<f64>> = axes
@@ -693,6 +729,13 @@ pub fn read_restart<const D: usize>(path: &Path, sim: &Simulation<D>, scene_text
         (get("front")?, get("kinetic_energy")?, get("steps")?, get("max_acceleration")?, get("deposit_toe")?);
     // Outputs written before the bulk speed was recorded count as moving until then.
     let bulk_speed = if f.variable("bulk_speed").is_some() { get("bulk_speed")? } else { vec![f64::INFINITY; time.len()] };
+    let mass_centre: Vec<[f64; 4]> = if f.variable("mass_centre_x").is_some() {
+        let (x, z) = (get("mass_centre_x")?, get("mass_centre_z")?);
+        let y = if D == 3 { get("mass_centre_y")? } else { vec![0.0; x.len()] };
+        (0..=k).map(|j| [time[j], x[j], y[j], z[j]]).collect()
+    } else {
+        Vec::new()
+    };
     // The particle state is what the variable table marks for a restart.
     let mut particle: std::collections::HashMap<&str, Vec<f64>> =
         of_shape::<D>(Shape::Particle).filter(|v| v.restart).map(|v| Ok((v.name, frame(v.name)?))).collect::<Result<_>>()?;
@@ -722,12 +765,14 @@ pub fn read_restart<const D: usize>(path: &Path, sim: &Simulation<D>, scene_text
         front: series(&front),
         energy: series(&energy),
         bulk_speed: series(&bulk_speed),
+        mass_centre,
         max_flow_depth: get("max_flow_depth")?,
         max_speed: get("max_speed")?,
         max_pressure: get("max_pressure")?,
         arrival_time: if sim.scene.dem.is_some() { get("arrival_time")? } else { Vec::new() },
         initial_toe_x: toe[0],
         warnings,
+        skipped,
     })
 }
 

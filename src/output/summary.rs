@@ -129,17 +129,26 @@ pub struct Summary {
     pub wall_time_s: f64,
     pub dt_min_s: f64,
     pub dt_max_s: f64,
-    /// [t_s, x_front_m] for every output frame.
+    /// [t_s, x_front_m] for every output frame. Over a DEM (where x is an easting, not
+    /// a distance along the flow) these x figures are left out: see `map`.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
     pub front: Vec<[f64; 2]>,
     /// Front position (largest fluid x) at the end, m.
-    pub runout_m: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub runout_m: Option<f64>,
     /// How far the front moved over the run, m.
-    pub travel_m: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub travel_m: Option<f64>,
     /// Toe of the deposit at the end: the largest x where it is at least 2 dx thick, m.
-    pub deposit_toe_m: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub deposit_toe_m: Option<f64>,
     /// How far the toe moved from the initial mass's: the run-out distance (the sweep's
     /// measure; stray particles ahead of the flow do not move it), m.
-    pub toe_travel_m: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub toe_travel_m: Option<f64>,
+    /// DEM runs: the run-out figures from the maps and from the mass's path.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub map: Option<MapSummary>,
     /// [t_s, kinetic energy in J per metre of depth] for every output frame.
     pub kinetic_energy: Vec<[f64; 2]>,
     /// The first frame at which the flow counts as at rest by `rest_test` (None: still
@@ -147,8 +156,9 @@ pub struct Summary {
     pub stopped_at_s: Option<f64>,
     /// What `stopped_at_s` (and `time.stop_at_rest`) test, in words (`RestCriterion`).
     pub rest_test: String,
-    /// Deposit and envelopes on a grid along x (see `products`).
-    pub along_x: AlongProfile,
+    /// Deposit and envelopes on a grid along x (see `products`); not over a DEM.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub along_x: Option<AlongProfile>,
     /// DEM runs: the released volume against the volume on the maps and the outflow.
     pub volume: Option<crate::output::maps::VolumeBalance>,
     pub ppe: PpeSummary,
@@ -166,6 +176,87 @@ pub struct Summary {
     pub warnings: Vec<String>,
     /// Set when the run stopped early; the message says why.
     pub error: Option<String>,
+}
+
+/// A DEM run's run-out, from the maps (depths vertical, as the maps' `max_flow_depth`
+/// and `deposit_thickness`) and from the fluid's centre of mass at the output frames.
+#[derive(Debug, Clone, Serialize)]
+pub struct MapSummary {
+    /// Flow depth at which a cell counts as reached or covered (`output.arrival_depth`), m.
+    pub depth_threshold_m: f64,
+    /// Map area the flow reached (largest depth at least the threshold), m^2.
+    pub reached_area_m2: f64,
+    /// The largest flow depth, speed and pressure of any cell over the run.
+    pub max_flow_depth_m: f64,
+    pub max_speed_m_s: f64,
+    pub max_pressure_pa: f64,
+    /// The deposit (the depth at the end): its volume on the map, the area it covers at
+    /// least the threshold deep, its largest and median thickness over that area.
+    pub deposit_volume_m3: f64,
+    pub deposit_area_m2: f64,
+    pub deposit_max_thickness_m: f64,
+    pub deposit_median_thickness_m: f64,
+    /// [t_s, easting, northing, elevation] of the fluid's centre of mass, every frame.
+    pub mass_centre: Vec<[f64; 4]>,
+    /// The length of the centre's horizontal path over the frames, and its horizontal
+    /// distance from where it started to where it ended, m.
+    pub mass_centre_path_m: f64,
+    pub mass_centre_travel_m: f64,
+    /// The centre's drop in elevation, and the travel angle: atan(drop / path).
+    pub mass_centre_drop_m: f64,
+    pub travel_angle_deg: f64,
+    /// The farthest reached cell from the release's centre of mass, horizontally, m.
+    pub farthest_reach_m: f64,
+}
+
+impl MapSummary {
+    /// The figures of `maps` at the end of a run whose centre of mass passed through
+    /// `centre` ([t, x, y, z] per frame).
+    pub fn of(maps: &crate::output::maps::Maps, centre: Vec<[f64; 4]>) -> MapSummary {
+        let cell = maps.grid.cell_area();
+        let threshold = maps.arrival_depth;
+        let largest = |v: &[f64]| v.iter().cloned().filter(|x| x.is_finite()).fold(0.0, f64::max);
+        let reached: Vec<usize> = (0..maps.max_flow_depth.len()).filter(|&k| maps.max_flow_depth[k] >= threshold).collect();
+        let mut covered: Vec<f64> = maps.flow_depth.iter().cloned().filter(|&d| d >= threshold).collect();
+        covered.sort_by(f64::total_cmp);
+        let median = match covered.len() {
+            0 => 0.0,
+            n if n % 2 == 1 => covered[n / 2],
+            n => 0.5 * (covered[n / 2 - 1] + covered[n / 2]),
+        };
+        let horizontal = |a: &[f64; 4], b: &[f64; 4]| (a[1] - b[1]).hypot(a[2] - b[2]);
+        let path: f64 = centre.windows(2).map(|w| horizontal(&w[0], &w[1])).sum();
+        let (travel, drop, reach) = match (centre.first(), centre.last()) {
+            (Some(a), Some(b)) => {
+                let reach = reached
+                    .iter()
+                    .map(|&k| {
+                        let (x, y) = maps.grid.centre(k % maps.grid.width, k / maps.grid.width);
+                        (x - a[1]).hypot(y - a[2])
+                    })
+                    .fold(0.0, f64::max);
+                (horizontal(a, b), a[3] - b[3], reach)
+            }
+            _ => (0.0, 0.0, 0.0),
+        };
+        MapSummary {
+            depth_threshold_m: threshold,
+            reached_area_m2: reached.len() as f64 * cell,
+            max_flow_depth_m: largest(&maps.max_flow_depth),
+            max_speed_m_s: largest(&maps.max_speed),
+            max_pressure_pa: largest(&maps.max_pressure),
+            deposit_volume_m3: maps.flow_depth.iter().sum::<f64>() * cell,
+            deposit_area_m2: covered.len() as f64 * cell,
+            deposit_max_thickness_m: covered.last().copied().unwrap_or(0.0),
+            deposit_median_thickness_m: median,
+            mass_centre: centre,
+            mass_centre_path_m: path,
+            mass_centre_travel_m: travel,
+            mass_centre_drop_m: drop,
+            travel_angle_deg: if path > 0.0 { (drop / path).atan().to_degrees() } else { f64::NAN },
+            farthest_reach_m: reach,
+        }
+    }
 }
 
 /// How a run under mpirun was shared out.

@@ -283,6 +283,25 @@ impl<const D: usize> Table<D> {
         },
         OutputVar {
             restart: true,
+            ..var("mass_centre_x", "x of the centre of mass of the fluid in the domain", "m", Shape::Frame, |s| {
+                Values::Scalar(s.sim.mass_centre()[0])
+            })
+        },
+        OutputVar {
+            restart: true,
+            dims: Dims::Only3,
+            ..var("mass_centre_y", "y of the centre of mass of the fluid in the domain", "m", Shape::Frame, |s| {
+                Values::Scalar(s.sim.mass_centre()[1])
+            })
+        },
+        OutputVar {
+            restart: true,
+            ..var("mass_centre_z", "elevation of the centre of mass of the fluid in the domain", "m", Shape::Frame, |s| {
+                Values::Scalar(s.sim.mass_centre()[D - 1])
+            })
+        },
+        OutputVar {
+            restart: true,
             ..var("steps", "time steps taken since the start", "1", Shape::Frame, |s| Values::Scalar(s.sim.step as f64))
         },
         var("ppe_iterations", "pressure solve iterations per step since the previous frame (mean)", "1", Shape::Frame, |s| {
