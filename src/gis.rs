@@ -112,7 +112,6 @@ impl Use {
 
 /// `read_dem`'s reading: `window`, when given, with a pad in cells on every side.
 fn read_raster(path: &Path, window: Option<(Window, f64)>, used: Use) -> Result<(Grid, Crs), String> {
-    let clip = window.map(|(w, _)| w);
     let name = path.display();
     if !path.is_file() {
         return Err(format!("{name}: no such file"));
@@ -154,10 +153,9 @@ fn read_raster(path: &Path, window: Option<(Window, f64)>, used: Use) -> Result<
         return Err(format!("{name}: cell size {} x {} is not usable", t[1], t[5]));
     }
     // The window as a range of whole cells whose centres lie inside it.
-    let (c0, c1, r0, r1) = match clip {
+    let (c0, c1, r0, r1) = match window {
         None => (0, w, 0, h),
-        Some(_) => {
-            let ([xmin, ymin, xmax, ymax], pad) = window.expect("clip is the window's");
+        Some(([xmin, ymin, xmax, ymax], pad)) => {
             let (px, py) = (pad * t[1].abs(), pad * t[5].abs());
             let (xmin, ymin, xmax, ymax) = (xmin - px, ymin - py, xmax + px, ymax + py);
             let cols: Vec<usize> = (0..w).filter(|&c| (xmin..=xmax).contains(&(t[0] + (c as f64 + 0.5) * t[1]))).collect();
@@ -190,7 +188,7 @@ fn read_raster(path: &Path, window: Option<(Window, f64)>, used: Use) -> Result<
     // Checked before anything is read: a raster far larger than the run needs would
     // otherwise be read whole (a 30,000 x 30,000 DEM is 7.2 GB as elevations alone).
     if cw * ch > MAX_DEM_CELLS {
-        let window = if clip.is_some() { "the clip window holds" } else { "it has" };
+        let window = if window.is_some() { "the clip window holds" } else { "it has" };
         let (x1, y1) = (t[0] + w as f64 * t[1], t[3] + h as f64 * t[5]);
         return Err(format!(
             "{name}: {window} {cw} x {ch} cells ({:.0} million), more than the {:.0} million runout reads: the elevations alone would take {:.1} GB, and each map of the output as much again. Clip it to the area the flow can reach with terrain.clip = [xmin, ymin, xmax, ymax] (the DEM spans x {} to {}, y {} to {}), or coarsen it (gdalwarp -tr)",
@@ -269,9 +267,6 @@ fn refuse_impossible_elevations(name: &str, g: &Grid, origin: (usize, usize), us
     }
     let cell = g.transform[1].abs().max(g.transform[5].abs());
     let limit = MAX_CELL_STEP_M.max(10.0 * cell);
-    let mut median: Vec<f64> = g.values.clone();
-    let mid = median.len() / 2;
-    let median = *median.select_nth_unstable_by(mid, f64::total_cmp).1;
     let (mut count, mut first) = (0, None);
     for k in 0..g.values.len() {
         let (col, row) = (k % g.width, k / g.width);
@@ -280,13 +275,16 @@ fn refuse_impossible_elevations(name: &str, g: &Grid, origin: (usize, usize), us
         for j in [right, below].into_iter().flatten() {
             if (g.values[k] - g.values[j]).abs() > limit {
                 count += 1;
-                // Of the two, the one further from the DEM's median is the odd one.
-                let (odd, other) = if (g.values[k] - median).abs() >= (g.values[j] - median).abs() { (k, j) } else { (j, k) };
-                first.get_or_insert((odd, other));
+                first.get_or_insert((k, j));
             }
         }
     }
-    if let Some((odd, other)) = first {
+    if let Some((k, j)) = first {
+        // Of the two, the one further from the DEM's median is the odd one.
+        let mut sorted = g.values.clone();
+        let mid = sorted.len() / 2;
+        let median = *sorted.select_nth_unstable_by(mid, f64::total_cmp).1;
+        let (odd, other) = if (g.values[k] - median).abs() >= (g.values[j] - median).abs() { (k, j) } else { (j, k) };
         return Err(format!(
             "{name}: {count} pair(s) of neighbouring cells differ by more than {limit} m, which no terrain does over a {cell} m cell; the first: {} holds {} m beside {} m: {hint}",
             at(odd),

@@ -620,10 +620,14 @@ impl<const D: usize> Simulation<D> {
 
     /// Fluid particles that have left the domain so far (over every rank).
     pub fn lost_particles(&self) -> usize {
-        match (&self.outflow, &self.domain) {
-            (None, _) => 0,
-            (Some(o), None) => o.lost(),
-            (Some(o), Some(d)) => mpi::sum_count((0..d.halo.n_owned).filter(|&i| o.is_lost(i)).count() as u64) as usize,
+        self.outflow.as_ref().map_or(0, |o| self.lost_particles_of(o))
+    }
+
+    /// `lost_particles` by `outflow` (under mpirun: the owned ones, over every rank).
+    fn lost_particles_of(&self, outflow: &Outflow<D>) -> usize {
+        match &self.domain {
+            None => outflow.lost(),
+            Some(d) => mpi::sum_count((0..d.halo.n_owned).filter(|&i| outflow.is_lost(i)).count() as u64) as usize,
         }
     }
 
@@ -898,9 +902,37 @@ impl<const D: usize> Simulation<D> {
 
     /// Post-step: particles that left the domain are frozen, with a warning.
     fn remove_outflow(&mut self, density: &DensityField, dt: f64) {
-        if let Some(mut out) = self.outflow.take() {
+        let Some(mut out) = self.outflow.take() else { return };
+        if self.domain.is_none() {
             self.post_step(&mut out, density, dt);
             self.outflow = Some(out);
+            return;
+        }
+        // Under mpirun each rank freezes its own particles and its ghosts, and its count
+        // would be its own: the warning counts the owned ones over every rank, said once.
+        let before = self.lost_particles_of(&out);
+        let mut ctx = PostStepContext {
+            particles: &mut self.particles,
+            neighbours: &self.neighbours,
+            kernel: &self.kernel,
+            rho0: self.rho0,
+            surface: &density.surface,
+            dt,
+            time: self.time + dt,
+        };
+        let _ = out.apply(&mut ctx);
+        let after = self.lost_particles_of(&out);
+        self.outflow = Some(out);
+        if after > before && self.warnings.len() < 20 {
+            let msg = format!(
+                "{} fluid particle(s) left the domain the walls span at t = {:.4} s and were frozen there ({after} in all)",
+                after - before,
+                self.time + dt
+            );
+            if mpi::rank() == 0 {
+                crate::errln!("warning: {msg}");
+            }
+            self.warnings.push(msg);
         }
     }
 

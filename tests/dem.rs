@@ -66,6 +66,13 @@ fn a_dem_run_writes_maps_on_the_dems_grid_that_gdal_places_and_exports() {
     let size = std::fs::metadata(&classic).unwrap().len() as f64 / 1e6;
     assert!((mb / size - 1.0).abs() < 0.05, "check says {line}; the live file holds {size:.2} MB");
     assert!(line.contains(&format!("for {frames} frames")), "{line}");
+    // GDAL 3.6 cannot open that live (CDF-5) file, as a run killed mid-way leaves it:
+    // `runout export` reads it, and its GeoTIFFs open in GDAL (docs/OUTPUT.md's recovery).
+    let live_tifs = tmp("live_tifs");
+    let _ = std::fs::remove_dir_all(&live_tifs);
+    ok(runout().args(["export", classic.to_str().unwrap(), "--geotiff", live_tifs.to_str().unwrap()]));
+    let t = Dataset::open(live_tifs.join("max_flow_depth.tif")).unwrap();
+    assert_eq!(t.raster_size(), (100, 30));
 
     // GDAL reads the maps with the DEM's geotransform and CRS.
     let dem = Dataset::open(common::case("dem_valley/valley.tif")).unwrap();

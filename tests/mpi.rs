@@ -289,6 +289,34 @@ fn one_process_commands_and_scene_errors_under_mpirun() {
     assert_eq!(e.matches("resolution.h_factor").count(), 1, "said once: {e}");
 }
 
+/// Particles leaving the domain on two ranks: each step's warning is said once, with
+/// the count over both ranks, and the last count is the summary's.
+#[test]
+fn outflow_warnings_under_mpirun_are_said_once_with_every_ranks_count() {
+    let scene = common::tmp("mpi", "spill.toml");
+    let text = std::fs::read_to_string(common::case("dam_break.toml")).unwrap();
+    // A layer across the whole tank with no floor: it falls out of the bottom on both
+    // ranks at once. (The Martin & Moyce reference block goes: its path is cases/'s.)
+    let text = text
+        .replace("max = [0.1, 0.1]", "max = [0.6, 0.1]")
+        .replace("sides = [\"left\", \"right\", \"bottom\"]", "sides = [\"left\", \"right\"]");
+    let text = text[..text.find("[reference]").unwrap()].replace("end = 0.31", "end = 0.2");
+    std::fs::write(&scene, text).unwrap();
+    let summary = common::tmp("mpi", "spill.json");
+    let o = mpirun(2).args(["run", scene.to_str().unwrap(), "-q", "--summary", summary.to_str().unwrap()]).output().unwrap();
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{e}");
+    let counts: Vec<u64> = e
+        .lines()
+        .filter(|l| l.contains("left the domain the walls span"))
+        .map(|l| l.rsplit_once('(').unwrap().1.split(" in all").next().unwrap().parse().unwrap())
+        .collect();
+    assert!(counts.len() >= 2, "the water falls out: {e}");
+    assert!(counts.windows(2).all(|w| w[1] > w[0]), "one warning a step, counted over both ranks: {counts:?}");
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    assert!(s["particles"]["lost"].as_u64().unwrap() >= *counts.last().unwrap(), "{counts:?} against {}", s["particles"]["lost"]);
+}
+
 /// `--dump-ppe` under mpirun saves one file per step, in global row order: the same
 /// system size as one process's at the same step (each rebuilding its preconditioner
 /// every step, so both eliminate the P = 0 rows), and it loads and solves on 1 rank.
