@@ -911,34 +911,29 @@ impl<const D: usize> Simulation<D> {
         // Under mpirun each rank freezes its own particles and its ghosts, and its count
         // would be its own: the warning counts the owned ones over every rank, said once.
         let before = self.lost_particles_of(&out);
-        let mut ctx = PostStepContext {
-            particles: &mut self.particles,
-            neighbours: &self.neighbours,
-            kernel: &self.kernel,
-            rho0: self.rho0,
-            surface: &density.surface,
-            dt,
-            time: self.time + dt,
-        };
-        let _ = out.apply(&mut ctx);
+        let _ = self.apply_post_step(&mut out, density, dt);
         let after = self.lost_particles_of(&out);
         self.outflow = Some(out);
-        if after > before && self.warnings.len() < 20 {
+        if after > before {
             let msg = format!(
                 "{} fluid particle(s) left the domain the walls span at t = {:.4} s and were frozen there ({after} in all)",
                 after - before,
                 self.time + dt
             );
-            if mpi::rank() == 0 {
-                crate::errln!("warning: {msg}");
-            }
-            self.warnings.push(msg);
+            self.warn_capped(msg, mpi::rank() == 0);
         }
     }
 
     /// Applies a post-step effect (taken out of `self` for the call); a warning it gives
     /// is printed and kept, up to 20.
     fn post_step(&mut self, effect: &mut dyn PostStep<D>, density: &DensityField, dt: f64) {
+        if let Some(msg) = self.apply_post_step(effect, density, dt) {
+            self.warn_capped(msg, true);
+        }
+    }
+
+    /// Applies a post-step effect and returns the warning it gives.
+    fn apply_post_step(&mut self, effect: &mut dyn PostStep<D>, density: &DensityField, dt: f64) -> Option<String> {
         let mut ctx = PostStepContext {
             particles: &mut self.particles,
             neighbours: &self.neighbours,
@@ -948,11 +943,17 @@ impl<const D: usize> Simulation<D> {
             dt,
             time: self.time + dt,
         };
-        if let Some(msg) = effect.apply(&mut ctx) {
-            if self.warnings.len() < 20 {
+        effect.apply(&mut ctx)
+    }
+
+    /// Keeps a warning of the step, up to 20, and prints it when `print` (a warning
+    /// counted over every rank is printed by rank 0 alone).
+    fn warn_capped(&mut self, msg: String, print: bool) {
+        if self.warnings.len() < 20 {
+            if print {
                 crate::errln!("warning: {msg}");
-                self.warnings.push(msg);
             }
+            self.warnings.push(msg);
         }
     }
 }

@@ -58,7 +58,7 @@ fn a_dem_run_writes_maps_on_the_dems_grid_that_gdal_places_and_exports() {
 
     // `runout check` estimates the live file's size: a classic copy of the output is it.
     let text = ok(runout().args(["check", scene.to_str().unwrap()]));
-    let line = text.lines().find(|l| l.starts_with("output")).unwrap();
+    let line = line(&text, "output");
     let mb: f64 = line.split("about ").nth(1).unwrap().split(" MB").next().unwrap().parse().unwrap();
     let classic = tmp("short_classic.nc");
     let frames = runout::output::netcdf::complete_frames(&netcdf::open(&out).unwrap());
@@ -285,6 +285,21 @@ fn a_shapefile_or_geopackage_release_in_another_crs_lays_out_as_the_geojson_does
     }
 }
 
+/// `runout check SCENE` refuses it in one exit-1 error (not a crash) holding each of `wants`.
+fn refused(scene: &Path, wants: &[&str]) {
+    let o = runout().args(["check", scene.to_str().unwrap()]).output().unwrap();
+    let e = String::from_utf8_lossy(&o.stderr).to_string();
+    assert_eq!(o.status.code(), Some(1), "a refusal, not a crash: {e}");
+    for w in wants {
+        assert!(e.contains(w), "{}: {w:?} not in {e}", scene.display());
+    }
+}
+
+/// The line of `text` that starts with `start`.
+fn line(text: &str, start: &str) -> String {
+    text.lines().find(|l| l.starts_with(start)).unwrap().to_string()
+}
+
 /// The shipped valley DEM's elevations (row-major, 100 x 30) and geotransform.
 fn valley() -> (Vec<f64>, [f64; 6], usize, usize) {
     let ds = Dataset::open(common::case("dem_valley/valley.tif")).unwrap();
@@ -324,15 +339,6 @@ fn rasters_as_gis_tools_export_them_are_read_right_or_refused() {
     let shipped = common::case("dem_valley/valley.tif").canonicalize().unwrap().display().to_string();
     let with_dem = |name: &str, dem: &Path| scene_with(name, |text| text.replace(&shipped, &dem.display().to_string()));
     let check = |scene: &Path| ok(runout().args(["check", scene.to_str().unwrap()]));
-    let refused = |scene: &Path, wants: &[&str]| {
-        let o = runout().args(["check", scene.to_str().unwrap()]).output().unwrap();
-        let e = String::from_utf8_lossy(&o.stderr).to_string();
-        assert_eq!(o.status.code(), Some(1), "a refusal, not a crash: {e}");
-        for w in wants {
-            assert!(e.contains(w), "{}: {w:?} not in {e}", scene.display());
-        }
-    };
-    let line = |text: &str, start: &str| text.lines().find(|l| l.starts_with(start)).unwrap().to_string();
     let base = check(&scene_with("raster_base.toml", |t| t));
     let elevations = |text: &str| line(text, "terrain").split("elevations ").nth(1).unwrap().to_string();
     assert_eq!(elevations(&base), "1001.09 to 1039.52 m", "{base}");
@@ -447,16 +453,7 @@ fn vector_files_and_pre_failure_rasters_as_users_bring_them() {
             t.replace(&release, &f).replace("depth_along = \"vertical\"\n", &format!("depth_along = \"vertical\"\n{extra}"))
         })
     };
-    let line = |text: &str, start: &str| text.lines().find(|l| l.starts_with(start)).unwrap().to_string();
     let base = ok(runout().args(["check", scene_with("vector_base.toml", |t| t).to_str().unwrap()]));
-    let refused = |scene: &Path, wants: &[&str]| {
-        let o = runout().args(["check", scene.to_str().unwrap()]).output().unwrap();
-        let e = String::from_utf8_lossy(&o.stderr).to_string();
-        assert_eq!(o.status.code(), Some(1), "a refusal, not a crash: {e}");
-        for w in wants {
-            assert!(e.contains(w), "{}: {w:?} not in {e}", scene.display());
-        }
-    };
 
     // A null and an empty geometry beside the release: skipped, each named.
     let p = tmp("with_nulls.geojson");

@@ -309,14 +309,27 @@ fn cut_short(src: &Path, dst: &Path, frames: usize) {
     assert_eq!(runout::output::netcdf::complete_frames(&f), frames);
 }
 
-#[test]
-fn a_frame_cut_short_is_never_read() {
-    let dir = folder("torn");
-    let (half, full) = (slope(&dir, 0.25, ""), slope(&dir, 0.5, ""));
+/// The slope run to 0.5 s (its scene and output) and the first half of it to 0.25 s,
+/// in `dir`: a reference and a file to restart from.
+fn reference_and_first_half(dir: &Path) -> (PathBuf, PathBuf, PathBuf) {
+    let (half, full) = (slope(dir, 0.25, ""), slope(dir, 0.5, ""));
     let reference = dir.join("reference.nc");
     assert!(runout().args(["run", s(&full), "-q", "--out", s(&reference)]).status().unwrap().success());
     let first = dir.join("first.nc");
     assert!(runout().args(["run", s(&half), "-q", "--out", s(&first)]).status().unwrap().success());
+    (full, reference, first)
+}
+
+/// The largest difference in x between two outputs' frame `k`, m.
+fn worst_x_at_frame(a: &Path, b: &Path, k: usize) -> f64 {
+    let x = |p: &Path| -> Vec<f64> { netcdf::open(p).unwrap().variable("x").unwrap().get_values((k, ..)).unwrap() };
+    x(a).iter().zip(&x(b)).map(|(p, q)| (p - q).abs()).fold(0.0, f64::max)
+}
+
+#[test]
+fn a_frame_cut_short_is_never_read() {
+    let dir = folder("torn");
+    let (full, reference, first) = reference_and_first_half(&dir);
     let torn = dir.join("torn.nc");
     cut_short(&first, &torn, 6);
     let torn_bytes = std::fs::read(&torn).unwrap();
@@ -333,9 +346,7 @@ fn a_frame_cut_short_is_never_read() {
     let (ta, tb): (Vec<f64>, Vec<f64>) =
         (a.variable("time").unwrap().get_values(..).unwrap(), b.variable("time").unwrap().get_values(..).unwrap());
     assert_eq!(ta, tb);
-    let (xa, xb): (Vec<f64>, Vec<f64>) =
-        (a.variable("x").unwrap().get_values((10, ..)).unwrap(), b.variable("x").unwrap().get_values((10, ..)).unwrap());
-    let worst = xa.iter().zip(&xb).map(|(p, q)| (p - q).abs()).fold(0.0, f64::max);
+    let worst = worst_x_at_frame(&reference, &resumed, 10);
     println!("restart from a file with a torn frame 6: frame 10 differs from the uninterrupted run by {worst:.2e} m");
     assert!(worst < 1e-6);
     // Into the same file: the torn frame is replaced.
@@ -349,11 +360,7 @@ fn a_restart_takes_the_last_whole_frame_and_says_which() {
     // A copy cut short or a full disk can leave a frame whose time is written but some
     // of whose data holds fill values: the restart read it and failed in the solver.
     let dir = folder("damaged");
-    let (half, full) = (slope(&dir, 0.25, ""), slope(&dir, 0.5, ""));
-    let reference = dir.join("reference.nc");
-    assert!(runout().args(["run", s(&full), "-q", "--out", s(&reference)]).status().unwrap().success());
-    let first = dir.join("first.nc");
-    assert!(runout().args(["run", s(&half), "-q", "--out", s(&first)]).status().unwrap().success());
+    let (full, reference, first) = reference_and_first_half(&dir);
     let damaged = dir.join("damaged.nc");
     runout::output::netcdf::rewrite(&first, &damaged, runout::output::netcdf::Format::Classic, 6, &[]).unwrap();
     let spoil = |frames: std::ops::Range<usize>| {
@@ -370,10 +377,7 @@ fn a_restart_takes_the_last_whole_frame_and_says_which() {
     let e = stderr(&o);
     assert!(o.status.success(), "{e}");
     assert!(e.contains("frame 4") && e.contains("t = 0.2") && e.contains("frame 5") && e.contains("damaged"), "says which: {e}");
-    let (a, b) = (netcdf::open(&reference).unwrap(), netcdf::open(&resumed).unwrap());
-    let (xa, xb): (Vec<f64>, Vec<f64>) =
-        (a.variable("x").unwrap().get_values((10, ..)).unwrap(), b.variable("x").unwrap().get_values((10, ..)).unwrap());
-    let worst = xa.iter().zip(&xb).map(|(p, q)| (p - q).abs()).fold(0.0, f64::max);
+    let worst = worst_x_at_frame(&reference, &resumed, 10);
     assert!(worst < 1e-6, "frame 10 differs from the uninterrupted run by {worst} m");
     // With no whole frame left, a refusal in one line.
     spoil(0..5);
