@@ -123,26 +123,39 @@ pub fn command(args: RunArgs) -> Result<std::process::ExitCode> {
         let json = serde_json::to_string_pretty(&sum)?;
         claim.write_all((json + "\n").as_bytes())?;
     }
+    // The outputs are whole: let go of them (their locks) and say how the run ended
+    // before PetscFinalize, which waits on every rank. mpirun sends SIGKILL one second
+    // after the SIGTERM it passes on.
+    let out_given = out_claim.as_ref().map(|c| c.given.clone());
     drop(dump_claim);
+    drop(summary_claim);
+    drop(out_claim);
     for o in &sum.petsc_options.unused {
         crate::errln!("warning: PETSc option {o} was given but not used");
     }
     if !quiet {
-        print_report(&sum, &origin, out_claim.as_ref().map(|c| c.given.as_path()));
+        print_report(&sum, &origin, out_given.as_deref());
     }
-    drop(opts);
-    crate::petsc::finalize()?;
-    match outcome {
-        Outcome::Completed => Ok(ExitCode::SUCCESS),
+    // Every rank ends the same way (a step's failure and an interruption are agreed over
+    // the ranks): rank 0 says so for all of them.
+    let code = match outcome {
+        Outcome::Completed => ExitCode::SUCCESS,
         Outcome::Failed(e) => {
-            crate::errln!("error: {e}");
-            Ok(ExitCode::FAILURE)
+            if root {
+                crate::errln!("error: {e}");
+            }
+            ExitCode::FAILURE
         }
         Outcome::Interrupted => {
-            crate::errln!("error: {}", sum.error.as_deref().unwrap_or("interrupted"));
-            Ok(ExitCode::from(130))
+            if root {
+                crate::errln!("error: {}", sum.error.as_deref().unwrap_or("interrupted"));
+            }
+            ExitCode::from(130)
         }
-    }
+    };
+    drop(opts);
+    crate::petsc::finalize()?;
+    Ok(code)
 }
 
 /// Sizes rayon's pool: `threads`, or the cores shared among the ranks on this machine.

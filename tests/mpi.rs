@@ -7,10 +7,15 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-/// `mpirun -n N runout run SCENE ARGS...`, with what CI needs to run it as root.
+/// `mpirun -n N runout`, with what CI needs to run it as root.
 fn mpirun(n: usize) -> Command {
+    mpirun_with(n, &[])
+}
+
+/// `mpirun` with its own options before the program.
+fn mpirun_with(n: usize, options: &[&str]) -> Command {
     let mut c = Command::new("mpirun");
-    c.args(["-n", &n.to_string(), "--oversubscribe"]);
+    c.args(["-n", &n.to_string(), "--oversubscribe"]).args(options);
     c.env("OMPI_ALLOW_RUN_AS_ROOT", "1").env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1");
     // No second copy of PETSc's signal handlers fighting over a Ctrl-C here.
     c.env("OMPI_MCA_rmaps_base_oversubscribe", "1");
@@ -393,4 +398,43 @@ fn saved_systems_load_and_solve_on_two_ranks() {
     assert!(amg2["residual_max"].as_f64().unwrap() < 1e-6, "{amg2}");
     let lu = row(&two, "richardson", "lu");
     assert!(lu["error"].is_null() && lu["residual_max"].as_f64().unwrap() < 1e-10, "{lu}");
+}
+
+/// SIGTERM to mpirun (a scheduler's or a user's stop): mpirun sends it on to the ranks
+/// after `odls_base_sigkill_timeout` (1 s by default; 3 s here, so that a loaded
+/// machine cannot turn the test into a race), and SIGKILL as long again after that. The ranks stop at the same step:
+/// one "interrupted" line, the summary written, the output closed (NetCDF-4, frames
+/// up to then) and its lock gone. mpirun itself exits 1 whatever the ranks return.
+#[test]
+fn sigterm_to_mpirun_stops_every_rank_cleanly() {
+    let nc = common::tmp("mpi", "sigterm.nc");
+    let json = nc.with_extension("json");
+    let lock = nc.with_file_name(".sigterm.nc.lock");
+    let child = mpirun_with(2, &["--mca", "odls_base_sigkill_timeout", "3"])
+        .args(["run", common::case("dam_break.toml").to_str().unwrap(), "-q", "--force", "--set", "time.end=60"])
+        .arg("--out")
+        .arg(&nc)
+        .arg("--summary")
+        .arg(&json)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let started = std::time::Instant::now();
+    while !lock.exists() && started.elapsed().as_secs() < 60 {
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    std::thread::sleep(std::time::Duration::from_secs(3));
+    let status = Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap();
+    assert!(status.success());
+    let out = child.wait_with_output().unwrap();
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert_eq!(e.matches("interrupted (SIGINT/SIGTERM)").count(), 1, "said once: {e}");
+    assert!(!lock.exists(), "the lock goes with the run");
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert!(s["error"].as_str().unwrap().contains("interrupted"), "{}", s["error"]);
+    let time = series(&nc, "time");
+    assert!(!time.is_empty() && *time.last().unwrap() < 60.0, "{time:?}");
+    assert!(netcdf::open(&nc).unwrap().root().is_some(), "closed normally: NetCDF-4");
+    println!("SIGTERM to mpirun: {} frames to t = {}, one interrupted line", time.len(), time.last().unwrap());
 }

@@ -50,6 +50,64 @@ pub struct Maps {
     /// Fluid volume on the map at the latest step, and the released volume, m^3.
     pub volume_on_map: f64,
     pub released_volume: f64,
+    /// The cells the latest step covered, and every cell covered since the start.
+    flow_window: Window,
+    touched: Window,
+}
+
+/// A rectangle of grid cells, rows and columns as half-open ranges (empty: start >= end).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Window {
+    pub rows: (usize, usize),
+    pub cols: (usize, usize),
+}
+
+impl Window {
+    pub const EMPTY: Window = Window { rows: (usize::MAX, 0), cols: (usize::MAX, 0) };
+
+    pub fn is_empty(&self) -> bool {
+        self.rows.0 >= self.rows.1 || self.cols.0 >= self.cols.1
+    }
+
+    fn len(&self) -> usize {
+        if self.is_empty() {
+            0
+        } else {
+            (self.rows.1 - self.rows.0) * (self.cols.1 - self.cols.0)
+        }
+    }
+
+    fn with(self, row: usize, col: usize) -> Window {
+        Window { rows: (self.rows.0.min(row), self.rows.1.max(row + 1)), cols: (self.cols.0.min(col), self.cols.1.max(col + 1)) }
+    }
+
+    fn union(self, o: Window) -> Window {
+        match (self.is_empty(), o.is_empty()) {
+            (_, true) => self,
+            (true, false) => o,
+            _ => Window {
+                rows: (self.rows.0.min(o.rows.0), self.rows.1.max(o.rows.1)),
+                cols: (self.cols.0.min(o.cols.0), self.cols.1.max(o.cols.1)),
+            },
+        }
+    }
+
+    /// Index of cell (row, col) within the window, row by row.
+    fn index(&self, row: usize, col: usize) -> usize {
+        (row - self.rows.0) * (self.cols.1 - self.cols.0) + col - self.cols.0
+    }
+
+    /// The grid indices (row-major, `width` columns) of the window's cells, row by row.
+    pub fn cells(self, width: usize) -> impl Iterator<Item = usize> {
+        let cols = self.cols;
+        let rows = if self.is_empty() { 0..0 } else { self.rows.0..self.rows.1 };
+        rows.flat_map(move |r| (cols.0..cols.1).map(move |c| r * width + c))
+    }
+
+    /// The window's part of a whole-grid array, row by row.
+    pub fn cut(self, width: usize, values: &[f64]) -> Vec<f64> {
+        self.cells(width).map(|k| values[k]).collect()
+    }
 }
 
 impl Maps {
@@ -82,6 +140,8 @@ impl Maps {
             arrival_time: vec![f64::NAN; n],
             volume_on_map: 0.0,
             released_volume,
+            flow_window: Window::EMPTY,
+            touched: Window::EMPTY,
         }
     }
 
@@ -123,53 +183,79 @@ impl Maps {
     /// Takes the state after a step: the flow depth now, and the envelopes. Under
     /// mpirun each rank spreads the particles it owns and the cells' sums and maxima are
     /// combined over the ranks (over the window of cells any rank touched), so every
-    /// rank holds the same maps (no particle is gathered).
+    /// rank holds the same maps (no particle is gathered). Only that window is worked
+    /// on (and the previous step's, whose depths go back to zero): a DEM of 10^7 cells
+    /// costs a step no more than one the size of the flow.
     pub fn update<const D: usize>(&mut self, sim: &Simulation<D>) {
         let p = &sim.particles;
-        let n = self.flow_depth.len();
-        let mut volume = vec![0.0; n];
-        let mut speed_volume = vec![0.0; n];
-        let mut pressure = vec![f64::NEG_INFINITY; n];
-        let mut cells = Vec::new();
-        let (mut lo, mut hi) = (n, 0);
+        let width = self.grid.width;
+        // Each particle's cells, one after another (particle i's run ends at ends[i]).
+        let (mut cells, mut ends, mut mine) = (Vec::new(), Vec::new(), Vec::new());
+        let mut footprint = Vec::new();
+        let mut local = Window::EMPTY;
         for i in 0..sim.owned_fluid() {
             if sim.is_lost(i) {
                 continue;
             }
-            self.footprint(p.x[i][0], p.x[i][1], &mut cells);
-            let s = p.v[i].norm();
-            for &(k, wgt) in &cells {
-                volume[k] += wgt * self.volume;
-                speed_volume[k] += wgt * self.volume * s;
-                pressure[k] = pressure[k].max(p.pressure[i]);
-                lo = lo.min(k);
-                hi = hi.max(k + 1);
+            self.footprint(p.x[i][0], p.x[i][1], &mut footprint);
+            for &(k, _) in &footprint {
+                local = local.with(k / width, k % width);
             }
+            cells.extend_from_slice(&footprint);
+            ends.push(cells.len());
+            mine.push(i);
         }
-        let mut window = [-(lo as f64), hi as f64];
-        sim.combine_over_ranks(&mut window, Op::Max);
-        let (lo, hi) = ((-window[0]) as usize, window[1] as usize);
-        if lo < hi {
-            let mut sums = [&volume[lo..hi], &speed_volume[lo..hi]].concat();
+        let mut bounds = [-(local.rows.0 as f64), local.rows.1 as f64, -(local.cols.0 as f64), local.cols.1 as f64];
+        sim.combine_over_ranks(&mut bounds, Op::Max);
+        let now = Window { rows: ((-bounds[0]) as usize, bounds[1] as usize), cols: ((-bounds[2]) as usize, bounds[3] as usize) };
+        // The previous step's depths, where this step's window does not reach them.
+        let before = std::mem::replace(&mut self.flow_window, now);
+        for k in before.cells(width) {
+            self.flow_depth[k] = 0.0;
+        }
+        self.touched = self.touched.union(now);
+        let m = now.len();
+        let mut volume = vec![0.0; m];
+        let mut speed_volume = vec![0.0; m];
+        let mut pressure = vec![f64::NEG_INFINITY; m];
+        let mut start = 0;
+        for (&i, &end) in mine.iter().zip(&ends) {
+            let s = p.v[i].norm();
+            for &(k, wgt) in &cells[start..end] {
+                let j = now.index(k / width, k % width);
+                volume[j] += wgt * self.volume;
+                speed_volume[j] += wgt * self.volume * s;
+                pressure[j] = pressure[j].max(p.pressure[i]);
+            }
+            start = end;
+        }
+        if m > 0 {
+            let mut sums = [&volume[..], &speed_volume[..]].concat();
             sim.combine_over_ranks(&mut sums, Op::Sum);
-            volume[lo..hi].copy_from_slice(&sums[..hi - lo]);
-            speed_volume[lo..hi].copy_from_slice(&sums[hi - lo..]);
-            sim.combine_over_ranks(&mut pressure[lo..hi], Op::Max);
+            volume.copy_from_slice(&sums[..m]);
+            speed_volume.copy_from_slice(&sums[m..]);
+            sim.combine_over_ranks(&mut pressure, Op::Max);
         }
         let area = self.grid.cell_area();
         self.volume_on_map = volume.iter().sum();
-        for k in 0..n {
-            let depth = volume[k] / area;
+        for (j, k) in now.cells(width).enumerate() {
+            let depth = volume[j] / area;
             self.flow_depth[k] = depth;
             if depth > 0.0 {
                 self.max_flow_depth[k] = self.max_flow_depth[k].max(depth);
-                self.max_speed[k] = self.max_speed[k].max(speed_volume[k] / volume[k]);
-                self.max_pressure[k] = self.max_pressure[k].max(pressure[k]);
+                self.max_speed[k] = self.max_speed[k].max(speed_volume[j] / volume[j]);
+                self.max_pressure[k] = self.max_pressure[k].max(pressure[j]);
             }
             if self.arrival_time[k].is_nan() && depth >= self.arrival_depth {
                 self.arrival_time[k] = sim.time;
             }
         }
+    }
+
+    /// The cells whose envelopes have changed since the maps were made (or restored):
+    /// outside it the maps hold what they started with.
+    pub fn touched(&self) -> Window {
+        self.touched
     }
 
     /// Carries the envelopes of an earlier part of the run (a restart) forward.

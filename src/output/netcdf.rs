@@ -68,6 +68,10 @@ pub struct FrameWriter {
     appended: bool,
     /// Lines added to the `history` attribute when the file is closed (restarts).
     history: Vec<String>,
+    /// This writer has written the maps over the run so far whole once: from then on
+    /// only the cells the flow has touched change (a 3,000 x 3,000 DEM's six such maps
+    /// were 430 MB rewritten at every frame).
+    maps_whole: bool,
     /// A lock on the live file's inode while frames go in (see `files::hold`).
     _held: Option<std::fs::File>,
 }
@@ -99,7 +103,17 @@ impl FrameWriter {
         // The open file follows the rename: frames go on into `path`.
         let held = crate::output::files::hold(&tmp).with_context(|| format!("cannot lock {}", tmp.display()))?;
         std::fs::rename(&tmp, path).with_context(|| format!("cannot move {} into place", path.display()))?;
-        Ok(FrameWriter { file, path: path.to_path_buf(), frames: 0, n, classic: true, appended: false, history: Vec::new(), _held: held })
+        Ok(FrameWriter {
+            file,
+            path: path.to_path_buf(),
+            frames: 0,
+            n,
+            classic: true,
+            appended: false,
+            history: Vec::new(),
+            maps_whole: false,
+            _held: held,
+        })
     }
 
     fn define<const D: usize>(
@@ -329,7 +343,7 @@ impl FrameWriter {
         }
         // Only NetCDF-4 files have a root group.
         let classic = file.root().is_none();
-        Ok(FrameWriter { file, path: path.to_path_buf(), frames, n, classic, appended: true, history, _held: held })
+        Ok(FrameWriter { file, path: path.to_path_buf(), frames, n, classic, appended: true, history, maps_whole: false, _held: held })
     }
 
     pub fn write_frame<const D: usize>(
@@ -351,14 +365,20 @@ impl FrameWriter {
                 }
                 bail!("no variable {}", var.name);
             };
-            let written = match ((var.value)(&source), var.shape) {
-                (Values::Array(data), Shape::Grid | Shape::Map) => v.put_values(&data, ..),
-                (Values::Array(data), Shape::MapFrame) => v.put_values(&data, (t, .., ..)),
-                (Values::Array(data), _) => v.put_values(&data, (t, ..)),
-                (Values::Scalar(x), _) => v.put_value(x, [t]),
+            let window = maps.map(|m| m.touched()).filter(|_| self.maps_whole);
+            let written = match ((var.value)(&source), var.shape, window) {
+                (_, Shape::Map, Some(w)) if w.is_empty() => Ok(()),
+                (Values::Array(data), Shape::Map, Some(w)) => {
+                    v.put_values(&w.cut(maps.map_or(0, |m| m.grid.width), &data), (w.rows.0..w.rows.1, w.cols.0..w.cols.1))
+                }
+                (Values::Array(data), Shape::Grid | Shape::Map, _) => v.put_values(&data, ..),
+                (Values::Array(data), Shape::MapFrame, _) => v.put_values(&data, (t, .., ..)),
+                (Values::Array(data), _, _) => v.put_values(&data, (t, ..)),
+                (Values::Scalar(x), _, _) => v.put_value(x, [t]),
             };
             written.with_context(|| format!("writing {}", var.name))?;
         }
+        self.maps_whole = maps.is_some();
         // The frame's time goes in last, after the rest is synced: it marks the frame complete.
         self.file.sync()?;
         self.file.variable_mut("time").context("no variable time")?.put_value(sim.time, [t])?;
