@@ -35,6 +35,7 @@ macro_rules! errln {
 pub mod bench;
 pub mod check;
 pub mod dem;
+pub mod ensemble;
 pub mod export;
 pub mod gis;
 pub mod layout;

@@ -16,6 +16,10 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Probabilistic run-out: an ensemble of runs with scene keys drawn from
+    /// distributions (Latin hypercube, random, factorial, one at a time), combined into
+    /// exceedance-probability maps; resumable, and runnable as a SLURM job array.
+    Ensemble(runout::ensemble::EnsembleArgs),
     /// Sensitivity sweep: run the scene and one-at-a-time variants, and print each
     /// variant's run-out change against the base (like the seed paper's Table 3).
     Sweep(runout::sweep::SweepArgs),
@@ -103,6 +107,7 @@ fn real_main() -> Result<ExitCode> {
         );
     }
     match cli.command {
+        Command::Ensemble(args) => runout::ensemble::command(args),
         Command::Sweep(args) => runout::sweep::command(args),
         Command::Solvers(args) => runout::solvers::command(args),
         Command::Bench(args) => runout::bench::command(args),

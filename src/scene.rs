@@ -1530,6 +1530,25 @@ fn parse_message(e: &toml::de::Error, text: &str) -> String {
     }
 }
 
+/// Makes every file path of a scene document (`PATH_KEYS`) absolute
+/// against `base`, where the scene file lies.
+pub fn absolute_paths(doc: &mut toml::Value, base: &Path) {
+    for key in PATH_KEYS {
+        let (table, field) = key.rsplit_once('.').expect("a path key names its table");
+        let targets: Vec<&mut toml::Value> = match table.strip_suffix("[]") {
+            Some(array) => doc.get_mut(array).and_then(|a| a.as_array_mut()).map(|a| a.iter_mut().collect()).unwrap_or_default(),
+            None => doc.get_mut(table).into_iter().collect(),
+        };
+        for t in targets {
+            if let Some(p) = t.get_mut(field) {
+                if let Some(s) = p.as_str() {
+                    *p = toml::Value::String(base.join(s).display().to_string());
+                }
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -96,7 +96,7 @@ pub fn run(scene: &Path, variations: &[Variation], jobs: usize, dx: Option<f64>,
     // (a bare scene name's folder is the current one).
     let folder = scene.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
     let base_dir = folder.canonicalize().with_context(|| format!("cannot resolve the folder of {}", scene.display()))?;
-    absolute_paths(&mut doc, &base_dir);
+    crate::scene::absolute_paths(&mut doc, &base_dir);
     if let Some(dx) = dx {
         if !(dx.is_finite() && dx > 0.0) {
             bail!("--dx must be a positive length in m, got {dx}");
@@ -165,25 +165,6 @@ pub fn run(scene: &Path, variations: &[Variation], jobs: usize, dx: Option<f64>,
     }
     let _ = std::fs::remove_dir_all(&dir);
     Ok(rows.into_iter().map(|r| r.unwrap()).collect())
-}
-
-/// Makes every file path of a scene document (`crate::scene::PATH_KEYS`) absolute
-/// against `base`, where the scene file lies.
-fn absolute_paths(doc: &mut toml::Value, base: &Path) {
-    for key in crate::scene::PATH_KEYS {
-        let (table, field) = key.rsplit_once('.').expect("a path key names its table");
-        let targets: Vec<&mut toml::Value> = match table.strip_suffix("[]") {
-            Some(array) => doc.get_mut(array).and_then(|a| a.as_array_mut()).map(|a| a.iter_mut().collect()).unwrap_or_default(),
-            None => doc.get_mut(table).into_iter().collect(),
-        };
-        for t in targets {
-            if let Some(p) = t.get_mut(field) {
-                if let Some(s) = p.as_str() {
-                    *p = toml::Value::String(base.join(s).display().to_string());
-                }
-            }
-        }
-    }
 }
 
 /// The table: variant, run-out, change against the base, wall time.

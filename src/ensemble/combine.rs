@@ -1,0 +1,378 @@
+//! The ensemble output: every finished member's envelopes, cell by cell, as
+//! exceedance probabilities, means and quantiles, with each member's values, status
+//! and summary figures along a `member` dimension. CF-1.8 NetCDF-4 on the members' own
+//! grid (the DEM's, with its CRS; or the profile's bins in 2D).
+//!
+//! The probability of a field at a threshold is the fraction of the finished members
+//! whose envelope there exceeds it (strictly: AvaFrame's `peakVar > peakLim`). Members
+//! that failed or have not run are left out of every statistic and counted, each with
+//! why, in `member_status` and `member_error`.
+
+use super::{finished, member_path, read_manifest, Manifest};
+use crate::output::files::temp_beside;
+use anyhow::{bail, Context, Result};
+use std::path::Path;
+
+/// Quantiles written for every field (and the arrival time).
+pub const QUANTILES: [f64; 3] = [0.05, 0.5, 0.95];
+
+/// Summary figures carried per member: (name in the summary, in its `map` entry).
+const FIGURES: &[(&str, &str, &str)] = &[
+    ("runout_m", "", "m"),
+    ("toe_travel_m", "", "m"),
+    ("reached_area_m2", "map", "m2"),
+    ("deposit_volume_m3", "map", "m3"),
+    ("farthest_reach_m", "map", "m"),
+    ("mass_centre_travel_m", "map", "m"),
+];
+
+/// A member's state in the output (`member_status`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Status {
+    Finished = 0,
+    Failed = 1,
+    NotRun = 2,
+}
+
+/// The members' grid: its dimensions and the coordinate variables on them.
+struct GridShape {
+    dims: Vec<(String, usize)>,
+    cells: usize,
+}
+
+/// Builds `DIR/ensemble.nc` from the finished members; returns the report's lines.
+pub fn combine(dir: &Path) -> Result<String> {
+    let m = read_manifest(dir)?;
+    let mut status = vec![Status::NotRun; m.members];
+    let mut errors = vec![String::new(); m.members];
+    for k in 0..m.members {
+        if finished(dir, k) {
+            status[k] = Status::Finished;
+        } else if let Ok(why) = std::fs::read_to_string(member_path(dir, k, "failed")) {
+            status[k] = Status::Failed;
+            errors[k] = why.trim().to_string();
+        } else {
+            errors[k] = "not run (or stopped before it ended)".into();
+        }
+    }
+    let done: Vec<usize> = (0..m.members).filter(|&k| status[k] == Status::Finished).collect();
+    let Some(&first) = done.first() else {
+        bail!(
+            "no member of the ensemble in {} has finished ({} failed, {} not run); see members/*.failed and *.log",
+            dir.display(),
+            count(&status, Status::Failed),
+            count(&status, Status::NotRun)
+        );
+    };
+    let first_file = member_path(dir, first, "nc");
+    let grid = grid_of(&first_file)?;
+    let fields: Vec<&(String, Vec<f64>)> = m.thresholds.iter().collect();
+    // Every finished member's envelopes, field by field: values[field][member][cell].
+    let mut values: Vec<Vec<Vec<f64>>> = vec![Vec::with_capacity(done.len()); fields.len()];
+    let mut arrival: Vec<Vec<f64>> = Vec::new();
+    let mut has_arrival = true;
+    for &k in &done {
+        let path = member_path(dir, k, "nc");
+        let f = netcdf::open(&path).with_context(|| format!("cannot open member {k}'s output {}", path.display()))?;
+        let g = grid_of(&path)?;
+        if g.dims != grid.dims {
+            bail!(
+                "member {k}'s output {} is on a grid {:?}, member {first}'s on {:?}: not one ensemble",
+                path.display(),
+                g.dims,
+                grid.dims
+            );
+        }
+        for (j, (name, _)) in fields.iter().enumerate() {
+            let v = f.variable(name).with_context(|| format!("member {k}'s output {} has no {name}", path.display()))?;
+            values[j].push(v.get_values::<f64, _>(..)?);
+        }
+        match f.variable("arrival_time") {
+            Some(v) if has_arrival => arrival.push(v.get_values::<f64, _>(..)?),
+            _ => has_arrival = false,
+        }
+    }
+    let out = dir.join("ensemble.nc");
+    let tmp = temp_beside(&out, "partial");
+    let written = write(&tmp, &m, &first_file, &grid, &fields, &values, has_arrival.then_some(&arrival), &status, &errors, dir);
+    if let Err(e) = written {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(e);
+    }
+    std::fs::rename(&tmp, &out).with_context(|| format!("cannot move {} over {}", tmp.display(), out.display()))?;
+    let mut report = format!(
+        "combined   {} of {} members finished, {} failed, {} not run -> {}",
+        done.len(),
+        m.members,
+        count(&status, Status::Failed),
+        count(&status, Status::NotRun),
+        out.display()
+    );
+    for (k, e) in errors.iter().enumerate().filter(|(k, _)| status[*k] == Status::Failed) {
+        report.push_str(&format!("\nfailed     member {k}: {e}"));
+    }
+    let area = cell_area(&first_file, &grid);
+    for (j, (name, thresholds)) in fields.iter().enumerate() {
+        for &t in thresholds {
+            let p = exceedance(&values[j], t);
+            let [a05, a50, a95] = [0.05, 0.5, 0.95].map(|q| p.iter().filter(|&&x| x >= q).count() as f64 * area);
+            let (what, unit) = if grid.dims.len() == 2 { ("area", "m^2") } else { ("length", "m") };
+            report.push_str(&format!("\n{what:<10} where P({name} > {t}) >= 0.05 / 0.5 / 0.95: {a05:.0} / {a50:.0} / {a95:.0} {unit}"));
+        }
+    }
+    Ok(report)
+}
+
+fn count(status: &[Status], s: Status) -> usize {
+    status.iter().filter(|&&x| x == s).count()
+}
+
+/// The fraction of members whose value exceeds `t`, cell by cell.
+pub fn exceedance(members: &[Vec<f64>], t: f64) -> Vec<f64> {
+    let n = members.len() as f64;
+    let cells = members.first().map_or(0, |m| m.len());
+    (0..cells).map(|c| members.iter().filter(|m| m[c] > t).count() as f64 / n).collect()
+}
+
+/// Quantile q of the members' values at each cell (linear between order statistics,
+/// Hyndman & Fan's type 7, numpy's default). NaN values (never arrived) count as +inf;
+/// a quantile that falls on them is NaN.
+pub fn quantiles(members: &[Vec<f64>], q: f64) -> Vec<f64> {
+    let cells = members.first().map_or(0, |m| m.len());
+    let mut column = Vec::with_capacity(members.len());
+    (0..cells)
+        .map(|c| {
+            column.clear();
+            column.extend(members.iter().map(|m| if m[c].is_nan() { f64::INFINITY } else { m[c] }));
+            column.sort_by(f64::total_cmp);
+            let h = (column.len() - 1) as f64 * q;
+            let (lo, hi) = (column[h.floor() as usize], column[h.ceil() as usize]);
+            let v = if lo == hi { lo } else { lo + (h - h.floor()) * (hi - lo) };
+            if v.is_finite() {
+                v
+            } else {
+                f64::NAN
+            }
+        })
+        .collect()
+}
+
+fn mean(members: &[Vec<f64>]) -> Vec<f64> {
+    let cells = members.first().map_or(0, |m| m.len());
+    (0..cells).map(|c| members.iter().map(|m| m[c]).sum::<f64>() / members.len() as f64).collect()
+}
+
+/// The grid of a member's maps: (northing, easting) over a DEM, (distance) in 2D.
+fn grid_of(path: &Path) -> Result<GridShape> {
+    let f = netcdf::open(path).with_context(|| format!("cannot open {}", path.display()))?;
+    let names: &[&str] = if f.dimension("easting").is_some() { &["northing", "easting"] } else { &["distance"] };
+    let mut dims = Vec::new();
+    for n in names {
+        let d = f
+            .dimension(n)
+            .with_context(|| format!("{} has no {n} dimension: not a runout output with maps or a profile", path.display()))?;
+        dims.push((n.to_string(), d.len()));
+    }
+    let cells = dims.iter().map(|d| d.1).product();
+    Ok(GridShape { dims, cells })
+}
+
+/// A cell's area (DEM) or a bin's length (profile), from the coordinates.
+fn cell_area(path: &Path, grid: &GridShape) -> f64 {
+    let step = |name: &str| -> f64 {
+        netcdf::open(path)
+            .ok()
+            .and_then(|f| f.variable(name).and_then(|v| v.get_values::<f64, _>(..).ok()))
+            .filter(|v| v.len() > 1)
+            .map_or(1.0, |v| (v[1] - v[0]).abs())
+    };
+    grid.dims.iter().map(|(n, _)| step(n)).product()
+}
+
+#[allow(clippy::too_many_arguments)]
+fn write(
+    tmp: &Path,
+    m: &Manifest,
+    first: &Path,
+    grid: &GridShape,
+    fields: &[&(String, Vec<f64>)],
+    values: &[Vec<Vec<f64>>],
+    arrival: Option<&Vec<Vec<f64>>>,
+    status: &[Status],
+    errors: &[String],
+    dir: &Path,
+) -> Result<()> {
+    let src = netcdf::open(first)?;
+    let mut f = netcdf::create(tmp).with_context(|| format!("cannot create {}", tmp.display()))?;
+    f.add_attribute("Conventions", "CF-1.8")?;
+    f.add_attribute("title", format!("runout ensemble of {}: exceedance probabilities of the members' envelopes", m.scene).as_str())?;
+    f.add_attribute("source", format!("runout {}", env!("CARGO_PKG_VERSION")).as_str())?;
+    f.add_attribute("ensemble_method", format!("{:?}", m.method).to_lowercase().as_str())?;
+    f.add_attribute("ensemble_samples", m.samples as i64)?;
+    f.add_attribute("ensemble_seed", m.seed as i64)?;
+    f.add_attribute("members", m.members as i64)?;
+    f.add_attribute("members_finished", count(status, Status::Finished) as i64)?;
+    f.add_attribute("members_failed", count(status, Status::Failed) as i64)?;
+    f.add_attribute("members_not_run", count(status, Status::NotRun) as i64)?;
+    f.add_attribute("varied", m.varied.iter().map(|v| format!("{} ~ {}", v.key, v.distribution)).collect::<Vec<_>>().join("; ").as_str())?;
+    f.add_attribute("history", format!("runout ensemble --combine {}", dir.display()).as_str())?;
+    for (name, len) in &grid.dims {
+        f.add_dimension(name, *len)?;
+    }
+    f.add_dimension("member", m.members)?;
+    f.add_dimension("quantile", QUANTILES.len())?;
+    let grid_dims: Vec<&str> = grid.dims.iter().map(|d| d.0.as_str()).collect();
+    // Layer i of a (layer, grid...) variable.
+    let layer = |i: usize| -> netcdf::Extents {
+        let mut e = vec![netcdf::Extent::from(i)];
+        e.extend(grid.dims.iter().map(|_| netcdf::Extent::from(..)));
+        e.into()
+    };
+    let georef = src.variable("crs").is_some();
+    // The grid's coordinates, the CRS, and the terrain, as the members have them.
+    let mut copies: Vec<&str> = grid_dims.clone();
+    copies.extend(
+        ["x", "y", "crs", "bed_elevation", "bed"]
+            .iter()
+            .filter(|n| src.variable(n).is_some_and(|v| v.dimensions().iter().all(|d| grid_dims.contains(&d.name().as_str())))),
+    );
+    for name in &copies {
+        let v = src.variable(name).expect("listed above");
+        let dims: Vec<String> = v.dimensions().iter().map(|d| d.name()).collect();
+        let dims: Vec<&str> = dims.iter().map(String::as_str).collect();
+        // The grid mapping is a scalar whose value means nothing, its attributes everything.
+        let mut o = if dims.is_empty() { f.add_variable::<i32>(name, &dims)? } else { f.add_variable::<f64>(name, &dims)? };
+        for a in v.attributes() {
+            o.put_attribute(a.name(), a.value()?)?;
+        }
+        if dims.is_empty() {
+            continue;
+        }
+        o.put_values(&v.get_values::<f64, _>(..)?, ..)?;
+    }
+    {
+        let mut q = f.add_variable::<f64>("quantile", &["quantile"])?;
+        q.put_attribute("long_name", "probability level of the quantiles over the members")?;
+        q.put_attribute("units", "1")?;
+        q.put_values(&QUANTILES, ..)?;
+    }
+    let on_grid = |v: &mut netcdf::VariableMut, long: &str, units: &str| -> Result<()> {
+        v.put_attribute("long_name", long)?;
+        v.put_attribute("units", units)?;
+        if georef {
+            v.put_attribute("grid_mapping", "crs")?;
+        }
+        if grid.dims.len() == 2 {
+            v.set_compression(4, true)?;
+        }
+        Ok(())
+    };
+    for (j, (name, thresholds)) in fields.iter().enumerate() {
+        let units = src.variable(name).and_then(|v| v.attribute_value("units").and_then(|a| a.ok())).map(|a| match a {
+            netcdf::AttributeValue::Str(s) => s,
+            _ => String::new(),
+        });
+        let units = units.unwrap_or_default();
+        let tdim = format!("threshold_{name}");
+        f.add_dimension(&tdim, thresholds.len())?;
+        {
+            let mut t = f.add_variable::<f64>(&tdim, &[&tdim])?;
+            t.put_attribute("long_name", format!("exceedance thresholds of {name}").as_str())?;
+            t.put_attribute("units", units.as_str())?;
+            t.put_values(thresholds, ..)?;
+        }
+        let mut dims = vec![tdim.as_str()];
+        dims.extend(&grid_dims);
+        let mut p = f.add_variable::<f64>(&format!("{name}_exceedance_probability"), &dims)?;
+        on_grid(&mut p, &format!("fraction of the finished members whose {name} exceeds the threshold"), "1")?;
+        for (t, &th) in thresholds.iter().enumerate() {
+            p.put_values(&exceedance(&values[j], th), layer(t))?;
+        }
+        let mut v = f.add_variable::<f64>(&format!("{name}_mean"), &grid_dims)?;
+        on_grid(&mut v, &format!("mean of {name} over the finished members"), &units)?;
+        v.put_values(&mean(&values[j]), ..)?;
+        let mut dims = vec!["quantile"];
+        dims.extend(&grid_dims);
+        let mut v = f.add_variable::<f64>(&format!("{name}_quantile"), &dims)?;
+        on_grid(&mut v, &format!("quantiles of {name} over the finished members"), &units)?;
+        for (i, &q) in QUANTILES.iter().enumerate() {
+            v.put_values(&quantiles(&values[j], q), layer(i))?;
+        }
+    }
+    if let Some(a) = arrival {
+        let mut dims = vec!["quantile"];
+        dims.extend(&grid_dims);
+        let mut v = f.add_variable::<f64>("arrival_time_quantile", &dims)?;
+        on_grid(
+            &mut v,
+            "quantiles of the arrival time over the finished members (a member the flow never reached counts as arriving never)",
+            "s",
+        )?;
+        v.put_attribute("_FillValue", f64::NAN)?;
+        for (i, &q) in QUANTILES.iter().enumerate() {
+            v.put_values(&quantiles(a, q), layer(i))?;
+        }
+    }
+    // Each member: its values, status and why, and its summary figures.
+    for (j, var) in m.varied.iter().enumerate() {
+        let mut v = f.add_variable::<f64>(&format!("member_{}", safe(&var.key)), &["member"])?;
+        v.put_attribute("long_name", format!("the member's {}", var.key).as_str())?;
+        v.put_attribute("scene_key", var.key.as_str())?;
+        v.put_attribute("distribution", var.distribution.as_str())?;
+        v.put_values(&m.values.iter().map(|x| x[j]).collect::<Vec<_>>(), ..)?;
+    }
+    {
+        let mut v = f.add_variable::<i32>("member_status", &["member"])?;
+        v.put_attribute("long_name", "how the member's run ended")?;
+        v.put_attribute("flag_values", vec![0i32, 1, 2])?;
+        v.put_attribute("flag_meanings", "finished failed not_run")?;
+        v.put_values(&status.iter().map(|s| *s as i32).collect::<Vec<_>>(), ..)?;
+    }
+    {
+        let mut v = f.add_string_variable("member_error", &["member"])?;
+        v.put_attribute("long_name", "why the member did not finish (empty when it did)")?;
+        for (k, e) in errors.iter().enumerate() {
+            v.put_string(if status[k] == Status::Finished { "" } else { e }, [k])?;
+        }
+    }
+    let summaries: Vec<Option<serde_json::Value>> = (0..m.members)
+        .map(|k| (status[k] == Status::Finished).then(|| crate::run::read_summary(&member_path(dir, k, "json"))).flatten())
+        .collect();
+    for (name, table, units) in FIGURES {
+        let pick = |s: &serde_json::Value| if table.is_empty() { s[name].as_f64() } else { s[table][name].as_f64() };
+        if !summaries.iter().flatten().any(|s| pick(s).is_some()) {
+            continue;
+        }
+        let mut v = f.add_variable::<f64>(&format!("member_{name}"), &["member"])?;
+        v.put_attribute("long_name", format!("the member's {name} (its summary's)").as_str())?;
+        v.put_attribute("units", *units)?;
+        v.put_attribute("_FillValue", f64::NAN)?;
+        v.put_values(&summaries.iter().map(|s| s.as_ref().and_then(pick).unwrap_or(f64::NAN)).collect::<Vec<_>>(), ..)?;
+    }
+    let _ = grid.cells;
+    f.close()?;
+    Ok(())
+}
+
+/// A scene key as part of a variable name: `release[0].depth` -> `release_0_depth`.
+fn safe(key: &str) -> String {
+    let s: String = key.chars().map(|c| if c.is_ascii_alphanumeric() { c } else { '_' }).collect();
+    s.split('_').filter(|p| !p.is_empty()).collect::<Vec<_>>().join("_")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quantiles_and_exceedance_of_a_column() {
+        let members: Vec<Vec<f64>> = [1.0, 2.0, 3.0, 4.0, f64::NAN].iter().map(|&v| vec![v]).collect();
+        assert_eq!(quantiles(&members[..4], 0.5), vec![2.5]);
+        assert_eq!(quantiles(&members[..4], 0.05), vec![1.15]);
+        assert!(quantiles(&members, 0.95)[0].is_nan(), "a quantile on a member that never arrived");
+        assert_eq!(quantiles(&members, 0.5), vec![3.0]);
+        assert_eq!(exceedance(&members[..4], 2.0), vec![0.5]);
+        assert_eq!(exceedance(&members[..4], 4.0), vec![0.0]);
+        assert_eq!(safe("release[0].depth"), "release_0_depth");
+    }
+}

@@ -1,0 +1,617 @@
+//! Probabilistic run-out: an ensemble of whole runs whose scene keys are drawn from
+//! distributions, gathered into exceedance-probability maps (AvaFrame's probAna,
+//! r.avaflow's impact indicator index).
+//!
+//! An ensemble lives in one folder:
+//! - `ensemble.json`: what it is (the scene, the varied keys and their distributions,
+//!   the design, N, the seed, the thresholds). A second command naming the folder
+//!   continues it only when this is the same; otherwise it is refused.
+//! - `samples.csv`: every member's values, written before any run starts.
+//! - `members/mNNNN.toml`: each member's scene (the base scene, every path absolute,
+//!   the member's values set); `mNNNN.nc`, `mNNNN.json`, `mNNNN.log`: its run;
+//!   `mNNNN.done`: written once the run has completed, holding the scene it ran. A
+//!   member counts as finished only when that scene is the member's.
+//! - `ensemble.nc`: the combined maps (see `combine`).
+//!
+//! Each member runs as `runout ensemble --member K --out DIR` (under mpirun with
+//! `--ranks`): `--jobs` processes of it locally, or one SLURM array task each
+//! (`--emit-slurm`). `--combine DIR` builds `ensemble.nc` from whatever has finished.
+
+pub mod combine;
+pub mod sampling;
+
+use crate::output::files::{write_atomic, OutputDir};
+use crate::petsc::mpi;
+use crate::run::INTERRUPTED;
+use anyhow::{bail, Context, Result};
+use sampling::{Method, VarySpec};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::atomic::Ordering;
+
+/// `runout ensemble`'s command line.
+#[derive(Debug, clap::Args)]
+pub struct EnsembleArgs {
+    /// Scene file (TOML).
+    #[arg(required_unless_present_any = ["combine", "member"])]
+    pub scene: Option<PathBuf>,
+    /// The ensemble's folder (created): samples, members' runs, ensemble.nc.
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// A scene key and its distribution, e.g. fluid.rheology.cohesion=uniform(500,2000),
+    /// fluid.rheology.friction_deg=normal(25,3), fluid.rheology.viscosity=loguniform(10,1000),
+    /// release[0].depth=percent(20); repeatable (the keys vary jointly).
+    #[arg(long = "vary", value_name = "KEY=DISTRIBUTION")]
+    pub vary: Vec<String>,
+    /// N: members (lhs, random), levels per key (factorial: N^K members; oat: K N).
+    #[arg(long, default_value_t = 40)]
+    pub samples: usize,
+    /// Seed of the draws: the same seed gives the same samples, byte for byte.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    #[arg(long, value_enum, default_value_t = Method::Lhs)]
+    pub method: Method,
+    /// Members run at once on this machine.
+    #[arg(long, default_value_t = 1)]
+    pub jobs: usize,
+    /// MPI ranks per member (each member under `mpirun -n RANKS`).
+    #[arg(long, default_value_t = 1)]
+    pub ranks: usize,
+    /// Exceedance thresholds of a field, FIELD=V,V,... (max_flow_depth m, max_pressure
+    /// Pa, max_speed m/s, deposit_thickness m); repeatable. Defaults: depth 0.1 m
+    /// (r.avaflow), pressure 1 kPa (AvaFrame) and 10 kPa (r.avaflow), speed 1 m/s,
+    /// deposit 0.1 m.
+    #[arg(long = "threshold", value_name = "FIELD=V,V")]
+    pub thresholds: Vec<String>,
+    /// Override a scene value for every member, KEY=VALUE in TOML; repeatable.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Prepare the ensemble in DIR and write DIR/ensemble.sbatch, a SLURM job array of
+    /// one member per task, instead of running it here.
+    #[arg(long, value_name = "DIR")]
+    pub emit_slurm: Option<PathBuf>,
+    /// Build DIR/ensemble.nc from the members that have finished, wherever they ran.
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["scene", "vary", "member", "emit_slurm"])]
+    pub combine: Option<PathBuf>,
+    /// Run member K of the ensemble in --out (what each local job and SLURM task runs).
+    #[arg(long, value_name = "K", requires = "out", conflicts_with_all = ["scene", "vary", "emit_slurm"])]
+    pub member: Option<usize>,
+    /// Start the ensemble in --out afresh even if it holds another one.
+    #[arg(long)]
+    pub force: bool,
+    /// PETSc options for every member, after `--`.
+    #[arg(last = true, value_name = "PETSC_OPTIONS")]
+    pub petsc: Vec<String>,
+}
+
+/// What an ensemble is: two commands naming the same folder continue one ensemble
+/// only when these are equal.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    pub format: String,
+    /// The scene file, and the scene as every member starts from it (paths absolute,
+    /// --set applied).
+    pub scene: String,
+    pub base_scene: String,
+    pub varied: Vec<Varied>,
+    pub method: Method,
+    pub samples: usize,
+    pub seed: u64,
+    pub members: usize,
+    pub ranks: usize,
+    pub thresholds: Vec<(String, Vec<f64>)>,
+    pub petsc: Vec<String>,
+    /// Each member's values, in `varied` order.
+    pub values: Vec<Vec<f64>>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Varied {
+    pub key: String,
+    pub given: String,
+    pub distribution: String,
+    /// The scene's own value (what a one-at-a-time design keeps).
+    pub scene_value: Option<f64>,
+}
+
+const FORMAT: &str = "runout-ensemble-1";
+const MANIFEST: &str = "ensemble.json";
+
+/// The fields an ensemble maps, with their default thresholds.
+pub const FIELDS: &[(&str, &[f64])] =
+    &[("max_flow_depth", &[0.1]), ("max_pressure", &[1.0e3, 1.0e4]), ("max_speed", &[1.0]), ("deposit_thickness", &[0.1])];
+
+pub fn command(args: EnsembleArgs) -> Result<ExitCode> {
+    if let Some(dir) = &args.combine {
+        refuse_mpi("--combine")?;
+        let report = combine::combine(dir)?;
+        crate::outln!("{report}");
+        return Ok(ExitCode::SUCCESS);
+    }
+    if let Some(k) = args.member {
+        return run_member(args.out.as_deref().expect("clap requires --out"), k, &args.petsc);
+    }
+    refuse_mpi("")?;
+    let dir = match (&args.out, &args.emit_slurm) {
+        (Some(o), Some(s)) if o != s => bail!("--out {} and --emit-slurm {} name two folders; give one", o.display(), s.display()),
+        (Some(d), _) | (None, Some(d)) => d.clone(),
+        (None, None) => bail!("give the ensemble's folder with --out DIR (or --emit-slurm DIR)"),
+    };
+    let manifest = plan(&args)?;
+    let _dir = prepare(&dir, &manifest, args.force)?;
+    crate::outln!(
+        "ensemble   {} members ({:?}, N = {}, seed {}) of {} in {}; samples in {}",
+        manifest.members,
+        manifest.method,
+        manifest.samples,
+        manifest.seed,
+        manifest.scene,
+        dir.display(),
+        dir.join("samples.csv").display()
+    );
+    if args.emit_slurm.is_some() {
+        let script = slurm_script(&dir, &manifest)?;
+        write_atomic(&dir.join("ensemble.sbatch"), script.as_bytes())
+            .with_context(|| format!("cannot write {}", dir.join("ensemble.sbatch").display()))?;
+        crate::outln!("slurm      sbatch {}; then runout ensemble --combine {}", dir.join("ensemble.sbatch").display(), dir.display());
+        return Ok(ExitCode::SUCCESS);
+    }
+    crate::run::catch_interrupts()?;
+    let interrupted = run_members(&dir, &manifest, args.jobs)?;
+    if interrupted {
+        let done = (0..manifest.members).filter(|&k| finished(&dir, k)).count();
+        crate::errln!(
+            "error: interrupted with {done} of {} members finished; the same command (or --combine {}) goes on from them",
+            manifest.members,
+            dir.display()
+        );
+        return Ok(ExitCode::from(130));
+    }
+    let report = combine::combine(&dir)?;
+    crate::outln!("{report}");
+    Ok(ExitCode::SUCCESS)
+}
+
+fn refuse_mpi(what: &str) -> Result<()> {
+    if mpi::launch_size() > 1 {
+        bail!(
+            "`runout ensemble{}` runs on one process: run it without mpirun (--ranks runs each member under mpirun)",
+            if what.is_empty() { String::new() } else { format!(" {what}") }
+        );
+    }
+    Ok(())
+}
+
+/// The ensemble the command line describes: the base scene, the distributions, the
+/// samples. Nothing is written.
+pub fn plan(args: &EnsembleArgs) -> Result<Manifest> {
+    let scene = args.scene.as_ref().context("give the scene file")?;
+    if args.vary.is_empty() {
+        bail!("give at least one --vary KEY=DISTRIBUTION");
+    }
+    if args.samples == 0 {
+        bail!("--samples must be at least 1");
+    }
+    if args.jobs == 0 || args.ranks == 0 {
+        bail!("--jobs and --ranks must be at least 1");
+    }
+    // The scene as read with --set, then every path absolute: members run elsewhere.
+    let (_, text) = crate::scene::Scene::from_file_with(scene, &args.set)?;
+    let mut doc: toml::Value = toml::from_str(&text).with_context(|| format!("{} is not valid TOML", scene.display()))?;
+    let folder = scene.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let base = folder.canonicalize().with_context(|| format!("cannot resolve the folder of {}", scene.display()))?;
+    crate::scene::absolute_paths(&mut doc, &base);
+    let specs = args.vary.iter().map(|s| VarySpec::parse(s)).collect::<Result<Vec<_>>>()?;
+    let mut varied = Vec::new();
+    let mut dists = Vec::new();
+    for (spec, given) in specs.iter().zip(&args.vary) {
+        if specs.iter().filter(|s| s.key == spec.key).count() > 1 {
+            bail!("--vary names {} twice", spec.key);
+        }
+        let (range, scene_value) = key_of(&doc, &spec.key)?;
+        let dist = spec.resolve(scene_value, range)?;
+        varied.push(Varied { key: spec.key.clone(), given: given.clone(), distribution: dist.text(), scene_value });
+        dists.push(dist);
+    }
+    let members = sampling::member_count(args.method, dists.len(), args.samples).filter(|&m| m <= 100_000).with_context(|| {
+        format!("{:?} with N = {} over {} keys makes more than 100,000 members", args.method, args.samples, dists.len())
+    })?;
+    let points = sampling::unit_points(args.method, dists.len(), args.samples, args.seed);
+    let values: Vec<Vec<f64>> = points
+        .iter()
+        .map(|p| {
+            p.iter()
+                .zip(&dists)
+                .zip(&varied)
+                .map(|((u, d), v)| match u {
+                    Some(u) => d.quantile(*u),
+                    None => v.scene_value.unwrap_or(f64::NAN),
+                })
+                .collect()
+        })
+        .collect();
+    if let Some((k, v)) = varied.iter().enumerate().find(|(k, v)| v.scene_value.is_none() && values.iter().any(|m| m[*k].is_nan())) {
+        bail!("--vary {} with --method oat: the scene gives no value for the key to hold while the others vary (key {k})", v.key);
+    }
+    let thresholds = thresholds(&args.thresholds)?;
+    let manifest = Manifest {
+        format: FORMAT.into(),
+        scene: scene.display().to_string(),
+        base_scene: toml::to_string(&doc)?,
+        varied,
+        method: args.method,
+        samples: args.samples,
+        seed: args.seed,
+        members,
+        ranks: args.ranks,
+        thresholds,
+        petsc: args.petsc.clone(),
+        values,
+    };
+    // Every member's scene is read as a run would read it before any run starts.
+    for k in 0..manifest.members {
+        let text = member_scene(&manifest, k)?;
+        crate::scene::Scene::from_str_in(&text, &format!("{} (member {k}: {})", scene.display(), member_values(&manifest, k)), &base)?;
+    }
+    Ok(manifest)
+}
+
+/// The range a --vary path may take, and the scene's value of it (or the declared
+/// default). A key declared in docs/SCENE.md (`release[0].depth` is `release[].depth`)
+/// brings its declared range; a number key of a table the declarations leave to its
+/// model (the rheology's cohesion, friction_deg, ...) must be in the scene, and each
+/// member's scene is then checked as a run checks it.
+fn key_of(doc: &toml::Value, key: &str) -> Result<((f64, f64), Option<f64>)> {
+    let declared: String = key
+        .split('.')
+        .map(|part| match part.find('[') {
+            Some(i) => format!("{}[]", &part[..i]),
+            None => part.to_string(),
+        })
+        .collect::<Vec<_>>()
+        .join(".");
+    let found = lookup(doc, key)?;
+    let value = found.and_then(|v| v.as_float().or_else(|| v.as_integer().map(|i| i as f64)));
+    match crate::params::all().find(|p| p.key == declared) {
+        Some(param) if param.kind != "number" => {
+            bail!("--vary {key}: the key takes {}, not a number; only number keys can be varied", param.kind)
+        }
+        Some(param) => Ok((range_of(param), value.or_else(|| param.default.parse().ok()))),
+        None => match (found, value) {
+            (Some(_), Some(v)) => Ok(((f64::NEG_INFINITY, f64::INFINITY), Some(v))),
+            (Some(v), None) => bail!("--vary {key}: the scene's value {v} is not a number"),
+            (None, _) => bail!("--vary {key}: neither a declared scene key (docs/SCENE.md) nor a number the scene gives"),
+        },
+    }
+}
+
+fn range_of(param: &crate::params::Param) -> (f64, f64) {
+    use crate::params::Range;
+    match param.range {
+        Some(Range::Positive | Range::NonNegative) => (0.0, f64::INFINITY),
+        Some(Range::AtLeast(n)) => (n as f64, f64::INFINITY),
+        Some(Range::Interval { lo, hi, .. }) => (lo, hi),
+        None => (f64::NEG_INFINITY, f64::INFINITY),
+    }
+}
+
+/// A path's parts: (table key, index into an array of tables).
+fn parts(key: &str) -> Result<Vec<(String, Option<usize>)>> {
+    key.split('.')
+        .map(|part| match part.split_once('[') {
+            Some((name, rest)) => {
+                let index = rest
+                    .strip_suffix(']')
+                    .and_then(|i| i.parse().ok())
+                    .with_context(|| format!("--vary {key}: {part:?} is not NAME[INDEX]"))?;
+                Ok((name.to_string(), Some(index)))
+            }
+            None if part.is_empty() => bail!("--vary {key}: not a dotted key path"),
+            None => Ok((part.to_string(), None)),
+        })
+        .collect()
+}
+
+fn lookup<'a>(doc: &'a toml::Value, key: &str) -> Result<Option<&'a toml::Value>> {
+    let mut node = doc;
+    for (name, index) in parts(key)? {
+        let Some(next) = node.get(&name) else { return Ok(None) };
+        node = match index {
+            Some(i) => match next.get(i) {
+                Some(n) => n,
+                None => bail!("--vary {key}: the scene has no {name}[{i}]"),
+            },
+            None => next,
+        };
+    }
+    Ok(Some(node))
+}
+
+fn set(doc: &mut toml::Value, key: &str, value: f64) -> Result<()> {
+    let parts = parts(key)?;
+    let mut node = doc;
+    for (k, (name, index)) in parts.iter().enumerate() {
+        let last = k + 1 == parts.len();
+        let table = node.as_table_mut().with_context(|| format!("--vary {key}: {name} is not inside a table"))?;
+        if last && index.is_none() {
+            table.insert(name.clone(), toml::Value::Float(value));
+            return Ok(());
+        }
+        let entry = table.entry(name.clone()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        node = match index {
+            Some(i) => entry.get_mut(*i).with_context(|| format!("--vary {key}: the scene has no {name}[{i}]"))?,
+            None => entry,
+        };
+    }
+    bail!("--vary {key}: ends in an array, not a key")
+}
+
+/// Member k's scene text.
+pub fn member_scene(m: &Manifest, k: usize) -> Result<String> {
+    let mut doc: toml::Value = toml::from_str(&m.base_scene)?;
+    for (v, x) in m.varied.iter().zip(&m.values[k]) {
+        set(&mut doc, &v.key, *x)?;
+    }
+    Ok(format!("# member {k} of the ensemble of {}: {}\n{}", m.scene, member_values(m, k), toml::to_string(&doc)?))
+}
+
+fn member_values(m: &Manifest, k: usize) -> String {
+    m.varied.iter().zip(&m.values[k]).map(|(v, x)| format!("{} = {x}", v.key)).collect::<Vec<_>>().join(", ")
+}
+
+fn thresholds(given: &[String]) -> Result<Vec<(String, Vec<f64>)>> {
+    let mut out: Vec<(String, Vec<f64>)> = FIELDS.iter().map(|(f, t)| (f.to_string(), t.to_vec())).collect();
+    for g in given {
+        let (field, values) = g.split_once('=').with_context(|| format!("--threshold {g:?}: expected FIELD=V,V"))?;
+        let Some(entry) = out.iter_mut().find(|(f, _)| f == field.trim()) else {
+            bail!("--threshold {g:?}: unknown field; fields: {}", FIELDS.iter().map(|f| f.0).collect::<Vec<_>>().join(", "));
+        };
+        let mut v = values
+            .split(',')
+            .map(|x| x.trim().parse::<f64>().ok().filter(|x| x.is_finite() && *x >= 0.0))
+            .collect::<Option<Vec<f64>>>()
+            .with_context(|| format!("--threshold {g:?}: thresholds are numbers >= 0"))?;
+        v.sort_by(f64::total_cmp);
+        v.dedup();
+        entry.1 = v;
+    }
+    Ok(out)
+}
+
+pub fn member_path(dir: &Path, k: usize, ext: &str) -> PathBuf {
+    dir.join("members").join(format!("m{k:04}.{ext}"))
+}
+
+/// Creates (or continues) the ensemble folder: the manifest, the samples, every
+/// member's scene. A folder holding another ensemble is refused unless `force`, which
+/// clears its members.
+fn prepare(dir: &Path, manifest: &Manifest, force: bool) -> Result<OutputDir> {
+    let path = dir.join(MANIFEST);
+    let existing = std::fs::read_to_string(&path).ok();
+    let same = existing.as_deref().and_then(|t| serde_json::from_str::<Manifest>(t).ok()).is_some_and(|m| &m == manifest);
+    if existing.is_some() && !same && !force {
+        bail!(
+            "{} holds another ensemble (its {MANIFEST} differs: scene, keys, distributions, design, N, seed, thresholds or PETSc options); name another folder, or pass --force to start it afresh",
+            dir.display()
+        );
+    }
+    let claim = OutputDir::claim(
+        dir,
+        "ensemble folder",
+        &[MANIFEST, "samples.csv", "ensemble.nc", "ensemble.sbatch"],
+        &["members"],
+        same || force,
+    )?;
+    if !same && dir.join("members").exists() {
+        std::fs::remove_dir_all(dir.join("members")).with_context(|| format!("cannot clear {}", dir.join("members").display()))?;
+    }
+    std::fs::create_dir_all(dir.join("members")).with_context(|| format!("cannot create {}", dir.join("members").display()))?;
+    if !same {
+        write_atomic(&path, serde_json::to_string_pretty(manifest)?.as_bytes())
+            .with_context(|| format!("cannot write {}", path.display()))?;
+        write_atomic(&dir.join("samples.csv"), samples_csv(manifest).as_bytes()).context("cannot write samples.csv")?;
+    }
+    for k in 0..manifest.members {
+        let p = member_path(dir, k, "toml");
+        let text = member_scene(manifest, k)?;
+        if std::fs::read_to_string(&p).ok().as_deref() != Some(text.as_str()) {
+            write_atomic(&p, text.as_bytes()).with_context(|| format!("cannot write {}", p.display()))?;
+        }
+    }
+    Ok(claim)
+}
+
+/// `member,KEY,...`, a line per member, values as Rust prints them (shortest exact).
+pub fn samples_csv(m: &Manifest) -> String {
+    let mut s = String::from("member");
+    for v in &m.varied {
+        s.push_str(&format!(",{}", v.key));
+    }
+    s.push('\n');
+    for (k, vals) in m.values.iter().enumerate() {
+        s.push_str(&k.to_string());
+        for x in vals {
+            s.push_str(&format!(",{x}"));
+        }
+        s.push('\n');
+    }
+    s
+}
+
+pub fn read_manifest(dir: &Path) -> Result<Manifest> {
+    let path = dir.join(MANIFEST);
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("{} is not an ensemble folder: cannot read {}", dir.display(), path.display()))?;
+    let m: Manifest = serde_json::from_str(&text).with_context(|| format!("{} is not an ensemble manifest", path.display()))?;
+    if m.format != FORMAT {
+        bail!("{} is a {} manifest; this runout reads {FORMAT}", path.display(), m.format);
+    }
+    Ok(m)
+}
+
+/// Member k has finished: its run completed, and the scene it ran is the member's.
+pub fn finished(dir: &Path, k: usize) -> bool {
+    let (done, scene) = (std::fs::read_to_string(member_path(dir, k, "done")), std::fs::read_to_string(member_path(dir, k, "toml")));
+    matches!((done, scene), (Ok(d), Ok(s)) if d == s) && member_path(dir, k, "nc").is_file()
+}
+
+/// `runout ensemble --member K --out DIR`: runs member K's scene into its files and
+/// marks it finished, or failed with why.
+fn run_member(dir: &Path, k: usize, petsc_extra: &[String]) -> Result<ExitCode> {
+    let m = read_manifest(dir)?;
+    if k >= m.members {
+        bail!("the ensemble in {} has members 0 to {}; there is no member {k}", dir.display(), m.members - 1);
+    }
+    let scene_path = member_path(dir, k, "toml");
+    let expected = member_scene(&m, k)?;
+    let on_disk = std::fs::read_to_string(&scene_path).with_context(|| format!("cannot read {}", scene_path.display()))?;
+    if on_disk != expected {
+        bail!(
+            "{} is not member {k}'s scene as {MANIFEST} gives it; prepare the folder again with the ensemble command",
+            scene_path.display()
+        );
+    }
+    let done = member_path(dir, k, "done");
+    let failed = member_path(dir, k, "failed");
+    let root = mpi::launch_rank() == 0;
+    if root {
+        let _ = std::fs::remove_file(&done);
+        let _ = std::fs::remove_file(&failed);
+    }
+    let petsc = if petsc_extra.is_empty() { m.petsc.clone() } else { petsc_extra.to_vec() };
+    let args = crate::run::RunArgs {
+        scene: Some(scene_path),
+        out: Some(member_path(dir, k, "nc")),
+        summary: Some(member_path(dir, k, "json")),
+        force: true,
+        set: Vec::new(),
+        max_steps: None,
+        restart: None,
+        dump_ppe: None,
+        dump_steps: vec![1],
+        quiet: true,
+        threads: None,
+        petsc,
+    };
+    let code = match crate::run::command(args) {
+        Ok(code) => code,
+        Err(e) => {
+            if root {
+                let _ = write_atomic(&failed, format!("{e:#}\n").as_bytes());
+            }
+            return Err(e);
+        }
+    };
+    if root {
+        if code == ExitCode::SUCCESS {
+            write_atomic(&done, expected.as_bytes()).with_context(|| format!("cannot write {}", done.display()))?;
+        } else {
+            let why = crate::run::read_summary(&member_path(dir, k, "json"))
+                .and_then(|s| s["error"].as_str().map(String::from))
+                .unwrap_or_else(|| "the run failed".into());
+            let _ = write_atomic(&failed, format!("{why}\n").as_bytes());
+        }
+    }
+    Ok(code)
+}
+
+/// Runs the members not yet finished, `jobs` at a time, each its own process; returns
+/// whether a Ctrl-C or SIGTERM stopped it (the running members stop with it, and
+/// whatever finished stays finished).
+fn run_members(dir: &Path, m: &Manifest, jobs: usize) -> Result<bool> {
+    let mut pending: Vec<usize> = (0..m.members).rev().filter(|&k| !finished(dir, k)).collect();
+    let skipped = m.members - pending.len();
+    if skipped > 0 {
+        crate::outln!("resumed    {skipped} members already finished");
+    }
+    let total = pending.len();
+    let mut running: Vec<(usize, std::process::Child, std::time::Instant)> = Vec::new();
+    let mut ended = 0;
+    loop {
+        let stop = INTERRUPTED.load(Ordering::SeqCst);
+        while !stop && running.len() < jobs {
+            let Some(k) = pending.pop() else { break };
+            let log = std::fs::File::create(member_path(dir, k, "log"))
+                .with_context(|| format!("cannot write {}", member_path(dir, k, "log").display()))?;
+            let child = member_command(dir, k, m.ranks)?
+                .stdout(std::process::Stdio::null())
+                .stderr(log)
+                .spawn()
+                .context("cannot start an ensemble member")?;
+            running.push((k, child, std::time::Instant::now()));
+        }
+        if running.is_empty() {
+            return Ok(stop);
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+        let mut still = Vec::new();
+        for (k, mut child, started) in running.drain(..) {
+            match child.try_wait()? {
+                None => still.push((k, child, started)),
+                Some(_) => {
+                    ended += 1;
+                    let wall = started.elapsed().as_secs_f64();
+                    if finished(dir, k) {
+                        crate::outln!("member     {k} finished in {wall:.1} s ({ended}/{total})");
+                    } else {
+                        let why = std::fs::read_to_string(member_path(dir, k, "failed")).unwrap_or_else(|_| {
+                            std::fs::read_to_string(member_path(dir, k, "log"))
+                                .unwrap_or_default()
+                                .lines()
+                                .last()
+                                .unwrap_or("stopped")
+                                .to_string()
+                        });
+                        crate::outln!("member     {k} FAILED after {wall:.1} s ({ended}/{total}): {}", why.trim());
+                    }
+                }
+            }
+        }
+        running = still;
+    }
+}
+
+/// The command one member runs: the same locally and in a SLURM array task.
+fn member_command(dir: &Path, k: usize, ranks: usize) -> Result<std::process::Command> {
+    let exe = std::env::current_exe()?;
+    let mut c = if ranks > 1 {
+        let mut c = std::process::Command::new("mpirun");
+        c.args(["-n", &ranks.to_string(), "--oversubscribe"]).arg(exe);
+        c
+    } else {
+        std::process::Command::new(exe)
+    };
+    c.args(["ensemble", "--member", &k.to_string(), "--out"]).arg(dir);
+    Ok(c)
+}
+
+fn slurm_script(dir: &Path, m: &Manifest) -> Result<String> {
+    let exe = std::env::current_exe()?;
+    let dir = dir.canonicalize()?;
+    let launch = if m.ranks > 1 { format!("mpirun -n {} ", m.ranks) } else { String::new() };
+    Ok(format!(
+        "#!/bin/bash\n\
+         # The ensemble in {dir}: {n} members of {scene}, one per array task.\n\
+         # Submit with `sbatch {dir}/ensemble.sbatch`; when the array has ended (or at any\n\
+         # time, from what has finished so far): `runout ensemble --combine {dir}`.\n\
+         # A task that fails or is cancelled is run again by resubmitting the script (or\n\
+         # `sbatch --array=K ...`): finished members stay finished.\n\
+         #SBATCH --job-name=runout-ensemble\n\
+         #SBATCH --array=0-{last}\n\
+         #SBATCH --ntasks={ranks}\n\
+         #SBATCH --output={dir}/members/slurm-%A_%a.log\n\
+         set -e\n\
+         K=$SLURM_ARRAY_TASK_ID\n\
+         if [ -f \"$(printf '{dir}/members/m%04d.done' \"$K\")\" ] && cmp -s \"$(printf '{dir}/members/m%04d.done' \"$K\")\" \"$(printf '{dir}/members/m%04d.toml' \"$K\")\"; then\n\
+         \x20 echo \"member $K already finished\"; exit 0\n\
+         fi\n\
+         {launch}{exe} ensemble --member \"$K\" --out {dir}\n",
+        dir = dir.display(),
+        n = m.members,
+        scene = m.scene,
+        last = m.members - 1,
+        ranks = m.ranks,
+        exe = exe.display(),
+    ))
+}

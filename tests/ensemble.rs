@@ -1,0 +1,213 @@
+//! `runout ensemble`: sampled members run as whole runs and combined into exceedance
+//! probabilities, on the DEM valley at CI size (dx = 2 m, 2 s: under a second a member).
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// The DEM valley at CI size.
+const CI_SIZE: [&str; 4] = ["--set", "time.end=2", "--set", "resolution.dx=2"];
+
+fn ensemble(dir: &Path, vary: &[&str], extra: &[&str]) -> Command {
+    let mut c = common::runout();
+    c.args(["ensemble", common::case("dem_valley.toml").to_str().unwrap(), "--out"]).arg(dir).args(CI_SIZE);
+    for v in vary {
+        c.args(["--vary", v]);
+    }
+    c.args(extra);
+    c
+}
+
+fn ok(c: &mut Command) -> String {
+    let o = c.output().unwrap();
+    let text = String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{text}");
+    text
+}
+
+fn folder(name: &str) -> PathBuf {
+    let d = common::tmp("ensemble", name);
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn get(path: &Path, name: &str) -> Vec<f64> {
+    let f = netcdf::open(path).unwrap();
+    f.variable(name).unwrap_or_else(|| panic!("{name} in {}", path.display())).get_values(..).unwrap()
+}
+
+const VARIED: [&str; 2] = ["fluid.rheology.cohesion=uniform(500,4000)", "release[0].depth=percent(25)"];
+
+/// Members that differ only in a key no envelope reads (the arrival depth) are the
+/// single run N times: every probability is 0 or 1, and the map of ones is the single
+/// run's own footprint above the threshold, cell for cell.
+#[test]
+fn identical_members_give_the_single_runs_footprint() {
+    let dir = folder("same");
+    ok(&mut ensemble(&dir, &["output.arrival_depth=uniform(0.4,0.6)"], &["--samples", "3", "--jobs", "2"]));
+    let single = common::tmp("ensemble", "single.nc");
+    ok(common::runout().args(["run", common::case("dem_valley.toml").to_str().unwrap(), "-q", "--out"]).arg(&single).args(CI_SIZE));
+    let out = dir.join("ensemble.nc");
+    for (field, threshold) in [("max_flow_depth", 0.1), ("max_speed", 1.0), ("deposit_thickness", 0.1)] {
+        let p = get(&out, &format!("{field}_exceedance_probability"));
+        let own = get(&single, field);
+        assert_eq!(p.len(), own.len(), "{field}: one threshold");
+        let reached = own.iter().filter(|&&v| v > threshold).count();
+        assert!(reached > 50, "{field}: the flow covers cells ({reached})");
+        for (c, (&pc, &v)) in p.iter().zip(&own).enumerate() {
+            assert_eq!(pc, if v > threshold { 1.0 } else { 0.0 }, "{field} cell {c}: P {pc}, the single run's {v}");
+        }
+        let median = get(&out, &format!("{field}_quantile"));
+        assert_eq!(&median[own.len()..2 * own.len()], &own[..], "{field}: the median member is the run");
+    }
+}
+
+/// Real variation: probabilities never increase with the threshold, and the combined
+/// maps equal a direct computation from the members' own files.
+#[test]
+fn combined_maps_are_the_members_statistics() {
+    let dir = folder("varied");
+    let text = ok(&mut ensemble(
+        &dir,
+        &VARIED,
+        &["--samples", "5", "--jobs", "2", "--seed", "11", "--threshold", "max_pressure=0,1000,5000,20000"],
+    ));
+    assert!(text.contains("combined   5 of 5 members finished, 0 failed"), "{text}");
+    let out = dir.join("ensemble.nc");
+    let members: Vec<Vec<f64>> = (0..5).map(|k| get(&dir.join("members").join(format!("m{k:04}.nc")), "max_pressure")).collect();
+    let cells = members[0].len();
+    let p = get(&out, "max_pressure_exceedance_probability");
+    assert_eq!(p.len(), 4 * cells);
+    for (t, threshold) in [0.0, 1000.0, 5000.0, 20000.0].iter().enumerate() {
+        for c in 0..cells {
+            let direct = members.iter().filter(|m| m[c] > *threshold).count() as f64 / 5.0;
+            assert_eq!(p[t * cells + c], direct, "threshold {threshold}, cell {c}");
+            if t > 0 {
+                assert!(p[t * cells + c] <= p[(t - 1) * cells + c], "P rose with the threshold at cell {c}");
+            }
+        }
+    }
+    let varied: Vec<bool> = (0..cells).map(|c| p[c] > 0.0 && p[c] < 1.0).collect();
+    assert!(varied.iter().any(|&v| v), "the members differ somewhere");
+    // The median of five is the third value; the mean their mean.
+    let (median, mean) = (get(&out, "max_pressure_quantile"), get(&out, "max_pressure_mean"));
+    for c in 0..cells {
+        let mut col: Vec<f64> = members.iter().map(|m| m[c]).collect();
+        col.sort_by(f64::total_cmp);
+        assert_eq!(median[cells + c], col[2], "median at cell {c}");
+        assert!((mean[c] - col.iter().sum::<f64>() / 5.0).abs() <= 1e-12 * col[4].abs().max(1.0), "mean at cell {c}");
+    }
+    // Each member's values, as samples.csv gives them, and its summary's figures.
+    let csv = std::fs::read_to_string(dir.join("samples.csv")).unwrap();
+    let cohesion: Vec<f64> = csv.lines().skip(1).map(|l| l.split(',').nth(1).unwrap().parse().unwrap()).collect();
+    assert_eq!(get(&out, "member_fluid_rheology_cohesion"), cohesion);
+    assert_eq!(get(&out, "member_status"), vec![0.0; 5]);
+    assert!(get(&out, "member_reached_area_m2").iter().all(|a| *a > 100.0));
+}
+
+/// The samples are written before any run, reproducible byte for byte from the seed,
+/// and a Latin hypercube puts one member in each of the N strata of every key. The
+/// SLURM script runs the same per-member command the local jobs run.
+#[test]
+fn samples_are_fixed_by_the_seed_and_the_slurm_array_runs_each_member() {
+    let (a, b, c) = (folder("seed_a"), folder("seed_b"), folder("seed_c"));
+    for (d, seed) in [(&a, "5"), (&b, "5"), (&c, "6")] {
+        let mut cmd = common::runout();
+        cmd.args(["ensemble", common::case("dem_valley.toml").to_str().unwrap(), "--emit-slurm"]).arg(d).args(CI_SIZE);
+        cmd.args(["--vary", VARIED[0], "--vary", VARIED[1], "--samples", "8", "--seed", seed]);
+        ok(&mut cmd);
+        assert!(!d.join("members/m0000.nc").exists(), "nothing runs");
+    }
+    let read = |d: &Path| std::fs::read(d.join("samples.csv")).unwrap();
+    assert_eq!(read(&a), read(&b), "same seed, same bytes");
+    assert_ne!(read(&a), read(&c), "another seed, other samples");
+    let csv = String::from_utf8(read(&a)).unwrap();
+    let rows: Vec<Vec<f64>> = csv.lines().skip(1).map(|l| l.split(',').skip(1).map(|v| v.parse().unwrap()).collect()).collect();
+    assert_eq!(rows.len(), 8);
+    // cohesion uniform(500, 4000); depth 3 m +- 25 %: uniform(2.25, 3.75).
+    for (k, (lo, hi)) in [(500.0, 4000.0), (2.25, 3.75)].iter().enumerate() {
+        let mut strata: Vec<usize> = rows.iter().map(|r| ((r[k] - lo) / (hi - lo) * 8.0).floor() as usize).collect();
+        strata.sort();
+        assert_eq!(strata, (0..8).collect::<Vec<_>>(), "key {k}: one member per stratum");
+    }
+    let script = std::fs::read_to_string(a.join("ensemble.sbatch")).unwrap();
+    assert!(script.contains("#SBATCH --array=0-7"), "{script}");
+    assert!(script.contains("ensemble --member \"$K\" --out"), "{script}");
+    // What one array task runs, then the combination of what has finished: one member
+    // run, one failed (its solver given one iteration), the rest not run.
+    ok(common::runout().args(["ensemble", "--member", "0", "--out"]).arg(&a));
+    let o = common::runout().args(["ensemble", "--member", "1", "--out"]).arg(&a).args(["--", "-ksp_max_it", "1"]).output().unwrap();
+    assert!(!o.status.success(), "member 1 fails: {}", String::from_utf8_lossy(&o.stderr));
+    let text = ok(common::runout().args(["ensemble", "--combine"]).arg(&a));
+    assert!(text.contains("1 of 8 members finished, 1 failed, 6 not run"), "{text}");
+    assert!(text.contains("failed     member 1:"), "{text}");
+    let out = a.join("ensemble.nc");
+    assert_eq!(get(&out, "member_status")[..3], [0.0, 1.0, 2.0]);
+    let f = netcdf::open(&out).unwrap();
+    let why = f.variable("member_error").unwrap().get_string(1).unwrap();
+    assert!(why.contains("did not converge") || why.contains("diverged") || why.contains("PPE"), "{why}");
+}
+
+/// kill -9 in the middle (the driver and the member it runs), then the same command
+/// again: the finished members are not run again, and the ensemble output equals an
+/// uninterrupted ensemble's.
+#[test]
+fn a_killed_ensemble_resumes_to_the_uninterrupted_result() {
+    use std::os::unix::process::CommandExt;
+    let (whole, cut) = (folder("whole"), folder("cut"));
+    let args = ["--samples", "4", "--seed", "2"];
+    ok(&mut ensemble(&whole, &VARIED, &args));
+    let mut child = ensemble(&cut, &VARIED, &args).process_group(0).stdout(std::process::Stdio::null()).spawn().unwrap();
+    let first = cut.join("members/m0000.done");
+    let started = std::time::Instant::now();
+    while !first.exists() && started.elapsed().as_secs() < 120 {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    assert!(first.exists(), "member 0 finishes");
+    // The driver leads its own process group (its member runs in it too): nothing else
+    // is signalled. `--`: without it kill reads the negative group as an option.
+    let stat = std::fs::read_to_string(format!("/proc/{}/stat", child.id())).unwrap();
+    let group: u32 = stat.rsplit_once(')').unwrap().1.split_whitespace().nth(2).unwrap().parse().unwrap();
+    assert_eq!(group, child.id(), "the driver leads its process group");
+    Command::new("kill").args(["-KILL", "--", &format!("-{}", child.id())]).status().unwrap();
+    let _ = child.wait();
+    assert!(!cut.join("ensemble.nc").exists());
+    let text = ok(&mut ensemble(&cut, &VARIED, &args));
+    let resumed: usize =
+        text.lines().find(|l| l.starts_with("resumed")).map_or(0, |l| l.split_whitespace().nth(1).unwrap().parse().unwrap());
+    assert!((1..4).contains(&resumed), "some members kept, some run again: {text}");
+    for v in [
+        "max_flow_depth_exceedance_probability",
+        "max_pressure_quantile",
+        "deposit_thickness_mean",
+        "arrival_time_quantile",
+        "member_status",
+    ] {
+        let (a, b) = (get(&whole.join("ensemble.nc"), v), get(&cut.join("ensemble.nc"), v));
+        assert!(a.iter().zip(&b).all(|(x, y)| x == y || (x.is_nan() && y.is_nan())), "{v} differs after the resume");
+    }
+    // Another ensemble in the same folder is refused, naming what to do.
+    let o = ensemble(&cut, &VARIED, &["--samples", "4", "--seed", "3"]).output().unwrap();
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && e.contains("holds another ensemble") && e.contains("--force"), "{e}");
+}
+
+/// Bad --vary arguments are refused before anything is written.
+#[test]
+fn bad_variations_are_refused_before_any_run() {
+    for (vary, says) in [
+        ("fluid.rheology.cohesion=uniform(1,2", "not a distribution"),
+        ("fluid.rheology.friction_deg=gamma(1,2)", "unknown distribution"),
+        ("no.such.key=uniform(1,2)", "neither a declared scene key"),
+        ("time.cfl=uniform(0.5,2)", "declared range"),
+        ("fluid.rheology.model=uniform(1,2)", "not a number"),
+        ("release[3].depth=uniform(1,2)", "no release[3]"),
+        ("fluid.rheology.cohesion=uniform(-500,100)", "cohesion"),
+    ] {
+        let dir = folder("bad");
+        let o = ensemble(&dir, &[vary], &["--samples", "3"]).output().unwrap();
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && e.contains(says), "{vary}: {e}");
+        assert!(!dir.join("samples.csv").exists(), "{vary}: nothing written");
+    }
+}
