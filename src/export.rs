@@ -40,6 +40,20 @@ pub struct ExportArgs {
 pub fn command(args: ExportArgs) -> Result<std::process::ExitCode> {
     let ExportArgs { output, geotiff, frames, force } = args;
     let (grid, crs, file) = open_maps(&output)?;
+    if file.variable("member_status").is_some() {
+        // An ensemble output (`runout ensemble`): its probability maps.
+        let maps = probability_maps(&file, &grid)?;
+        let names: Vec<String> = maps.iter().map(|(stem, ..)| format!("{stem}.tif")).collect();
+        let name_refs: Vec<&str> = names.iter().map(|s| s.as_str()).collect();
+        let dir = crate::output::files::OutputDir::claim(&geotiff, "GeoTIFF folder", &name_refs, &[], force)?;
+        for (stem, description, values) in maps {
+            let path = dir.path.join(format!("{stem}.tif"));
+            let g = Grid { values, ..grid.clone() };
+            crate::output::files::produce(&path, |tmp| crate::gis::write_geotiff(tmp, &g, &crs, &description))?;
+            crate::outln!("wrote {}", path.display());
+        }
+        return Ok(std::process::ExitCode::SUCCESS);
+    }
     let names: Vec<String> = MAPS.iter().copied().map(|m| format!("{m}.tif")).collect();
     let name_refs: Vec<&str> = names.iter().map(|s| s.as_str()).collect();
     let prefixes: &[&str] = if frames { &["flow_depth_"] } else { &[] };
@@ -101,4 +115,33 @@ pub fn export(file: &netcdf::File, grid: &Grid, crs: &Crs, dir: &Path, frames: b
         }
     }
     Ok(written)
+}
+
+/// An ensemble output's exceedance-probability maps, one per field and threshold:
+/// (file stem `FIELD_probability_gt_THRESHOLD`, description, values).
+pub fn probability_maps(file: &netcdf::File, grid: &Grid) -> Result<Vec<(String, String, Vec<f64>)>> {
+    let mut maps = Vec::new();
+    for (field, _) in crate::ensemble::FIELDS {
+        let (Some(p), Some(t)) = (file.variable(&format!("{field}_exceedance_probability")), file.variable(&format!("threshold_{field}")))
+        else {
+            continue;
+        };
+        let thresholds: Vec<f64> = t.get_values(..)?;
+        let units = variable_text_attribute(&t, "units").unwrap_or_default();
+        for (k, th) in thresholds.iter().enumerate() {
+            let values: Vec<f64> = p.get_values((k, .., ..))?;
+            if values.len() != grid.width * grid.height {
+                bail!("{field}_exceedance_probability holds {} values a threshold, not {} x {}", values.len(), grid.width, grid.height);
+            }
+            maps.push((
+                format!("{field}_probability_gt_{th}"),
+                format!("fraction of the ensemble's members whose {field} exceeds {th} {units}"),
+                values,
+            ));
+        }
+    }
+    if maps.is_empty() {
+        bail!("the ensemble output holds no exceedance-probability map");
+    }
+    Ok(maps)
 }

@@ -67,10 +67,28 @@ fn identical_members_give_the_single_runs_footprint() {
 #[test]
 fn combined_maps_are_the_members_statistics() {
     let dir = folder("varied");
+    // The observed impact area: the upper channel, the release and 50 m below it.
+    let observed = common::tmp("ensemble", "observed.geojson");
+    std::fs::write(
+        &observed,
+        r#"{"type":"FeatureCollection","crs":{"type":"name","properties":{"name":"urn:ogc:def:crs:EPSG::32648"}},"features":[{"type":"Feature","properties":{},"geometry":{"type":"Polygon","coordinates":[[[334010,3441990],[334070,3441990],[334070,3442010],[334010,3442010],[334010,3441990]]]}}]}"#,
+    )
+    .unwrap();
     let text = ok(&mut ensemble(
         &dir,
         &VARIED,
-        &["--samples", "5", "--jobs", "2", "--seed", "11", "--threshold", "max_pressure=0,1000,5000,20000"],
+        &[
+            "--samples",
+            "5",
+            "--jobs",
+            "2",
+            "--seed",
+            "11",
+            "--threshold",
+            "max_pressure=0,1000,5000,20000",
+            "--observed",
+            observed.to_str().unwrap(),
+        ],
     ));
     assert!(text.contains("combined   5 of 5 members finished, 0 failed"), "{text}");
     let out = dir.join("ensemble.nc");
@@ -103,6 +121,30 @@ fn combined_maps_are_the_members_statistics() {
     assert_eq!(get(&out, "member_fluid_rheology_cohesion"), cohesion);
     assert_eq!(get(&out, "member_status"), vec![0.0; 5]);
     assert!(get(&out, "member_reached_area_m2").iter().all(|a| *a > 100.0));
+    // The footprint is the cells whose centre lies in the rectangle, and the ROC of the
+    // depth probability against it runs from (0, 0) to (1, 1), AUROC its trapezoids.
+    let (e, n) = (get(&out, "easting"), get(&out, "northing"));
+    let inside = n.iter().flat_map(|y| e.iter().map(move |x| (334010.0..=334070.0).contains(x) && (3441990.0..=3442010.0).contains(y)));
+    let footprint = get(&out, "observed_footprint");
+    assert!(inside.zip(&footprint).all(|(i, &f)| f == if i { 1.0 } else { 0.0 }));
+    let (fpr, tpr) = (get(&out, "roc_false_positive_rate"), get(&out, "roc_true_positive_rate"));
+    assert_eq!((fpr[0], tpr[0], *fpr.last().unwrap(), *tpr.last().unwrap()), (0.0, 0.0, 1.0, 1.0));
+    assert!(fpr.windows(2).all(|w| w[1] >= w[0]) && tpr.windows(2).all(|w| w[1] >= w[0]));
+    let area: f64 = (1..fpr.len()).map(|k| (fpr[k] - fpr[k - 1]) * 0.5 * (tpr[k] + tpr[k - 1])).sum();
+    let auroc: f64 = netcdf::open(&out).unwrap().attribute("auroc").unwrap().value().unwrap().try_into().unwrap();
+    assert!((auroc - area).abs() < 1e-12 && auroc > 0.6, "AUROC {auroc}, trapezoids {area}");
+    assert!(text.contains(&format!("AUROC {auroc:.3}")), "{text}");
+    // The probability maps as GeoTIFFs on the DEM's grid, and the plots.
+    let tifs = dir.join("tifs");
+    ok(common::runout().arg("export").arg(&out).arg("--geotiff").arg(&tifs));
+    let tif = gdal::Dataset::open(tifs.join("max_pressure_probability_gt_5000.tif")).unwrap();
+    let band: Vec<f64> = tif.rasterband(1).unwrap().read_band_as::<f64>().unwrap().data().to_vec();
+    assert_eq!(band, p[2 * cells..3 * cells], "the GeoTIFF is the map");
+    assert_eq!(tif.geo_transform().unwrap(), gdal::Dataset::open(common::case("dem_valley/valley.tif")).unwrap().geo_transform().unwrap());
+    let plots = dir.join("plots");
+    let text = ok(common::runout().arg("plot").arg(&out).arg("--dir").arg(&plots));
+    assert!(text.contains("probability.png") && text.contains("roc.png"), "{text}");
+    assert!(std::fs::metadata(plots.join("probability.png")).unwrap().len() > 10_000);
 }
 
 /// The samples are written before any run, reproducible byte for byte from the seed,

@@ -8,6 +8,7 @@
 //! that failed or have not run are left out of every statistic and counted, each with
 //! why, in `member_status` and `member_error`.
 
+use super::roc::{self, Roc};
 use super::{finished, member_path, read_manifest, Manifest};
 use crate::output::files::temp_beside;
 use anyhow::{bail, Context, Result};
@@ -92,9 +93,21 @@ pub fn combine(dir: &Path) -> Result<String> {
             _ => has_arrival = false,
         }
     }
+    let scored = match &m.observed {
+        Some(file) => Some(score(Path::new(file), &first_file, &values[0], fields[0].1[0])?),
+        None => None,
+    };
     let out = dir.join("ensemble.nc");
     let tmp = temp_beside(&out, "partial");
-    let written = write(&tmp, &m, &first_file, &grid, &fields, &values, has_arrival.then_some(&arrival), &status, &errors, dir);
+    let stats = Stats {
+        fields: &fields,
+        values: &values,
+        arrival: has_arrival.then_some(&arrival),
+        status: &status,
+        errors: &errors,
+        scored: scored.as_ref(),
+    };
+    let written = write(&tmp, &m, &first_file, &grid, &stats, dir);
     if let Err(e) = written {
         let _ = std::fs::remove_file(&tmp);
         return Err(e);
@@ -108,6 +121,12 @@ pub fn combine(dir: &Path) -> Result<String> {
         count(&status, Status::NotRun),
         out.display()
     );
+    if let Some((_, roc)) = &scored {
+        report.push_str(&format!(
+            "\nobserved   {} cells of {}: AUROC {:.3} for P({} > {})",
+            roc.observed_cells, grid.cells, roc.auroc, fields[0].0, fields[0].1[0]
+        ));
+    }
     for (k, e) in errors.iter().enumerate().filter(|(k, _)| status[*k] == Status::Failed) {
         report.push_str(&format!("\nfailed     member {k}: {e}"));
     }
@@ -189,23 +208,47 @@ fn cell_area(path: &Path, grid: &GridShape) -> f64 {
     grid.dims.iter().map(|(n, _)| step(n)).product()
 }
 
-#[allow(clippy::too_many_arguments)]
-fn write(
-    tmp: &Path,
-    m: &Manifest,
-    first: &Path,
-    grid: &GridShape,
-    fields: &[&(String, Vec<f64>)],
-    values: &[Vec<Vec<f64>>],
-    arrival: Option<&Vec<Vec<f64>>>,
-    status: &[Status],
-    errors: &[String],
-    dir: &Path,
-) -> Result<()> {
+/// What the ensemble output holds beside the copied grid.
+struct Stats<'a> {
+    fields: &'a [&'a (String, Vec<f64>)],
+    /// values[field][member][cell]
+    values: &'a [Vec<Vec<f64>>],
+    arrival: Option<&'a Vec<Vec<f64>>>,
+    status: &'a [Status],
+    errors: &'a [String],
+    /// The observed footprint on the grid, and the ROC of the first field's first
+    /// threshold against it.
+    scored: Option<&'a (Vec<bool>, Roc)>,
+}
+
+/// The observed footprint (cells whose centre lies in a polygon of `file`) and the ROC
+/// of P(`members` > `threshold`) against it.
+fn score(file: &Path, first: &Path, members: &[Vec<f64>], threshold: f64) -> Result<(Vec<bool>, Roc)> {
+    let (grid, crs, _) = crate::export::open_maps(first)?;
+    let (polygons, _) =
+        crate::gis::read_polygons(file, &crs, None).map_err(|e| anyhow::anyhow!("the observed footprint {}: {e}", file.display()))?;
+    let mut observed = Vec::with_capacity(grid.width * grid.height);
+    for r in 0..grid.height {
+        for c in 0..grid.width {
+            let (x, y) = grid.centre(c, r);
+            observed.push(polygons.iter().any(|p| p.contains(x, y)));
+        }
+    }
+    let p = exceedance(members, threshold);
+    let roc = roc::roc(&p, &observed).with_context(|| {
+        format!("the observed footprint {} covers no cell of the maps, or every cell: nothing to score", file.display())
+    })?;
+    Ok((observed, roc))
+}
+
+fn write(tmp: &Path, m: &Manifest, first: &Path, grid: &GridShape, stats: &Stats, dir: &Path) -> Result<()> {
+    let Stats { fields, values, arrival, status, errors, scored } = *stats;
     let src = netcdf::open(first)?;
     let mut f = netcdf::create(tmp).with_context(|| format!("cannot create {}", tmp.display()))?;
     f.add_attribute("Conventions", "CF-1.8")?;
-    f.add_attribute("title", format!("runout ensemble of {}: exceedance probabilities of the members' envelopes", m.scene).as_str())?;
+    let scene_name = Path::new(&m.scene).file_name().map_or(m.scene.clone(), |n| n.to_string_lossy().to_string());
+    f.add_attribute("title", format!("runout ensemble: {scene_name}").as_str())?;
+    f.add_attribute("scene", m.scene.as_str())?;
     f.add_attribute("source", format!("runout {}", env!("CARGO_PKG_VERSION")).as_str())?;
     f.add_attribute("ensemble_method", format!("{:?}", m.method).to_lowercase().as_str())?;
     f.add_attribute("ensemble_samples", m.samples as i64)?;
@@ -236,6 +279,11 @@ fn write(
             .iter()
             .filter(|n| src.variable(n).is_some_and(|v| v.dimensions().iter().all(|d| grid_dims.contains(&d.name().as_str())))),
     );
+    // The release outline, on its own dimension.
+    if let Some(d) = src.dimension("release_outline_point") {
+        f.add_dimension("release_outline_point", d.len())?;
+        copies.extend(["release_outline_easting", "release_outline_northing"].iter().filter(|n| src.variable(n).is_some()));
+    }
     for name in &copies {
         let v = src.variable(name).expect("listed above");
         let dims: Vec<String> = v.dimensions().iter().map(|d| d.name()).collect();
@@ -349,7 +397,33 @@ fn write(
         v.put_attribute("_FillValue", f64::NAN)?;
         v.put_values(&summaries.iter().map(|s| s.as_ref().and_then(pick).unwrap_or(f64::NAN)).collect::<Vec<_>>(), ..)?;
     }
-    let _ = grid.cells;
+    if let Some((observed, roc)) = scored {
+        let mut v = f.add_variable::<i32>("observed_footprint", &grid_dims)?;
+        v.put_attribute("long_name", "cells of the observed impact area (1), by cell centre")?;
+        v.put_attribute("source", m.observed.as_deref().unwrap_or_default())?;
+        if georef {
+            v.put_attribute("grid_mapping", "crs")?;
+        }
+        v.put_values(&observed.iter().map(|&o| o as i32).collect::<Vec<_>>(), ..)?;
+        f.add_dimension("roc_point", roc.levels.len())?;
+        let what = format!("P({} > {})", fields[0].0, fields[0].1[0]);
+        for (name, long, data) in [
+            ("roc_level", format!("probability level: cells where {what} reaches it are predicted reached"), &roc.levels),
+            (
+                "roc_false_positive_rate",
+                "false-positive rate over the grid's cells outside the observed area".to_string(),
+                &roc.false_positive_rate,
+            ),
+            ("roc_true_positive_rate", "true-positive rate over the observed area's cells".to_string(), &roc.true_positive_rate),
+        ] {
+            let mut v = f.add_variable::<f64>(name, &["roc_point"])?;
+            v.put_attribute("long_name", long.as_str())?;
+            v.put_attribute("units", "1")?;
+            v.put_values(data, ..)?;
+        }
+        f.add_attribute("auroc", roc.auroc)?;
+        f.add_attribute("auroc_of", what.as_str())?;
+    }
     f.close()?;
     Ok(())
 }

@@ -18,6 +18,7 @@
 //! (`--emit-slurm`). `--combine DIR` builds `ensemble.nc` from whatever has finished.
 
 pub mod combine;
+pub mod roc;
 pub mod sampling;
 
 use crate::output::files::{write_atomic, OutputDir};
@@ -67,6 +68,11 @@ pub struct EnsembleArgs {
     /// Override a scene value for every member, KEY=VALUE in TOML; repeatable.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
+    /// An observed impact area (a polygon file OGR reads, with its CRS) to score the
+    /// probability maps against: ROC curve and AUROC of the flow-depth exceedance
+    /// probability, in ensemble.nc and the report (DEM scenes).
+    #[arg(long, value_name = "FILE")]
+    pub observed: Option<PathBuf>,
     /// Prepare the ensemble in DIR and write DIR/ensemble.sbatch, a SLURM job array of
     /// one member per task, instead of running it here.
     #[arg(long, value_name = "DIR")]
@@ -104,6 +110,9 @@ pub struct Manifest {
     pub petsc: Vec<String>,
     /// Each member's values, in `varied` order.
     pub values: Vec<Vec<f64>>,
+    /// The observed impact area's polygon file (absolute), when one is given.
+    #[serde(default)]
+    pub observed: Option<String>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -197,7 +206,7 @@ pub fn plan(args: &EnsembleArgs) -> Result<Manifest> {
         bail!("--jobs and --ranks must be at least 1");
     }
     // The scene as read with --set, then every path absolute: members run elsewhere.
-    let (_, text) = crate::scene::Scene::from_file_with(scene, &args.set)?;
+    let (scene_obj, text) = crate::scene::Scene::from_file_with(scene, &args.set)?;
     let mut doc: toml::Value = toml::from_str(&text).with_context(|| format!("{} is not valid TOML", scene.display()))?;
     let folder = scene.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
     let base = folder.canonicalize().with_context(|| format!("cannot resolve the folder of {}", scene.display()))?;
@@ -235,6 +244,22 @@ pub fn plan(args: &EnsembleArgs) -> Result<Manifest> {
         bail!("--vary {} with --method oat: the scene gives no value for the key to hold while the others vary (key {k})", v.key);
     }
     let thresholds = thresholds(&args.thresholds)?;
+    let observed = match &args.observed {
+        None => None,
+        Some(file) => {
+            let dem = scene_obj
+                .dem
+                .as_ref()
+                .with_context(|| format!("--observed {}: only an ensemble over a DEM (terrain.dem) has maps to score", file.display()))?;
+            let real = file.canonicalize().with_context(|| format!("--observed {}: cannot open it", file.display()))?;
+            let (polygons, _) =
+                crate::gis::read_polygons(&real, &dem.crs, None).map_err(|e| anyhow::anyhow!("--observed {}: {e}", file.display()))?;
+            if polygons.is_empty() {
+                bail!("--observed {}: holds no polygon", file.display());
+            }
+            Some(real.display().to_string())
+        }
+    };
     let manifest = Manifest {
         format: FORMAT.into(),
         scene: scene.display().to_string(),
@@ -248,6 +273,7 @@ pub fn plan(args: &EnsembleArgs) -> Result<Manifest> {
         thresholds,
         petsc: args.petsc.clone(),
         values,
+        observed,
     };
     // Every member's scene is read as a run would read it before any run starts.
     for k in 0..manifest.members {

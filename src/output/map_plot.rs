@@ -38,9 +38,9 @@ impl MapRun {
             Ok(file.variable(name).with_context(|| format!("{} has no `{name}`", nc.display()))?.get_values::<f64, _>(..)?)
         };
         let (easting, northing, bed) = (read("easting")?, read("northing")?, read("bed_elevation")?);
-        let mut times = read("time")?;
+        // An ensemble output has no frames: its maps are over the members.
+        let mut times = if file.variable("time").is_some() { read("time")? } else { Vec::new() };
         times.truncate(crate::output::netcdf::complete_frames(&file));
-        anyhow::ensure!(!times.is_empty(), "{} holds no complete frame", nc.display());
         let outline = match (file.variable("release_outline_easting"), file.variable("release_outline_northing")) {
             (Some(e), Some(n)) => e.get_values::<f64, _>(..)?.into_iter().zip(n.get_values::<f64, _>(..)?).collect(),
             _ => Vec::new(),
@@ -163,7 +163,11 @@ fn draw(run: &MapRun, path: &Path, title: &str, maps: &[(String, Vec<f64>, f64, 
 /// depth and final deposit) into `out_dir`.
 pub fn plot(nc: &Path, out_dir: &Path, panels: usize) -> Result<Vec<PathBuf>> {
     let run = MapRun::open(nc)?;
+    if run.file.variable("member_status").is_some() {
+        return plot_ensemble(&run, out_dir);
+    }
     let n = run.times.len();
+    anyhow::ensure!(n > 0, "{} holds no complete frame", nc.display());
     let panels = panels.clamp(1, n);
     let picks: Vec<usize> = if panels == 1 { vec![n - 1] } else { (0..panels).map(|k| k * (n - 1) / (panels - 1)).collect() };
     let depth = run.file.variable("flow_depth").context("no `flow_depth`")?;
@@ -194,4 +198,145 @@ pub fn plot(nc: &Path, out_dir: &Path, panels: usize) -> Result<Vec<PathBuf>> {
     let title = format!("{}: maximum flow depth and deposit, release outline in red", run.title);
     crate::output::files::produce(&out, |tmp| draw(&run, tmp, &title, &maps))?;
     Ok(vec![snapshots, out])
+}
+
+/// The probability levels `plot` draws contours at.
+pub const CONTOURS: [f64; 3] = [0.05, 0.5, 0.95];
+
+/// An ensemble output (`runout ensemble`): probability.png, every exceedance
+/// probability over the hillshade with contours at 5, 50 and 95 %, the release outline
+/// in red and the observed footprint's edge in white; and roc.png when the ensemble
+/// was scored against an observed footprint.
+fn plot_ensemble(run: &MapRun, out_dir: &Path) -> Result<Vec<PathBuf>> {
+    let (w, h) = (run.easting.len(), run.northing.len());
+    let grid = crate::gis::Grid {
+        width: w,
+        height: h,
+        transform: crate::gis::Grid::transform_of(&run.easting, &run.northing).context("the map axes are not evenly spaced")?,
+        values: Vec::new(),
+    };
+    let maps = crate::export::probability_maps(&run.file, &grid)?;
+    let observed: Option<Vec<f64>> = run.file.variable("observed_footprint").map(|v| v.get_values(..)).transpose()?;
+    let members = run.file.attribute("members_finished").and_then(|a| a.value().ok()).map(|v| match v {
+        netcdf::AttributeValue::Longlong(n) => n.to_string(),
+        netcdf::AttributeValue::Int(n) => n.to_string(),
+        _ => "?".into(),
+    });
+    let path = out_dir.join("probability.png");
+    let title = format!(
+        "{}: exceedance probability over {} members, contours at 5 / 50 / 95 %, release in red{}",
+        run.title.trim_start_matches("runout ensemble: "),
+        members.unwrap_or_default(),
+        if observed.is_some() { ", observed footprint in white" } else { "" }
+    );
+    let panels: Vec<(String, Vec<f64>, f64, &str, bool)> = maps
+        .iter()
+        .map(|(stem, description, values)| (format!("{stem}: {description}"), values.clone(), 1.0, "probability", false))
+        .collect();
+    crate::output::files::produce(&path, |tmp| draw_with(run, tmp, &title, &panels, observed.as_deref()))?;
+    let mut written = vec![path];
+    if let (Some(f), Some(t)) = (run.file.variable("roc_false_positive_rate"), run.file.variable("roc_true_positive_rate")) {
+        let (fpr, tpr): (Vec<f64>, Vec<f64>) = (f.get_values(..)?, t.get_values(..)?);
+        let auroc: f64 = run.file.attribute("auroc").and_then(|a| a.value().ok()).and_then(|v| v.try_into().ok()).unwrap_or(f64::NAN);
+        let of = crate::output::netcdf::text_attribute(&run.file, "auroc_of").unwrap_or_default();
+        let roc = out_dir.join("roc.png");
+        crate::output::files::produce(&roc, |tmp| draw_roc(tmp, &fpr, &tpr, auroc, &of))?;
+        written.push(roc);
+    }
+    Ok(written)
+}
+
+fn draw_roc(path: &Path, fpr: &[f64], tpr: &[f64], auroc: f64, of: &str) -> Result<(), Box<dyn std::error::Error>> {
+    let root = BitMapBackend::new(path, (700, 700)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(format!("ROC of {of} against the observed footprint: AUROC {auroc:.3}"), ("sans-serif", 16))
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(55)
+        .build_cartesian_2d(0.0..1.0, 0.0..1.0)?;
+    chart.configure_mesh().x_desc("false-positive rate").y_desc("true-positive rate").label_style(("sans-serif", 13)).draw()?;
+    chart.draw_series(LineSeries::new([(0.0, 0.0), (1.0, 1.0)], BLACK.mix(0.4).stroke_width(1)))?;
+    chart.draw_series(LineSeries::new(fpr.iter().copied().zip(tpr.iter().copied()), BLUE.stroke_width(2)))?;
+    chart.draw_series(fpr.iter().zip(tpr).map(|(&x, &y)| Circle::new((x, y), 3, BLUE.filled())))?;
+    root.present()?;
+    Ok(())
+}
+
+/// The segments where `values` (cell centres `xs` x `ys`, row-major) crosses `level`:
+/// marching squares, linear along each edge.
+pub fn contour(values: &[f64], xs: &[f64], ys: &[f64], level: f64) -> Vec<[(f64, f64); 2]> {
+    let w = xs.len();
+    let mut segments = Vec::new();
+    for r in 0..ys.len().saturating_sub(1) {
+        for c in 0..w.saturating_sub(1) {
+            // Corners in order round the square: (r,c) (r,c+1) (r+1,c+1) (r+1,c).
+            let corners = [(r, c), (r, c + 1), (r + 1, c + 1), (r + 1, c)];
+            let v: Vec<f64> = corners.iter().map(|&(r, c)| values[r * w + c]).collect();
+            let mut crossings = Vec::new();
+            for k in 0..4 {
+                let (a, b) = (v[k], v[(k + 1) % 4]);
+                if (a >= level) != (b >= level) {
+                    let t = (level - a) / (b - a);
+                    let ((ra, ca), (rb, cb)) = (corners[k], corners[(k + 1) % 4]);
+                    crossings.push((xs[ca] + t * (xs[cb] - xs[ca]), ys[ra] + t * (ys[rb] - ys[ra])));
+                }
+            }
+            for pair in crossings.chunks_exact(2) {
+                segments.push([pair[0], pair[1]]);
+            }
+        }
+    }
+    segments
+}
+
+/// As `draw`, with probability contours on each panel and the observed footprint's
+/// edge.
+fn draw_with(
+    run: &MapRun,
+    path: &Path,
+    title: &str,
+    maps: &[(String, Vec<f64>, f64, &str, bool)],
+    observed: Option<&[f64]>,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let (x0, x1, y0, y1) = run.extent();
+    let bar = 120u32;
+    let plot_w = (WIDTH - bar - 100) as f64;
+    let ph = ((plot_w * (y1 - y0) / (x1 - x0)) as u32 + 80).clamp(220, 900);
+    let root = BitMapBackend::new(path, (WIDTH, ph * maps.len() as u32 + 40)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let (head, body) = root.split_vertically(40);
+    head.titled(title, ("sans-serif", 18))?;
+    for ((caption, values, vmax, unit, _), area) in maps.iter().zip(body.split_evenly((maps.len(), 1))) {
+        let (left, right) = area.split_horizontally(WIDTH - bar);
+        let mut chart = ChartBuilder::on(&left)
+            .caption(caption, ("sans-serif", 14))
+            .margin(6)
+            .x_label_area_size(30)
+            .y_label_area_size(90)
+            .build_cartesian_2d(x0..x1, y0..y1)?;
+        chart
+            .configure_mesh()
+            .x_desc(format!("easting (m, {})", run.crs))
+            .y_desc("northing (m)")
+            .label_style(("sans-serif", 12))
+            .x_label_formatter(&|v| format!("{v:.0}"))
+            .y_label_formatter(&|v| format!("{v:.0}"))
+            .disable_mesh()
+            .draw()?;
+        // Zero probability is no colour: only where some member went.
+        let shown: Vec<f64> = values.iter().map(|&p| if p > 0.0 { p } else { f64::NAN }).collect();
+        panel(run, &mut chart, &shown, *vmax, false)?;
+        for (level, width) in CONTOURS.iter().zip([1, 2, 1]) {
+            let segments = contour(values, &run.easting, &run.northing, *level);
+            chart.draw_series(segments.into_iter().map(|s| PathElement::new(s.to_vec(), BLACK.stroke_width(width))))?;
+        }
+        if let Some(o) = observed {
+            let segments = contour(o, &run.easting, &run.northing, 0.5);
+            chart.draw_series(segments.into_iter().map(|s| PathElement::new(s.to_vec(), WHITE.stroke_width(2))))?;
+        }
+        crate::output::plot::colour_bar(&right, *vmax, unit)?;
+    }
+    root.present()?;
+    Ok(())
 }

@@ -130,7 +130,7 @@ pub(crate) fn register_font() -> Result<()> {
 }
 
 /// The files `plot` puts in its folder.
-pub const FILES: [&str; 2] = ["snapshots.png", "deposit.png"];
+pub const FILES: [&str; 4] = ["snapshots.png", "deposit.png", "probability.png", "roc.png"];
 
 /// Writes snapshots.png and deposit.png into `out_dir` (claimed by the caller), each
 /// whole; returns the paths written.
