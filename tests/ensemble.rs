@@ -253,3 +253,24 @@ fn bad_variations_are_refused_before_any_run() {
         assert!(!dir.join("samples.csv").exists(), "{vary}: nothing written");
     }
 }
+
+/// In 2D the ensemble's maps lie along the profile's bins, with each member's run-out.
+#[test]
+fn a_two_dimensional_ensemble_maps_along_the_profile() {
+    let dir = folder("profile");
+    let mut c = common::runout();
+    c.args(["ensemble", common::case("dam_break.toml").to_str().unwrap(), "--out"]).arg(&dir);
+    c.args(["--vary", "fluid.viscosity=loguniform(0.001,10)", "--samples", "3", "--jobs", "2", "--set", "time.end=0.2"]);
+    c.args(["--threshold", "max_flow_depth=0.01,0.05"]);
+    let text = ok(&mut c);
+    assert!(text.contains("3 of 3 members finished") && text.contains("length"), "{text}");
+    let out = dir.join("ensemble.nc");
+    let f = netcdf::open(&out).unwrap();
+    let bins = f.dimension("distance").expect("the profile's bins").len();
+    let p = get(&out, "max_flow_depth_exceedance_probability");
+    assert_eq!(p.len(), 2 * bins);
+    assert!(p[..bins].iter().zip(&p[bins..]).all(|(a, b)| b <= a), "P never rises with the threshold");
+    assert!(p[..bins].contains(&1.0));
+    let runout = get(&out, "member_runout_m");
+    assert!(runout.iter().all(|r| r.is_finite() && *r > 0.1), "{runout:?}");
+}

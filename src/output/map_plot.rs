@@ -125,8 +125,22 @@ fn panel(run: &MapRun, chart: &mut Chart, values: &[f64], vmax: f64, is_depth: b
     Ok(())
 }
 
-/// Panels of maps stacked vertically with one colour bar each.
-fn draw(run: &MapRun, path: &Path, title: &str, maps: &[(String, Vec<f64>, f64, &str, bool)]) -> Result<(), Box<dyn std::error::Error>> {
+/// What a probability panel draws over its map: contours, and the observed footprint's
+/// edge (a 0/1 grid).
+struct Overlay<'a> {
+    contours: &'a [f64],
+    observed: Option<&'a [f64]>,
+}
+
+/// Panels of maps stacked vertically with one colour bar each (with `overlay`: zero is
+/// no colour, and its lines go on top).
+fn draw(
+    run: &MapRun,
+    path: &Path,
+    title: &str,
+    maps: &[(String, Vec<f64>, f64, &str, bool)],
+    overlay: Option<&Overlay>,
+) -> Result<(), Box<dyn std::error::Error>> {
     let (x0, x1, y0, y1) = run.extent();
     let bar = 120u32;
     let plot_w = (WIDTH - bar - 100) as f64;
@@ -152,7 +166,21 @@ fn draw(run: &MapRun, path: &Path, title: &str, maps: &[(String, Vec<f64>, f64, 
             .y_label_formatter(&|v| format!("{v:.0}"))
             .disable_mesh()
             .draw()?;
-        panel(run, &mut chart, values, *vmax, *is_depth)?;
+        match overlay {
+            None => panel(run, &mut chart, values, *vmax, *is_depth)?,
+            Some(o) => {
+                let shown: Vec<f64> = values.iter().map(|&p| if p > 0.0 { p } else { f64::NAN }).collect();
+                panel(run, &mut chart, &shown, *vmax, false)?;
+                for (level, width) in o.contours.iter().zip([1, 2, 1].into_iter().cycle()) {
+                    let segments = contour(values, &run.easting, &run.northing, *level);
+                    chart.draw_series(segments.into_iter().map(|s| PathElement::new(s.to_vec(), BLACK.stroke_width(width))))?;
+                }
+                if let Some(edge) = o.observed {
+                    let segments = contour(edge, &run.easting, &run.northing, 0.5);
+                    chart.draw_series(segments.into_iter().map(|s| PathElement::new(s.to_vec(), WHITE.stroke_width(2))))?;
+                }
+            }
+        }
         crate::output::plot::colour_bar(&right, *vmax, unit)?;
     }
     root.present()?;
@@ -182,7 +210,7 @@ pub fn plot(nc: &Path, out_dir: &Path, panels: usize) -> Result<Vec<PathBuf>> {
         .map(|(&k, f)| (format!("flow depth, t = {:.1} s", run.times[k]), f, vmax, "flow depth (m)", true))
         .collect();
     let title = format!("{}: flow depth over the DEM (hillshade), release outline in red", run.title);
-    crate::output::files::produce(&snapshots, |tmp| draw(&run, tmp, &title, &maps))?;
+    crate::output::files::produce(&snapshots, |tmp| draw(&run, tmp, &title, &maps, None))?;
     let out = out_dir.join("deposit.png");
     let t_end = run.times[n - 1];
     let maps = vec![
@@ -196,7 +224,7 @@ pub fn plot(nc: &Path, out_dir: &Path, panels: usize) -> Result<Vec<PathBuf>> {
         ),
     ];
     let title = format!("{}: maximum flow depth and deposit, release outline in red", run.title);
-    crate::output::files::produce(&out, |tmp| draw(&run, tmp, &title, &maps))?;
+    crate::output::files::produce(&out, |tmp| draw(&run, tmp, &title, &maps, None))?;
     Ok(vec![snapshots, out])
 }
 
@@ -233,7 +261,8 @@ fn plot_ensemble(run: &MapRun, out_dir: &Path) -> Result<Vec<PathBuf>> {
         .iter()
         .map(|(stem, description, values)| (format!("{stem}: {description}"), values.clone(), 1.0, "probability", false))
         .collect();
-    crate::output::files::produce(&path, |tmp| draw_with(run, tmp, &title, &panels, observed.as_deref()))?;
+    let overlay = Overlay { contours: &CONTOURS, observed: observed.as_deref() };
+    crate::output::files::produce(&path, |tmp| draw(run, tmp, &title, &panels, Some(&overlay)))?;
     let mut written = vec![path];
     if let (Some(f), Some(t)) = (run.file.variable("roc_false_positive_rate"), run.file.variable("roc_true_positive_rate")) {
         let (fpr, tpr): (Vec<f64>, Vec<f64>) = (f.get_values(..)?, t.get_values(..)?);
@@ -288,55 +317,4 @@ pub fn contour(values: &[f64], xs: &[f64], ys: &[f64], level: f64) -> Vec<[(f64,
         }
     }
     segments
-}
-
-/// As `draw`, with probability contours on each panel and the observed footprint's
-/// edge.
-fn draw_with(
-    run: &MapRun,
-    path: &Path,
-    title: &str,
-    maps: &[(String, Vec<f64>, f64, &str, bool)],
-    observed: Option<&[f64]>,
-) -> Result<(), Box<dyn std::error::Error>> {
-    let (x0, x1, y0, y1) = run.extent();
-    let bar = 120u32;
-    let plot_w = (WIDTH - bar - 100) as f64;
-    let ph = ((plot_w * (y1 - y0) / (x1 - x0)) as u32 + 80).clamp(220, 900);
-    let root = BitMapBackend::new(path, (WIDTH, ph * maps.len() as u32 + 40)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let (head, body) = root.split_vertically(40);
-    head.titled(title, ("sans-serif", 18))?;
-    for ((caption, values, vmax, unit, _), area) in maps.iter().zip(body.split_evenly((maps.len(), 1))) {
-        let (left, right) = area.split_horizontally(WIDTH - bar);
-        let mut chart = ChartBuilder::on(&left)
-            .caption(caption, ("sans-serif", 14))
-            .margin(6)
-            .x_label_area_size(30)
-            .y_label_area_size(90)
-            .build_cartesian_2d(x0..x1, y0..y1)?;
-        chart
-            .configure_mesh()
-            .x_desc(format!("easting (m, {})", run.crs))
-            .y_desc("northing (m)")
-            .label_style(("sans-serif", 12))
-            .x_label_formatter(&|v| format!("{v:.0}"))
-            .y_label_formatter(&|v| format!("{v:.0}"))
-            .disable_mesh()
-            .draw()?;
-        // Zero probability is no colour: only where some member went.
-        let shown: Vec<f64> = values.iter().map(|&p| if p > 0.0 { p } else { f64::NAN }).collect();
-        panel(run, &mut chart, &shown, *vmax, false)?;
-        for (level, width) in CONTOURS.iter().zip([1, 2, 1]) {
-            let segments = contour(values, &run.easting, &run.northing, *level);
-            chart.draw_series(segments.into_iter().map(|s| PathElement::new(s.to_vec(), BLACK.stroke_width(width))))?;
-        }
-        if let Some(o) = observed {
-            let segments = contour(o, &run.easting, &run.northing, 0.5);
-            chart.draw_series(segments.into_iter().map(|s| PathElement::new(s.to_vec(), WHITE.stroke_width(2))))?;
-        }
-        crate::output::plot::colour_bar(&right, *vmax, unit)?;
-    }
-    root.present()?;
-    Ok(())
 }
