@@ -452,7 +452,10 @@ fn run_in<const D: usize>(scene: Scene, opts: &RunOptions) -> Result<(Summary, O
         } else {
             sim.on_whole(|sim| -> Result<bool> {
                 front.push([sim.time, sim.front()]);
-                centre.push(sim.mass_centre_record());
+                // The centre's path is a summary figure of DEM runs only.
+                if maps.is_some() {
+                    centre.push(sim.mass_centre_record());
+                }
                 energy.push([sim.time, sim.kinetic_energy()]);
                 speeds.push([sim.time, sim.bulk_speed()]);
                 if let Some(w) = writer.as_mut() {

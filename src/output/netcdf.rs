@@ -355,7 +355,7 @@ impl FrameWriter {
     ) -> Result<()> {
         let t = self.frames;
         assert_eq!(sim.particles.len(), self.n);
-        let source = FrameSource { sim, along: products.current(), maps, diag };
+        let source = FrameSource { sim, along: products.current(), maps, diag, mass_centre: sim.mass_centre() };
         let rheology = sim.rheology_fields().is_some();
         for var in written::<D>(maps.is_some()).filter(|v| rheology || !v.rheology) {
             let Some(mut v) = self.file.variable_mut(var.name) else {

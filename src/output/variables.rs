@@ -77,6 +77,8 @@ pub struct FrameSource<'a, const D: usize> {
     /// The maps of a DEM run.
     pub maps: Option<&'a Maps>,
     pub diag: &'a FrameDiagnostics,
+    /// The fluid's centre of mass, taken once for its three variables.
+    pub mass_centre: crate::sph::core::space::Vector<D>,
 }
 
 /// The maps of a DEM run (only map variables read them, and only DEM runs write those).
@@ -284,20 +286,20 @@ impl<const D: usize> Table<D> {
         OutputVar {
             restart: true,
             ..var("mass_centre_x", "x of the centre of mass of the fluid in the domain", "m", Shape::Frame, |s| {
-                Values::Scalar(s.sim.mass_centre()[0])
+                Values::Scalar(s.mass_centre[0])
             })
         },
         OutputVar {
             restart: true,
             dims: Dims::Only3,
             ..var("mass_centre_y", "y of the centre of mass of the fluid in the domain", "m", Shape::Frame, |s| {
-                Values::Scalar(s.sim.mass_centre()[1])
+                Values::Scalar(s.mass_centre[1])
             })
         },
         OutputVar {
             restart: true,
             ..var("mass_centre_z", "elevation of the centre of mass of the fluid in the domain", "m", Shape::Frame, |s| {
-                Values::Scalar(s.sim.mass_centre()[D - 1])
+                Values::Scalar(s.mass_centre[D - 1])
             })
         },
         OutputVar {
