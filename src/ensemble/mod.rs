@@ -41,7 +41,8 @@ pub struct EnsembleArgs {
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
     /// A scene key and its distribution, e.g. fluid.rheology.cohesion=uniform(500,2000),
-    /// fluid.rheology.friction_deg=normal(25,3), fluid.rheology.viscosity=loguniform(10,1000),
+    /// fluid.rheology.friction_deg=normal(25,3) (or normalci(20,30[,0.95]): the normal whose
+    /// central 95 % is [20, 30]), fluid.rheology.viscosity=loguniform(10,1000),
     /// release[0].depth=percent(20); repeatable (the keys vary jointly).
     #[arg(long = "vary", value_name = "KEY=DISTRIBUTION")]
     pub vary: Vec<String>,

@@ -76,9 +76,11 @@ pub enum Shape {
 
 impl VarySpec {
     /// Parses `fluid.rheology.cohesion=uniform(500,2000)`, `...=normal(25,3)`,
+    /// `...=normalci(20,30)` (the normal whose central 95 %, or LEVEL, is [20, 30]),
     /// `...=loguniform(10,1000)` or `...=percent(20)`.
     pub fn parse(spec: &str) -> Result<VarySpec> {
-        let usage = "expected KEY=uniform(LO,HI), KEY=normal(MEAN,SD), KEY=loguniform(LO,HI) or KEY=percent(P)";
+        let usage =
+            "expected KEY=uniform(LO,HI), KEY=normal(MEAN,SD), KEY=normalci(LO,HI[,LEVEL]), KEY=loguniform(LO,HI) or KEY=percent(P)";
         let (key, dist) = spec.split_once('=').with_context(|| format!("--vary {spec:?}: {usage}"))?;
         let key = key.trim().to_string();
         let dist = dist.trim();
@@ -118,6 +120,20 @@ impl VarySpec {
                     bail!("--vary {spec:?}: normal needs SD > 0");
                 }
                 Shape::Normal(mean, sd)
+            }
+            // A normal given by the interval that holds LEVEL of it (AvaFrame #753: a mean
+            // and a confidence interval): centred on the interval, sd from its half-width.
+            "normalci" => {
+                let (lo, hi, level) = match numbers[..] {
+                    [a, b] => (a, b, 0.95),
+                    [a, b, l] => (a, b, l),
+                    _ => bail!("--vary {spec:?}: normalci takes LO, HI and optionally LEVEL (default 0.95)"),
+                };
+                if lo >= hi || !(level > 0.0 && level < 1.0) {
+                    bail!("--vary {spec:?}: normalci needs LO < HI and 0 < LEVEL < 1");
+                }
+                let z = Normal::new(0.0, 1.0).expect("the standard normal").inverse_cdf(0.5 + level / 2.0);
+                Shape::Normal(0.5 * (lo + hi), 0.5 * (hi - lo) / z)
             }
             "percent" => match numbers[..] {
                 [p] if p > 0.0 && p < 100.0 => Shape::Percent(p),
@@ -298,6 +314,12 @@ mod tests {
     fn specs_parse_or_say_why_not() {
         assert_eq!(VarySpec::parse("a.b=uniform(1, 2)").unwrap().shape, Shape::Uniform(1.0, 2.0));
         assert_eq!(VarySpec::parse("a.b=percent(20)").unwrap().shape, Shape::Percent(20.0));
+        // 95 % of a normal lies within 1.959964 sd of its mean.
+        let Shape::Normal(mean, sd) = VarySpec::parse("a.b=normalci(20, 30)").unwrap().shape else { panic!() };
+        assert!((mean - 25.0).abs() < 1e-12 && (sd - 5.0 / 1.959964).abs() < 1e-5, "{mean} {sd}");
+        let Shape::Normal(_, sd) = VarySpec::parse("a.b=normalci(20, 30, 0.6827)").unwrap().shape else { panic!() };
+        assert!((sd - 5.0).abs() < 1e-3, "one sd either side holds 68.27 %: {sd}");
+        assert!(VarySpec::parse("a.b=normalci(20, 30, 1.5)").unwrap_err().to_string().contains("LEVEL"));
         for (bad, says) in [
             ("a.b", "expected KEY="),
             ("a.b=uniform(2,1)", "LO < HI"),
