@@ -561,12 +561,19 @@ fn run_members(dir: &Path, m: &Manifest, jobs: usize) -> Result<bool> {
             let Some(k) = pending.pop() else { break };
             let log = std::fs::File::create(member_path(dir, k, "log"))
                 .with_context(|| format!("cannot write {}", member_path(dir, k, "log").display()))?;
-            let child = member_command(dir, k, m.ranks)?
-                .stdout(std::process::Stdio::null())
-                .stderr(log)
-                .spawn()
-                .context("cannot start an ensemble member")?;
-            running.push((k, child, std::time::Instant::now()));
+            let started = member_command(dir, k, m.ranks)
+                .and_then(|mut c| c.stdout(std::process::Stdio::null()).stderr(log).spawn().context("cannot start it"));
+            match started {
+                Ok(child) => running.push((k, child, std::time::Instant::now())),
+                // The binary rebuilt or moved since the ensemble started, say: this member
+                // fails (and is run by the next resume), the others go on.
+                Err(e) => {
+                    ended += 1;
+                    let why = format!("{e:#} (the runout binary that started the ensemble is gone? run the command again to resume)");
+                    let _ = write_atomic(&member_path(dir, k, "failed"), format!("{why}\n").as_bytes());
+                    crate::outln!("member     {k} FAILED to start ({ended}/{total}): {why}");
+                }
+            }
         }
         if running.is_empty() {
             return Ok(stop);
