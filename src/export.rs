@@ -47,10 +47,7 @@ pub fn command(args: ExportArgs) -> Result<std::process::ExitCode> {
         let name_refs: Vec<&str> = names.iter().map(|s| s.as_str()).collect();
         let dir = crate::output::files::OutputDir::claim(&geotiff, "GeoTIFF folder", &name_refs, &[], force)?;
         for (stem, description, values) in maps {
-            let path = dir.path.join(format!("{stem}.tif"));
-            let g = Grid { values, ..grid.clone() };
-            crate::output::files::produce(&path, |tmp| crate::gis::write_geotiff(tmp, &g, &crs, &description))?;
-            crate::outln!("wrote {}", path.display());
+            crate::outln!("wrote {}", write_map(&dir.path, &grid, &crs, &stem, &description, values)?.display());
         }
         return Ok(std::process::ExitCode::SUCCESS);
     }
@@ -88,14 +85,19 @@ pub fn open_maps(output: &Path) -> Result<(Grid, Crs, netcdf::File)> {
     Ok((grid, Crs { wkt, epsg: None, name }, file))
 }
 
+/// Writes `values` on `grid` as `dir/STEM.tif`, whole or not at all.
+fn write_map(dir: &Path, grid: &Grid, crs: &Crs, stem: &str, description: &str, values: Vec<f64>) -> Result<PathBuf> {
+    let path = dir.join(format!("{stem}.tif"));
+    let g = Grid { values, ..grid.clone() };
+    crate::output::files::produce(&path, |tmp| crate::gis::write_geotiff(tmp, &g, crs, description))?;
+    Ok(path)
+}
+
 /// Writes the maps (and with `frames` every frame's flow depth) into `dir`.
 pub fn export(file: &netcdf::File, grid: &Grid, crs: &Crs, dir: &Path, frames: bool) -> Result<Vec<PathBuf>> {
     let mut written = Vec::new();
     let mut put = |name: &str, description: &str, values: Vec<f64>| -> Result<()> {
-        let path = dir.join(format!("{name}.tif"));
-        let g = Grid { values, ..grid.clone() };
-        crate::output::files::produce(&path, |tmp| crate::gis::write_geotiff(tmp, &g, crs, description))?;
-        written.push(path);
+        written.push(write_map(dir, grid, crs, name, description, values)?);
         Ok(())
     };
     for name in MAPS {

@@ -638,6 +638,19 @@ fn peak_memory_mb() -> Option<f64> {
     Some(kb / 1024.0)
 }
 
+/// This runout binary as a command: on `ranks` MPI ranks (`mpirun -n RANKS
+/// --oversubscribe`) when more than one.
+pub fn this_binary_on(ranks: usize) -> Result<std::process::Command> {
+    let exe = std::env::current_exe()?;
+    Ok(if ranks > 1 {
+        let mut m = std::process::Command::new("mpirun");
+        m.args(["-n", &ranks.to_string(), "--oversubscribe"]).arg(exe);
+        m
+    } else {
+        std::process::Command::new(exe)
+    })
+}
+
 /// `runout run SCENE --quiet --force --summary SUMMARY ARGS... -- PETSC...` as a child of
 /// this binary. The sweep, the solver comparison and the benchmark run scenes this way:
 /// PETSc holds one options database per process, and a run's peak memory is its own.
@@ -654,13 +667,7 @@ pub fn child_run_on(
     args: &[String],
     petsc: &[String],
 ) -> Result<std::process::Command> {
-    let mut c = if ranks > 1 {
-        let mut m = std::process::Command::new("mpirun");
-        m.args(["-n", &ranks.to_string(), "--oversubscribe"]).arg(std::env::current_exe()?);
-        m
-    } else {
-        std::process::Command::new(std::env::current_exe()?)
-    };
+    let mut c = this_binary_on(ranks)?;
     c.arg("run").arg(scene).args(["--quiet", "--force", "--summary"]).arg(summary).args(args).arg("--").args(petsc);
     Ok(c)
 }

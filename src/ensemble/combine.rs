@@ -66,7 +66,8 @@ pub fn combine(dir: &Path) -> Result<String> {
         );
     };
     let first_file = member_path(dir, first, "nc");
-    let grid = grid_of(&first_file)?;
+    let first_nc = netcdf::open(&first_file).with_context(|| format!("cannot open {}", first_file.display()))?;
+    let grid = grid_of(&first_nc, &first_file)?;
     let fields: Vec<&(String, Vec<f64>)> = m.thresholds.iter().collect();
     // Every finished member's envelopes, field by field: values[field][member][cell].
     let mut values: Vec<Vec<Vec<f64>>> = vec![Vec::with_capacity(done.len()); fields.len()];
@@ -75,7 +76,7 @@ pub fn combine(dir: &Path) -> Result<String> {
     for &k in &done {
         let path = member_path(dir, k, "nc");
         let f = netcdf::open(&path).with_context(|| format!("cannot open member {k}'s output {}", path.display()))?;
-        let g = grid_of(&path)?;
+        let g = grid_of(&f, &path)?;
         if g.dims != grid.dims {
             bail!(
                 "member {k}'s output {} is on a grid {:?}, member {first}'s on {:?}: not one ensemble",
@@ -130,7 +131,7 @@ pub fn combine(dir: &Path) -> Result<String> {
     for (k, e) in errors.iter().enumerate().filter(|(k, _)| status[*k] == Status::Failed) {
         report.push_str(&format!("\nfailed     member {k}: {e}"));
     }
-    let area = cell_area(&first_file, &grid);
+    let area = cell_area(&first_nc, &grid);
     for (j, (name, thresholds)) in fields.iter().enumerate() {
         for &t in thresholds {
             let p = exceedance(&values[j], t);
@@ -182,8 +183,7 @@ fn mean(members: &[Vec<f64>]) -> Vec<f64> {
 }
 
 /// The grid of a member's maps: (northing, easting) over a DEM, (distance) in 2D.
-fn grid_of(path: &Path) -> Result<GridShape> {
-    let f = netcdf::open(path).with_context(|| format!("cannot open {}", path.display()))?;
+fn grid_of(f: &netcdf::File, path: &Path) -> Result<GridShape> {
     let names: &[&str] = if f.dimension("easting").is_some() { &["northing", "easting"] } else { &["distance"] };
     let mut dims = Vec::new();
     for n in names {
@@ -197,13 +197,9 @@ fn grid_of(path: &Path) -> Result<GridShape> {
 }
 
 /// A cell's area (DEM) or a bin's length (profile), from the coordinates.
-fn cell_area(path: &Path, grid: &GridShape) -> f64 {
+fn cell_area(f: &netcdf::File, grid: &GridShape) -> f64 {
     let step = |name: &str| -> f64 {
-        netcdf::open(path)
-            .ok()
-            .and_then(|f| f.variable(name).and_then(|v| v.get_values::<f64, _>(..).ok()))
-            .filter(|v| v.len() > 1)
-            .map_or(1.0, |v| (v[1] - v[0]).abs())
+        f.variable(name).and_then(|v| v.get_values::<f64, _>(..).ok()).filter(|v| v.len() > 1).map_or(1.0, |v| (v[1] - v[0]).abs())
     };
     grid.dims.iter().map(|(n, _)| step(n)).product()
 }

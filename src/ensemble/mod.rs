@@ -608,14 +608,7 @@ fn run_members(dir: &Path, m: &Manifest, jobs: usize) -> Result<bool> {
 
 /// The command one member runs: the same locally and in a SLURM array task.
 fn member_command(dir: &Path, k: usize, ranks: usize) -> Result<std::process::Command> {
-    let exe = std::env::current_exe()?;
-    let mut c = if ranks > 1 {
-        let mut c = std::process::Command::new("mpirun");
-        c.args(["-n", &ranks.to_string(), "--oversubscribe"]).arg(exe);
-        c
-    } else {
-        std::process::Command::new(exe)
-    };
+    let mut c = crate::run::this_binary_on(ranks)?;
     c.args(["ensemble", "--member", &k.to_string(), "--out"]).arg(dir);
     Ok(c)
 }
