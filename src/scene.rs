@@ -273,6 +273,13 @@ pub struct Scene {
     /// Particle shifting (an effect: absent means none).
     #[serde(default)]
     pub shifting: Option<ShiftingSpec>,
+    /// The bed's basal law (an effect: absent means the rheology's no-slip wall coupling).
+    #[serde(default)]
+    pub basal: Option<crate::sph::effects::basal::BasalSpec>,
+    /// The pore-pressure ratio's raster (from `basal.pore_pressure_ratio`, read when the
+    /// scene is).
+    #[serde(skip)]
+    pub pore_pressure_map: Option<std::sync::Arc<crate::gis::Grid>>,
     /// The reference solution `runout study` measures the error against.
     #[serde(default)]
     pub reference: Option<ReferenceSpec>,
@@ -793,6 +800,7 @@ pub const PATH_KEYS: &[&str] = &[
     "reference.data",
     "observed.impact_area",
     "observed.deposit",
+    "basal.pore_pressure_ratio",
 ];
 
 #[derive(Debug, Clone, Copy, Serialize, Deserialize)]
@@ -1185,6 +1193,28 @@ impl Scene {
                 }
             }
         }
+        if let Some(crate::sph::effects::basal::PorePressureRatio::Raster(file)) =
+            self.basal.as_ref().and_then(|b| b.pore_pressure_ratio.as_ref())
+        {
+            let key = "basal.pore_pressure_ratio";
+            let invalid = |message: String| SceneError::Invalid { path: origin.to_string(), key: key.into(), message, at: String::new() };
+            let Some(dem) = &self.dem else {
+                return Err(invalid("a raster of r_u lies on the map: it needs a DEM (terrain.dem, dim = 3); give a number here".into()));
+            };
+            let path = base.join(file);
+            let grid = crate::gis::read_observation(&path, &dem.crs).map_err(invalid)?;
+            if let Some(bad) = grid.values.iter().position(|v| !v.is_nan() && !(0.0..1.0).contains(v)) {
+                let (x, y) = grid.centre(bad % grid.width, bad / grid.width);
+                return Err(invalid(format!(
+                    "{}: r_u must lie in [0, 1), got {} in column {}, row {} (x {x:.2}, y {y:.2})",
+                    path.display(),
+                    grid.values[bad],
+                    bad % grid.width,
+                    bad / grid.width
+                )));
+            }
+            self.pore_pressure_map = Some(std::sync::Arc::new(grid));
+        }
         self.check_dimension(origin)?;
         self.resolve_dimension_defaults();
         self.validate(origin)?;
@@ -1364,6 +1394,9 @@ impl Scene {
             if let Err((key, message)) = r.validate() {
                 return bad(&format!("fluid.rheology.{key}"), format!("({} model) {message}", r.name()));
             }
+        }
+        if let Some(Err((key, message))) = self.basal.as_ref().map(|b| b.validate()) {
+            return bad(&format!("basal.{key}"), message);
         }
         if !self.gravity.iter().all(|g| g.is_finite()) {
             return bad("gravity", "must be finite numbers [gx, gz] (3D: [gx, gy, gz]) in m/s^2".into());

@@ -14,6 +14,7 @@ pub const GROUPS: &[&[Param]] = &[
     crate::output::maps::PARAMS,
     crate::rheology::PARAMS,
     crate::sph::effects::viscous::PARAMS,
+    crate::sph::effects::basal::PARAMS,
     crate::sph::core::timestep::PARAMS,
     crate::sph::pressure::shao_lo::ppe::PARAMS,
     crate::sph::pressure::PARAMS,

@@ -26,6 +26,7 @@ use crate::sph::core::particles::Particles;
 use crate::sph::core::space::Vector;
 use crate::sph::core::timestep::{held_step, Limit, TimeStepper};
 use crate::sph::decomposition::{Carried, Decomposition, DecompositionStats};
+use crate::sph::effects::basal::BasalLaw;
 use crate::sph::effects::outflow::Outflow;
 use crate::sph::effects::rheology_step::RheologyStep;
 use crate::sph::effects::shifting::Shifting;
@@ -125,6 +126,8 @@ pub struct Simulation<const D: usize> {
     pressure: Box<dyn PressureScheme<D>>,
     stepper: TimeStepper,
     rheology: Option<RheologyStep>,
+    /// The bed's basal law (`[basal]`); the walls are then free-slip for the viscous step.
+    basal: Option<BasalLaw>,
     /// The implicit viscous solve takes the last step's -grad P / rho as a force, and
     /// the corrector's pressure then acts as its change over the step
     /// (`viscous.splitting = "pressure_increment"`, `ViscousSplitting`).
@@ -189,6 +192,8 @@ impl<const D: usize> Simulation<D> {
             forces.push(Box::new(WallRepulsion { r0: dx, strength: 10.0 * g.max(1e-3) * height }));
         }
         let h = scene.h();
+        let basal = scene.basal.as_ref().map(|b| b.law(scene.pore_pressure_map.clone()));
+        let free_slip = basal.is_some();
         let model = scene.fluid.model();
         let scheme = scene.viscous.scheme.unwrap_or(if model.is_newtonian() { ViscousScheme::Explicit } else { ViscousScheme::Implicit });
         let mut explicit_limit = None;
@@ -196,7 +201,7 @@ impl<const D: usize> Simulation<D> {
             (Rheology::Newtonian { viscosity: 0.0 }, _) => None,
             // A constant viscosity needs no per-particle state.
             (Rheology::Newtonian { viscosity }, ViscousScheme::Explicit) => {
-                forces.push(Box::new(NewtonianViscosity { mu: viscosity, rho0 }));
+                forces.push(Box::new(NewtonianViscosity { mu: viscosity, rho0, wall_mu: if free_slip { 0.0 } else { viscosity } }));
                 None
             }
             (model, scheme) => {
@@ -217,7 +222,7 @@ impl<const D: usize> Simulation<D> {
                         None
                     }
                 };
-                Some(RheologyStep::new(model, implicit, particles.n_fluid, &gravity))
+                Some(RheologyStep::new(model, implicit, particles.n_fluid, &gravity, free_slip))
             }
         };
         let splitting = scene.viscous.splitting.unwrap_or_default();
@@ -314,6 +319,7 @@ impl<const D: usize> Simulation<D> {
             pressure,
             stepper,
             rheology,
+            basal,
             viscous_sees_pressure,
             outflow,
             a_max: g,
@@ -345,6 +351,7 @@ impl<const D: usize> Simulation<D> {
                 r.describe()
             }
         }));
+        e.extend(self.basal.iter().map(|b| b.describe()));
         e.push(self.pressure.describe());
         e.extend(self.post_step_effects().map(|p| p.describe()));
         for (a, per) in self.particles.periods.iter().enumerate() {
@@ -804,12 +811,17 @@ impl<const D: usize> Simulation<D> {
                     *v += a * dt;
                 }
             }
+            // The bed resists the whole driving force, the last pressure force included,
+            // and the viscous step carries its friction into the material.
+            self.basal_step(dt);
             viscous = self.stage(Stage::Viscous, |s| s.implicit_viscous_step(dt))?;
             if let Some(a) = &pressure_accel {
                 for (v, a) in self.particles.v[..nf].iter_mut().zip(a) {
                     *v -= a * dt;
                 }
             }
+        } else {
+            self.basal_step(dt);
         }
         if let Some(d) = &self.domain {
             d.halo.refresh_vectors(&mut self.particles.v[..nf]);
@@ -823,6 +835,17 @@ impl<const D: usize> Simulation<D> {
             p.x[i] += (p.v[i] - g * dt) * dt;
         }
         Ok((start, viscous))
+    }
+
+    /// The basal law's friction on the velocities, if the scene has one; booked with the
+    /// viscous step.
+    fn basal_step(&mut self, dt: f64) {
+        let Some(law) = self.basal.take() else { return };
+        self.stage(Stage::Viscous, |s| {
+            let halo = s.domain.as_ref().map_or(&s.serial_halo, |d| &d.halo);
+            law.apply(&mut s.particles, &s.neighbours, &s.gravity, s.rho0, dt, halo);
+        });
+        self.basal = Some(law);
     }
 
     /// The implicit viscous step (backward Euler, eta' lagged) on u*: (iterations,

@@ -1,9 +1,10 @@
 //! The effects a scene may switch on, each in its own file behind a small trait: the
 //! predictor's forces (`Force`: gravity, Newtonian viscosity, wall repulsion), the
-//! rheology's viscous operators and implicit solve (`viscous`), and the post-step
-//! effects (particle shifting, outflow). A scene gets only the effects it calls for: an
-//! inviscid scene has no viscous pass at all.
+//! rheology's viscous operators and implicit solve (`viscous`), the bed's basal law
+//! (`basal`), and the post-step effects (particle shifting, outflow). A scene gets only
+//! the effects it calls for: an inviscid scene has no viscous pass at all.
 
+pub mod basal;
 pub mod gravity;
 pub mod newtonian_viscosity;
 pub mod outflow;

@@ -23,11 +23,15 @@ pub struct RheologyStep {
     pub eta: Vec<f64>,
     /// Shear rate of each fluid particle, 1/s.
     pub shear: Vec<f64>,
-    /// The viscosity a fluid particle's wall pairs take: eta' at the bed's normal stress
-    /// under `yield_pressure = "overburden"` (basal Coulomb friction), else empty (eta').
+    /// The viscosity a fluid particle's wall pairs take: 0 on free-slip walls, eta' at the
+    /// bed's normal stress under `yield_pressure = "overburden"` (basal Coulomb
+    /// friction), else empty (eta').
     eta_wall: Vec<f64>,
     /// Gravity (m/s^2, one entry an axis), which the overburden yield pressure reads.
     gravity: Vec<f64>,
+    /// The walls shear nothing (a basal law carries the bed's shear): their pairs take
+    /// no viscosity and no share in the shear rate.
+    free_slip: bool,
 }
 
 impl Effect for RheologyStep {
@@ -47,8 +51,15 @@ impl Effect for RheologyStep {
 }
 
 impl RheologyStep {
-    pub fn new<const D: usize>(model: Rheology, implicit: Option<ImplicitViscosity>, n_fluid: usize, gravity: &Vector<D>) -> RheologyStep {
+    pub fn new<const D: usize>(
+        model: Rheology,
+        implicit: Option<ImplicitViscosity>,
+        n_fluid: usize,
+        gravity: &Vector<D>,
+        free_slip: bool,
+    ) -> RheologyStep {
         RheologyStep {
+            free_slip,
             model,
             implicit,
             eta: vec![model.eta_max(); n_fluid],
@@ -70,11 +81,12 @@ impl RheologyStep {
         accel: &mut [Vector<D>],
         halo: &Halo,
     ) {
-        self.shear = viscous::shear_rates(p, nl, k, rho0);
+        self.shear = viscous::shear_rates(p, nl, k, rho0, self.free_slip);
         let py = self.yield_pressure(p, rho0);
         self.eta = viscous::equivalent_viscosity(&self.model, &self.shear, &py);
         halo.refresh(&mut self.eta, Ghosts::Fluid);
         self.eta_wall = match self.model.yield_pressure() {
+            _ if self.free_slip => vec![0.0; p.n_fluid],
             Some(YieldPressure::Overburden) => {
                 let bed = yield_pressure::bed_pressure(p, nl, &self.gravity(), rho0, &py);
                 viscous::equivalent_viscosity(&self.model, &self.shear, &bed)

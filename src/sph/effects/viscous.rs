@@ -69,8 +69,9 @@ pub enum ViscousSplitting {
 pub const PRESSURE_INCREMENT_FORCE: f64 = 0.04;
 
 /// Shear rate of every fluid particle from the kernel-gradient-corrected velocity
-/// gradient (walls with the Morris no-slip velocity).
-pub fn shear_rates<const D: usize>(p: &Particles<D>, nl: &NeighbourList, k: &CubicSpline<D>, rho0: f64) -> Vec<f64> {
+/// gradient (walls with the Morris no-slip velocity, or, when `free_slip`, the
+/// particle's own: a free-slip wall shears nothing).
+pub fn shear_rates<const D: usize>(p: &Particles<D>, nl: &NeighbourList, k: &CubicSpline<D>, rho0: f64, free_slip: bool) -> Vec<f64> {
     let nf = p.n_fluid;
     (0..nf)
         .into_par_iter()
@@ -83,7 +84,13 @@ pub fn shear_rates<const D: usize>(p: &Particles<D>, nl: &NeighbourList, k: &Cub
                 let v = p.mass / p.density_or(j, rho0);
                 let g = pair.grad();
                 moment.add(v, &pair.r, &g);
-                let dv = if j < nf { p.v[j] - p.v[i] } else { p.no_slip_factor(i, j).component_mul(&(p.v[j] - p.v[i])) };
+                let dv = if j < nf {
+                    p.v[j] - p.v[i]
+                } else if free_slip {
+                    Vector::<D>::zeros()
+                } else {
+                    p.no_slip_factor(i, j).component_mul(&(p.v[j] - p.v[i]))
+                };
                 add_outer(&mut s, v, &dv, &g);
             }
             shear_rate(&moment.solve_rows(&s))

@@ -1,0 +1,384 @@
+//! Basal resistance laws (`[basal]`): the shear stress the bed puts on the flow, as the
+//! depth-averaged codes that field users calibrate write it.
+//!
+//!   coulomb:  tau_b = mu (1 - r_u) sigma_n
+//!   voellmy:  tau_b = mu (1 - r_u) sigma_n + rho g |u|^2 / xi   (RAMMS::DF)
+//!
+//! sigma_n is the bed's normal stress under the particle (`columns`): the weight of
+//! the material above its patch of bed, rho g_n h as DAN3D, RAMMS and D-Claw take it
+//! (no centripetal term where the path bends); r_u is the pore-pressure ratio (DAN3D's
+//! r_u, D-Claw's p_b / rho g h). The stress acts on the particles of the bed's first layer,
+//! each standing for dx^(D-1) of bed: a deceleration tau_b / (rho0 dx) along the bed,
+//! against the sliding velocity of the material over it (`columns`), which it takes
+//! down by dt tau_b / (rho0 dx) and at most to rest: friction stops a column but never
+//! turns it back, and holds it exactly while the driving force is below it. It acts
+//! before the implicit viscous step, which carries it into the material in the same
+//! step. (A drag lagged on the step's speed, u_t / (1 + dt tau_b / (rho0 dx |u_t^n|)),
+//! takes off a share 1 / (1 + x) of the stress, x = dt tau_b / (rho0 dx |u_t|): a
+//! Voellmy layer ran 2 % fast at every dx, and a block's last centimetres slowed
+//! geometrically.)
+//!
+//! With a basal law the bed is free-slip for the viscous step: the law is the whole
+//! shear the bed carries. (The rheology's no-slip wall coupling takes the particle's
+//! eta' at its own shear rate against the wall's extrapolated velocity, whose shear is
+//! not the particle's: a Coulomb block held that way stops on slopes steeper than its
+//! friction angle.)
+
+use super::Effect;
+use crate::params::{p, Param, Range};
+use crate::sph::core::halo::Halo;
+use crate::sph::core::neighbours::NeighbourList;
+use crate::sph::core::particles::Particles;
+use crate::sph::core::space::Vector;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::collections::HashMap;
+use std::sync::Arc;
+
+use crate::gis::Grid;
+
+/// The scene keys this module reads, declared once (`schema` gathers every module's).
+#[rustfmt::skip]
+pub const PARAMS: &[Param] = &[
+    p("basal.law", "coulomb | voellmy", "\"coulomb\"", None, "", "the bed's shear stress (off when [basal] is absent: the bed then holds the material through the rheology's no-slip wall coupling): coulomb tau_b = mu (1 - r_u) sigma_n, voellmy tau_b = mu (1 - r_u) sigma_n + rho g |u|^2 / xi (RAMMS::DF), sigma_n the bed's normal stress from the overburden; the bed is then free-slip for the viscous step. Mapping from RAMMS, r.avaflow, DAN3D and D-Claw: README, Basal laws"),
+    p("basal.mu", "number", "", Some(Range::NonNegative), "1", "basal friction coefficient mu = tan(delta), delta the basal friction angle (RAMMS mu; DAN3D and AvaFrame tan(phi_b); r.avaflow tan(delta))"),
+    p("basal.xi", "number", "-", Some(Range::Positive), "m/s^2", "Voellmy's turbulence coefficient xi (RAMMS::DF xi, about 100-1,000 m/s^2); required with law = voellmy, refused with coulomb"),
+    p("basal.pore_pressure_ratio", "number, or a raster file", "0.0", Some(Range::Interval { lo: 0.0, lo_closed: true, hi: 1.0, hi_closed: false }), "1", "r_u: the pore pressure at the bed over the bed's normal stress, which the friction does not carry (sigma' = (1 - r_u) sigma_n; DAN3D's r_u, D-Claw's p_b / rho g h); over a DEM it may be a raster of r_u in the DEM's CRS, relative to the scene file, on its own grid (a particle reads the cell under it; nodata cells and the ground outside the raster: 0)"),
+];
+
+/// Which basal law.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BasalLawKind {
+    #[default]
+    Coulomb,
+    Voellmy,
+}
+
+/// The `[basal]` table as written in a scene.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BasalSpec {
+    #[serde(default)]
+    pub law: BasalLawKind,
+    pub mu: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub xi: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pore_pressure_ratio: Option<PorePressureRatio>,
+}
+
+/// r_u as a scene gives it: one number, or a raster file over a DEM.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum PorePressureRatio {
+    Uniform(f64),
+    Raster(String),
+}
+
+impl BasalSpec {
+    /// Checks what the declared ranges cannot: which keys go with which law.
+    /// Err((key under `basal`, message)).
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        match (self.law, self.xi) {
+            (BasalLawKind::Voellmy, None) => {
+                Err(("xi".into(), "law = \"voellmy\" needs its turbulence coefficient xi (m/s^2, about 100-1,000)".into()))
+            }
+            (BasalLawKind::Coulomb, Some(_)) => {
+                Err(("xi".into(), "is Voellmy's turbulence coefficient: set law = \"voellmy\" to use it, or remove it".into()))
+            }
+            _ => Ok(()),
+        }
+    }
+
+    /// The law, with r_u's raster (read when the scene was, `Scene::pore_pressure_map`)
+    /// where the scene gives one.
+    pub fn law(&self, map: Option<Arc<Grid>>) -> BasalLaw {
+        BasalLaw {
+            mu: self.mu,
+            inverse_xi: match self.law {
+                BasalLawKind::Coulomb => 0.0,
+                BasalLawKind::Voellmy => 1.0 / self.xi.expect("validated: voellmy has xi"),
+            },
+            pore_pressure_ratio: match (&self.pore_pressure_ratio, map) {
+                (_, Some(grid)) => RatioField::Map(grid),
+                (Some(PorePressureRatio::Uniform(r)), None) => RatioField::Uniform(*r),
+                _ => RatioField::Uniform(0.0),
+            },
+        }
+    }
+}
+
+/// r_u over the bed.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RatioField {
+    Uniform(f64),
+    /// A raster in the DEM's CRS: the cell under a particle; 0 off it and on nodata.
+    Map(Arc<Grid>),
+}
+
+impl RatioField {
+    pub fn at<const D: usize>(&self, x: &Vector<D>) -> f64 {
+        match self {
+            RatioField::Uniform(r) => *r,
+            RatioField::Map(g) => g.at(x[0], x[1]).unwrap_or(0.0),
+        }
+    }
+}
+
+/// The law's coefficients, ready to apply.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BasalLaw {
+    pub mu: f64,
+    /// 1 / xi (s^2/m); 0 for Coulomb.
+    pub inverse_xi: f64,
+    pub pore_pressure_ratio: RatioField,
+}
+
+impl Effect for BasalLaw {
+    fn name(&self) -> &'static str {
+        "basal"
+    }
+    fn describe(&self) -> String {
+        let ru = match &self.pore_pressure_ratio {
+            RatioField::Uniform(r) if *r > 0.0 => format!(", r_u = {r}"),
+            RatioField::Uniform(_) => String::new(),
+            RatioField::Map(g) => format!(", r_u from a {} x {} raster", g.width, g.height),
+        };
+        if self.inverse_xi > 0.0 {
+            format!("basal: voellmy (mu = {}, xi = {} m/s^2{ru}), free-slip bed", self.mu, 1.0 / self.inverse_xi)
+        } else {
+            format!("basal: coulomb (mu = {}{ru}), free-slip bed", self.mu)
+        }
+    }
+}
+
+impl BasalLaw {
+    /// tau_b (Pa) on a bed of normal stress `sigma_n` (Pa) and pore-pressure ratio `ru`
+    /// under material of density `rho` sliding at `speed` (m/s), gravity `g` (m/s^2).
+    pub fn shear_stress(&self, sigma_n: f64, ru: f64, rho: f64, g: f64, speed: f64) -> f64 {
+        self.mu * (1.0 - ru) * sigma_n.max(0.0) + rho * g * speed * speed * self.inverse_xi
+    }
+
+    /// Applies the law to the owned fluid particles' velocities `p.v` (u^n plus this
+    /// step's other forces, before the implicit viscous step spreads it through the
+    /// material). Returns the largest basal deceleration it applied (m/s^2).
+    pub fn apply<const D: usize>(
+        &self,
+        p: &mut Particles<D>,
+        nl: &NeighbourList,
+        gravity: &Vector<D>,
+        rho0: f64,
+        dt: f64,
+        halo: &Halo,
+    ) -> f64 {
+        let beds = bed_under(p, nl);
+        let columns = columns(p, &beds, gravity, rho0);
+        let g = gravity.norm();
+        let dx = p.spacing;
+        let owned = halo.n_owned;
+        let p_x = &p.x;
+        p.v[..owned]
+            .par_iter_mut()
+            .enumerate()
+            .map(|(i, v)| {
+                let (Some((normal, d)), Some(c)) = (beds[i], columns[i]) else { return 0.0 };
+                let w = layer_weight(d / dx);
+                // The column's sliding velocity along the bed, and its momentum per
+                // rho0 dx^D: the most one step's friction may take.
+                let along = c.velocity - normal * c.velocity.dot(&normal);
+                let speed = along.norm();
+                let ru = self.pore_pressure_ratio.at(&p_x[i]);
+                let decel = w * self.shear_stress(c.sigma, ru, rho0, g, speed) / (rho0 * dx);
+                if speed > 0.0 {
+                    *v -= along * (dt * decel / speed).min(w * c.rows);
+                }
+                decel
+            })
+            .reduce(|| 0.0, f64::max)
+    }
+}
+
+/// What the bed's first-layer particle reads of the material over its patch of bed.
+#[derive(Debug, Clone, Copy)]
+struct Column<const D: usize> {
+    /// The bed's normal stress, Pa.
+    sigma: f64,
+    /// The material's thickness over the patch in particles (t / dx).
+    rows: f64,
+    /// Its mean velocity, m/s.
+    velocity: Vector<D>,
+}
+
+/// The column over each fluid particle of the bed's first layer (None elsewhere). Its
+/// thickness t = sum_j dx^D K(x_j - x_i) over every fluid particle j, K the product over
+/// the horizontal axes of the hat (1 - |s| / dx) / dx, and its velocity the same
+/// weights' mean. The bed's normal stress is its weight, rho0 g_n n_z t. (Taking the
+/// PPE's pressure carried down to the bed where that is larger would add the
+/// centripetal load of a bending path, but the max of it and the weight is biased by
+/// the pressure's noise: a Voellmy layer ran 1.0 % and 1.6 % slow at dx = 1 cm and 5 mm,
+/// against 0.3 % and 0.15 % on the weight alone.)
+///
+/// The hat sums to exactly 1 / dx over any row of particles dx apart, wherever the row
+/// stands: layers that slide over each other keep their load. (The overburden's
+/// highest-particle-in-a-bin column top reads a layer short wherever a row's jitter
+/// leaves a bin without its top particle, always low: a sliding block's friction fell
+/// to 87 % of mu g.) The friction acts on the column's velocity, as the depth-averaged
+/// laws take it, and may take the whole column's momentum through the bed particle in
+/// one step (the viscous step then spreads it): clamped at the particle's own velocity,
+/// a block on a slope below its friction angle crept at its layer count times g dt.
+fn columns<const D: usize>(p: &Particles<D>, beds: &[Option<(Vector<D>, f64)>], gravity: &Vector<D>, rho0: f64) -> Vec<Option<Column<D>>> {
+    let nf = p.n_fluid;
+    let dx = p.spacing;
+    let up = D - 1;
+    let bin = |x: &Vector<D>| -> [i64; 2] {
+        let mut b = [0i64; 2];
+        for a in 0..up {
+            let v = match p.periods[a] {
+                Some((x0, l)) => x0 + (x[a] - x0).rem_euclid(l),
+                None => x[a],
+            };
+            b[a] = (v / dx).floor() as i64;
+        }
+        b
+    };
+    let mut bins: HashMap<[i64; 2], Vec<usize>> = HashMap::with_capacity(nf / 4 + 1);
+    for (j, x) in p.x[..nf].iter().enumerate() {
+        bins.entry(bin(x)).or_default().push(j);
+    }
+    (0..nf)
+        .into_par_iter()
+        .map(|i| {
+            let (normal, d) = beds[i]?;
+            if layer_weight(d / dx) == 0.0 {
+                return None;
+            }
+            // The bins within dx of the particle along each horizontal axis.
+            let mut near: Vec<[i64; 2]> = Vec::with_capacity(9);
+            for o in crate::sph::core::space::lattice::<2>(1) {
+                if (up..2).any(|a| o[a] != 0) {
+                    continue;
+                }
+                let mut probe = p.x[i];
+                for a in 0..up {
+                    probe[a] += o[a] as f64 * dx;
+                }
+                let b = bin(&probe);
+                if !near.contains(&b) {
+                    near.push(b);
+                }
+            }
+            let mut rows = 0.0;
+            let mut momentum = Vector::<D>::zeros();
+            for b in &near {
+                for &j in bins.get(b).map(|v| v.as_slice()).unwrap_or(&[]) {
+                    let s = p.sep(i, j);
+                    let k = (0..up).map(|a| (1.0 - s[a].abs() / dx).max(0.0)).product::<f64>();
+                    rows += k;
+                    momentum += p.v[j] * k;
+                }
+            }
+            let g_n = (-gravity.dot(&normal)).max(0.0);
+            let weight = rho0 * g_n * normal[up] * rows * dx;
+            Some(Column { sigma: weight, rows, velocity: momentum / rows.max(f64::MIN_POSITIVE) })
+        })
+        .collect()
+}
+
+/// The share of a bed's first layer a particle at `d` (in dx) above the bed stands for:
+/// 1 up to 0.75, 0 from 1.25, linear between. A lattice parallel to the bed (centres at
+/// 1/2, 3/2, ...) puts one whole layer in it, and particles spread evenly in height
+/// (a lattice across a slope) one layer on average: its integral is 1.
+fn layer_weight(d: f64) -> f64 {
+    ((1.25 - d) / 0.5).clamp(0.0, 1.0)
+}
+
+/// The bed under each fluid particle: the normal of the nearest upward-facing wall
+/// surface among its neighbours, and the particle's height above it; None where it has
+/// no such wall neighbour.
+fn bed_under<const D: usize>(p: &Particles<D>, nl: &NeighbourList) -> Vec<Option<(Vector<D>, f64)>> {
+    let nf = p.n_fluid;
+    let up = D - 1;
+    (0..nf)
+        .into_par_iter()
+        .map(|i| {
+            nl.of(i)
+                .iter()
+                .map(|&j| j as usize)
+                .filter(|&j| j >= nf && p.wall_surface[j - nf].normal[up] > 0.0)
+                .map(|j| {
+                    let s = &p.wall_surface[j - nf];
+                    (s.normal, (p.sep(i, j) + (p.x[j] - s.point)).dot(&s.normal))
+                })
+                .min_by(|a, b| a.1.total_cmp(&b.1))
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sph::core::particles::WallSurface;
+    use nalgebra::Vector2;
+
+    #[test]
+    fn the_first_layer_weighs_one_on_a_lattice_and_on_average() {
+        assert_eq!(layer_weight(0.5), 1.0);
+        assert_eq!(layer_weight(1.5), 0.0);
+        let n = 100_000;
+        let mean: f64 = (0..n).map(|k| layer_weight(3.0 * (k as f64 + 0.5) / n as f64)).sum::<f64>() * 3.0 / n as f64;
+        assert!((mean - 1.0).abs() < 1e-9, "{mean}");
+    }
+
+    #[test]
+    fn the_laws_give_their_stresses() {
+        let coulomb =
+            BasalSpec { law: BasalLawKind::Coulomb, mu: 0.2, xi: None, pore_pressure_ratio: Some(PorePressureRatio::Uniform(0.5)) }
+                .law(None);
+        assert_eq!(coulomb.pore_pressure_ratio, RatioField::Uniform(0.5));
+        assert!((coulomb.shear_stress(1000.0, 0.5, 2000.0, 9.81, 3.0) - 100.0).abs() < 1e-12);
+        let voellmy = BasalSpec { law: BasalLawKind::Voellmy, mu: 0.2, xi: Some(500.0), pore_pressure_ratio: None }.law(None);
+        assert!((voellmy.shear_stress(1000.0, 0.0, 2000.0, 9.81, 3.0) - (200.0 + 2000.0 * 9.81 * 9.0 / 500.0)).abs() < 1e-9);
+        assert_eq!(BasalSpec { xi: None, ..voellmy_spec() }.validate().unwrap_err().0, "xi");
+        assert_eq!(BasalSpec { law: BasalLawKind::Coulomb, ..voellmy_spec() }.validate().unwrap_err().0, "xi");
+        assert!(toml::from_str::<BasalSpec>("law = \"voellmy\"\nmu = 0.1\nxi = 200.0\n").unwrap().validate().is_ok());
+        assert!(toml::from_str::<BasalSpec>("mu = 0.1\nturbulence = 200.0\n").is_err(), "unknown key");
+    }
+
+    fn voellmy_spec() -> BasalSpec {
+        BasalSpec { law: BasalLawKind::Voellmy, mu: 0.2, xi: Some(500.0), pore_pressure_ratio: None }
+    }
+
+    /// One particle on a tilted bed: the drag takes off tau_b dt / (rho dx) along the
+    /// bed, leaves the normal velocity alone, and stops a slow particle without turning
+    /// it back.
+    #[test]
+    fn the_drag_acts_along_the_bed_and_never_reverses() {
+        let theta = 35f64.to_radians();
+        let normal = Vector2::new(-theta.sin(), theta.cos());
+        let along = Vector2::new(theta.cos(), theta.sin());
+        let mut p = Particles::for_test(&[Vector2::new(0.5, 0.5)], &[Vector2::new(0.5, -0.5)]);
+        p.wall_surface[0] = WallSurface { point: Vector2::new(0.5, 0.0), normal };
+        // the particle sits dx/2 above the bed along its normal
+        p.x[0] = p.wall_surface[0].point + normal * 0.5;
+        p.x[1] = p.wall_surface[0].point - normal * 0.5;
+        let nl = NeighbourList::build_with_walls(&p.x, p.n_fluid, 2.0, &p.periods);
+        let g = Vector2::new(0.0, -9.81);
+        let law = BasalSpec { law: BasalLawKind::Coulomb, mu: 0.5, xi: None, pore_pressure_ratio: None }.law(None);
+        let u0 = along * 2.0 + normal * 0.1;
+        p.v[0] = u0;
+        let dt = 1e-3;
+        let decel = law.apply(&mut p, &nl, &g, 1000.0, dt, &Halo::serial(1));
+        // sigma_n = rho g cos(theta) dx cos(theta): a vertical column dx high stands
+        // dx cos(theta) thick over the bed
+        let want = 0.5 * 9.81 * theta.cos().powi(2);
+        assert!((decel - want).abs() < 1e-9, "{decel} against {want}");
+        let dv = u0 - p.v[0];
+        assert!(dv.dot(&normal).abs() < 1e-12, "the normal velocity is kept");
+        assert!((dv.dot(&along) - dt * want).abs() < 1e-12);
+        // A particle slower than one step's friction is brought to rest, not turned.
+        p.v[0] = along * 1e-4 + normal * 0.1;
+        law.apply(&mut p, &nl, &g, 1000.0, dt, &Halo::serial(1));
+        assert!(p.v[0].dot(&along).abs() < 1e-15 && (p.v[0].dot(&normal) - 0.1).abs() < 1e-12, "{:?}", p.v[0]);
+    }
+}

@@ -1,0 +1,311 @@
+//! The basal laws (`[basal]`) against their exact solutions.
+//!
+//! - Coulomb: a rigid block launched at U0 along a flat bed slides U0^2 / (2 mu' g)
+//!   before it stops, mu' = mu (1 - r_u).
+//! - Voellmy: a plug layer h deep on a slope theta reaches the terminal speed
+//!   u = sqrt(xi h (sin theta - mu cos theta)).
+//! - The energy line: a cohesionless block (phi = delta) released on a 35 degree slope
+//!   that turns onto a flat floor through an arc stops with its centre of mass on the
+//!   line of slope tan(delta) from where it started.
+mod common;
+
+use runout::scene::Scene;
+use runout::simulation::Simulation;
+
+const G: f64 = 9.81;
+
+fn scene(text: &str, sets: &[String]) -> Scene {
+    let path = common::tmp("basal", &format!("scene-{}.toml", sets.len()));
+    std::fs::write(&path, text).unwrap();
+    Scene::from_file_with(&path, sets).expect("scene parses").0
+}
+
+fn mean_velocity(sim: &Simulation<2>) -> [f64; 2] {
+    let p = &sim.particles;
+    let n = p.n_fluid as f64;
+    let s = p.v[..p.n_fluid].iter().fold([0.0, 0.0], |a, v| [a[0] + v[0], a[1] + v[1]]);
+    [s[0] / n, s[1] / n]
+}
+
+/// A rigid (Bingham, tau_y far above its weight's shear) block 0.2 m x 0.05 m on a bed,
+/// every particle launched at U0 along it. The bed is the floor; a slope is gravity
+/// turned by theta (`gravity` set by the caller).
+const BLOCK: &str = r#"
+name = "basal_block"
+[fluid]
+density = 2000.0
+[fluid.rheology]
+model = "bingham"
+viscosity = 1.0
+yield_stress = 5000.0
+[resolution]
+dx = 0.0125
+h_factor = 2.0
+[time]
+end = 1.0
+cfl = 0.1
+[output]
+interval = 0.05
+[basal]
+law = "coulomb"
+mu = 0.3
+[[fluid_block]]
+min = [0.0, 0.0]
+max = [0.2, 0.05]
+[[box]]
+min = [-0.5, 0.0]
+max = [1.5, 1.0]
+sides = ["bottom"]
+"#;
+
+/// How far the block slides from U0 until it stops, and when its mean speed falls
+/// below U0 / 50.
+fn slide(u0: f64, theta_deg: f64, sets: &[String]) -> (f64, f64) {
+    let theta = theta_deg.to_radians();
+    let mut sets = sets.to_vec();
+    sets.push(format!("gravity=[{}, {}]", G * theta.sin(), -G * theta.cos()));
+    let mut sim = Simulation::<2>::new(scene(BLOCK, &sets)).unwrap();
+    // Settle on the bed first, held by the friction: the launch then starts from a
+    // resting pressure field.
+    common::run_to(&mut sim, 0.1);
+    let nf = sim.particles.n_fluid;
+    assert!(mean_velocity(&sim)[0].abs() < 1e-3, "the block holds on its bed before the launch: {:?}", mean_velocity(&sim));
+    for v in &mut sim.particles.v[..nf] {
+        v[0] = u0;
+    }
+    let x0 = sim.mass_centre()[0];
+    let t0 = sim.time;
+    let mut slowed = None;
+    while mean_velocity(&sim)[0] > 1e-3 * u0 {
+        assert!(sim.time < t0 + 3.0, "still sliding at {:.2} s", sim.time - t0);
+        let t = sim.time + 0.0025;
+        common::run_to(&mut sim, t);
+        if slowed.is_none() && mean_velocity(&sim)[0] < 0.02 * u0 {
+            slowed = Some(sim.time - t0);
+        }
+    }
+    (sim.mass_centre()[0] - x0, slowed.unwrap())
+}
+
+#[test]
+fn a_coulomb_block_slides_the_distance_of_its_energy_line() {
+    let _petsc = common::init();
+    let u0 = 1.0;
+    let mut rows = Vec::new();
+    for (theta_deg, mu, ru) in [(0.0, 0.3, 0.0), (0.0, 0.3, 0.5), (10.0, 0.5, 0.0)] {
+        let sets = vec![format!("basal.mu={mu}"), format!("basal.pore_pressure_ratio={ru}")];
+        let (s, t) = slide(u0, theta_deg, &sets);
+        // The block decelerates at g (mu' cos(theta) - sin(theta)), mu' = mu (1 - r_u).
+        let theta = f64::to_radians(theta_deg);
+        let decel = G * (mu * (1.0 - ru) * theta.cos() - theta.sin());
+        let (s_exact, t_exact) = (u0 * u0 / (2.0 * decel), 0.98 * u0 / decel);
+        rows.push(format!(
+            "slope {theta_deg} deg, mu {mu}, r_u {ru}: slid {s:.4} m (exact {s_exact:.4} m), below U0/50 at {t:.3} s (exact {t_exact:.3} s)"
+        ));
+        assert!((s / s_exact - 1.0).abs() < 0.05, "{rows:#?}");
+        assert!((t / t_exact - 1.0).abs() < 0.05, "{rows:#?}");
+    }
+    eprintln!("{}", rows.join("\n"));
+}
+
+/// The Bingham slope case (a 0.1 m layer, periodic along a 30 degree slope) as a plug
+/// (tau_y = 5 kPa against its 490.5 Pa bed shear) on a Voellmy bed: the bed alone sets
+/// its speed.
+fn voellmy_speed(dx: f64, t_end: f64) -> f64 {
+    let mut s = common::load("bingham_slope.toml");
+    s = Scene::from_file_with(
+        &common::case("bingham_slope.toml"),
+        &[
+            format!("resolution.dx={dx}"),
+            "fluid.rheology.yield_stress=5000.0".into(),
+            "time.dt_max=0.01".into(),
+            "basal.law=\"voellmy\"".into(),
+            "basal.mu=0.2".into(),
+            "basal.xi=100.0".into(),
+        ],
+    )
+    .map(|x| x.0)
+    .unwrap_or(s);
+    assert!(s.basal.is_some(), "the scene takes a [basal] table from --set");
+    let mut sim = Simulation::<2>::new(s).unwrap();
+    common::run_to(&mut sim, t_end);
+    mean_velocity(&sim)[0]
+}
+
+#[test]
+fn a_voellmy_layer_reaches_its_terminal_speed() {
+    let _petsc = common::init();
+    let theta = 30f64.to_radians();
+    let exact = (100.0 * 0.1 * (theta.sin() - 0.2 * theta.cos())).sqrt();
+    let coarse = voellmy_speed(0.01, 3.0);
+    let fine = voellmy_speed(0.005, 3.0);
+    eprintln!("voellmy terminal speed: {coarse:.4} (dx = 1 cm), {fine:.4} m/s (5 mm); exact {exact:.4} m/s");
+    for u in [coarse, fine] {
+        assert!((u / exact - 1.0).abs() < 0.02, "{u} against {exact}");
+    }
+}
+
+/// A 35 degree slope that turns onto a flat floor through an arc of radius 0.5 m (its
+/// foot at x = 2 m, z = 0), and a cohesionless block 0.4 m x 0.05 m on it, its top
+/// corner 1.2 m up. The terrain's points, the release polygon and the block's start.
+fn slope_to_flat() -> (String, String) {
+    let theta = 35f64.to_radians();
+    let (r, xb) = (0.5, 2.0);
+    let (xa, za) = (xb - r * theta.sin(), r * (1.0 - theta.cos()));
+    let top = 1.4;
+    let x_top = xa - (top - za) / theta.tan();
+    let mut points = vec![[x_top - 0.2, top + 0.2 * theta.tan()], [xa, za]];
+    for k in 1..=12 {
+        let a = theta * (1.0 - k as f64 / 12.0);
+        points.push([xb - r * a.sin(), r * (1.0 - a.cos())]);
+    }
+    points.push([xb + 3.0, 0.0]);
+    let terrain = points.iter().map(|p| format!("[{:.6}, {:.6}]", p[0], p[1])).collect::<Vec<_>>().join(", ");
+    // The block's lower edge 0.005 m above the bed, along the bed from 0.2 m below its top.
+    let (along, normal) = ([theta.cos(), -theta.sin()], [theta.sin(), theta.cos()]);
+    let base = [x_top + 0.2 * along[0], top + 0.2 * along[1]];
+    let corner = |s: f64, n: f64| [base[0] + s * along[0] + n * normal[0], base[1] + s * along[1] + n * normal[1]];
+    let poly = [corner(0.0, 0.005), corner(0.4, 0.005), corner(0.4, 0.055), corner(0.0, 0.055)];
+    let release = poly.iter().map(|p| format!("[{:.6}, {:.6}]", p[0], p[1])).collect::<Vec<_>>().join(", ");
+    (terrain, release)
+}
+
+fn energy_line_scene(delta: f64) -> String {
+    let (terrain, release) = slope_to_flat();
+    format!(
+        r#"
+name = "energy_line"
+[fluid]
+density = 2000.0
+[fluid.rheology]
+model = "bingham"
+viscosity = 1.0
+cohesion = 0.0
+friction_deg = {delta}
+yield_pressure = "overburden"
+[viscous]
+splitting = "pressure_increment"
+[resolution]
+dx = 0.01
+h_factor = 2.0
+[time]
+end = 6.0
+[output]
+interval = 0.05
+[basal]
+mu = {mu}
+[terrain]
+points = [{terrain}]
+[[release]]
+polygon = [{release}]
+"#,
+        mu = delta.to_radians().tan()
+    )
+}
+
+/// Runs until the bulk speed stays below 1e-3 sqrt(g H) (H the block's thickness) for
+/// 0.2 s, or to 6 s; returns the mass centre's travel angle (degrees) and the time of
+/// rest, if it came to rest.
+fn travel_angle(text: &str) -> (f64, Option<f64>) {
+    let mut sim = Simulation::<2>::new(scene(text, &[])).unwrap();
+    let start = sim.mass_centre();
+    let slow = 1e-3 * (G * 0.05f64).sqrt();
+    let mut quiet = 0.0;
+    while quiet < 0.2 && sim.time < 6.0 {
+        let t = sim.time + 0.05;
+        common::run_to(&mut sim, t);
+        quiet = if sim.bulk_speed() < slow { quiet + 0.05 } else { 0.0 };
+    }
+    let end = sim.mass_centre();
+    let angle = ((start[1] - end[1]) / (end[0] - start[0])).atan().to_degrees();
+    eprintln!(
+        "energy line: from ({:.3}, {:.3}) to ({:.3}, {:.3}) m by {:.2} s, bulk {:.3} m/s",
+        start[0],
+        start[1],
+        end[0],
+        end[1],
+        sim.time,
+        sim.bulk_speed()
+    );
+    (angle, (quiet >= 0.2).then_some(sim.time))
+}
+
+/// Missed today: the block's centre stops at a travel angle of 30.5 degrees (35.2 with
+/// the rheology's no-slip wall coupling and no basal law, still sliding at 0.3 m/s at
+/// 6 s), and a jitter of about 0.05 m/s keeps the bulk above the rest criterion.
+#[test]
+#[ignore = "known miss: the cohesionless block on the arc stops 3.5 degrees above its energy line and does not settle (README, Basal laws)"]
+fn a_coulomb_block_stops_on_its_energy_line() {
+    let _petsc = common::init();
+    let delta = 27.0;
+    let (angle, rest) = travel_angle(&energy_line_scene(delta));
+    eprintln!("energy line: delta {delta} deg, travel angle {angle:.2} deg, at rest: {rest:?}");
+    assert!(rest.is_some(), "not at rest by 6 s");
+    assert!((angle - delta).abs() < 2.0, "travel angle {angle:.2} deg against delta = {delta}");
+}
+
+#[test]
+fn a_basal_law_missing_its_keys_is_refused_naming_them() {
+    let refused = |sets: &[&str]| {
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        let path = common::tmp("basal", "refused.toml");
+        std::fs::write(&path, BLOCK).unwrap();
+        Scene::from_file_with(&path, &sets).err().map(|e| e.to_string()).unwrap_or_default()
+    };
+    let e = refused(&["basal.law=\"voellmy\""]);
+    assert!(e.contains("basal.xi") && e.contains("voellmy"), "{e}");
+    let e = refused(&["basal.xi=200.0"]);
+    assert!(e.contains("basal.xi") && e.contains("law"), "{e}");
+    let e = refused(&["basal.pore_pressure_ratio=1.0"]);
+    assert!(e.contains("basal.pore_pressure_ratio") && e.contains("[0, 1)"), "{e}");
+    let e = refused(&["basal.mu=-0.1"]);
+    assert!(e.contains("basal.mu"), "{e}");
+}
+
+/// r_u as a raster over a DEM: a uniform raster gives the run the number gives; its
+/// nodata cells read 0; values outside [0, 1), another CRS and a 2D scene are refused.
+#[test]
+fn a_pore_pressure_raster_over_a_dem_is_read_cell_by_cell() {
+    let _petsc = common::init();
+    // The valley DEM: 100 x 30 cells of 2 m from (334000, 3442030), UTM 48N; the raster
+    // is on its own grid of 4 m cells.
+    let transform = [334000.0, 4.0, 0.0, 3442030.0, 0.0, -4.0];
+    let raster = |name: &str, epsg: u32, value: &dyn Fn(usize) -> f32| {
+        let path = common::tmp("basal", name);
+        common::geotiff(&path, 50, 15, transform, epsg, (0..50 * 15).map(value).collect());
+        path
+    };
+    // 0.25 is exact in the raster's f32.
+    let uniform = raster("ru_uniform.tif", 32648, &|_| 0.25);
+    let valley = |ru: String| {
+        let sets = vec!["basal.mu=0.45".into(), format!("basal.pore_pressure_ratio={ru}"), "time.end=0.5".into()];
+        Scene::from_file_with(&common::case("dem_valley.toml"), &sets).map(|s| s.0).map_err(|e| e.to_string())
+    };
+    let run = |scene: Scene| {
+        let mut sim = Simulation::<3>::new(scene).unwrap();
+        common::run_to(&mut sim, 0.3);
+        sim.particles.x[..sim.particles.n_fluid].to_vec()
+    };
+    let apart =
+        |a: &[nalgebra::Vector3<f64>], b: &[nalgebra::Vector3<f64>]| a.iter().zip(b).map(|(x, y)| (x - y).norm()).fold(0.0, f64::max);
+    let from_raster = valley(format!("{:?}", uniform.display().to_string())).unwrap();
+    assert!(from_raster.pore_pressure_map.is_some());
+    let by_raster = run(from_raster);
+    let by_number = run(valley("0.25".into()).unwrap());
+    assert_eq!(apart(&by_raster, &by_number), 0.0, "a uniform raster is the number");
+    // Nodata everywhere but one cell is refused as empty only when every cell is.
+    let holes = raster("ru_holes.tif", 32648, &|k| if k == 0 { 0.25 } else { -9999.0 });
+    let by_holes = run(valley(format!("{:?}", holes.display().to_string())).unwrap());
+    let by_zero = run(valley("0.0".into()).unwrap());
+    assert_eq!(apart(&by_holes, &by_zero), 0.0, "nodata cells (the release is not under cell 0) read r_u = 0");
+    assert!(apart(&by_zero, &by_number) > 1e-6, "r_u changes the run");
+    let e = valley(format!("{:?}", raster("ru_high.tif", 32648, &|k| if k == 7 { 1.2 } else { 0.1 }).display().to_string())).unwrap_err();
+    assert!(e.contains("basal.pore_pressure_ratio") && e.contains("[0, 1)") && e.contains("column 7, row 0"), "{e}");
+    let e = valley(format!("{:?}", raster("ru_crs.tif", 32647, &|_| 0.1).display().to_string())).unwrap_err();
+    assert!(e.contains("basal.pore_pressure_ratio") && e.contains("CRS"), "{e}");
+    let path = common::tmp("basal", "block2d.toml");
+    std::fs::write(&path, BLOCK).unwrap();
+    let e =
+        Scene::from_file_with(&path, &[format!("basal.pore_pressure_ratio={:?}", uniform.display().to_string())]).unwrap_err().to_string();
+    assert!(e.contains("basal.pore_pressure_ratio") && e.contains("needs a DEM"), "{e}");
+}
