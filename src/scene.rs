@@ -1626,10 +1626,13 @@ pub fn absolute_paths(doc: &mut toml::Value, base: &Path) {
 mod tests {
     use super::*;
 
+    /// A path key is a string, or takes one (`number | string`, a file in place of a
+    /// number).
     #[test]
     fn every_path_key_is_a_declared_key() {
         for key in PATH_KEYS {
-            assert_eq!(crate::schema::param(key).kind, "string", "{key}");
+            let kind = crate::schema::param(key).kind;
+            assert!(kind == "string" || kind == "number | string", "{key}: {kind}");
         }
     }
 

@@ -345,7 +345,7 @@ fn key_of(doc: &toml::Value, key: &str) -> Result<((f64, f64), Option<f64>)> {
     let found = lookup(doc, key)?;
     let value = found.and_then(|v| v.as_float().or_else(|| v.as_integer().map(|i| i as f64)));
     match crate::schema::all().find(|p| p.key == declared) {
-        Some(param) if param.kind != "number" => {
+        Some(param) if !param.kind.starts_with("number") => {
             bail!("--vary {key}: the key takes {}, not a number; only number keys can be varied", param.kind)
         }
         Some(param) => Ok((range_of(param), value.or_else(|| param.default.parse().ok()))),
