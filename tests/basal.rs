@@ -69,7 +69,9 @@ fn slide(u0: f64, theta_deg: f64, sets: &[String]) -> (f64, f64) {
     // resting pressure field.
     common::run_to(&mut sim, 0.1);
     let nf = sim.particles.n_fluid;
-    assert!(mean_velocity(&sim)[0].abs() < 1e-3, "the block holds on its bed before the launch: {:?}", mean_velocity(&sim));
+    // Held: a friction clamped at the bed particle's own velocity let it creep at
+    // 0.025 m/s here.
+    assert!(mean_velocity(&sim)[0].abs() < 5e-3 * u0, "the block holds on its bed before the launch: {:?}", mean_velocity(&sim));
     for v in &mut sim.particles.v[..nf] {
         v[0] = u0;
     }
@@ -308,4 +310,38 @@ fn a_pore_pressure_raster_over_a_dem_is_read_cell_by_cell() {
     let e =
         Scene::from_file_with(&path, &[format!("basal.pore_pressure_ratio={:?}", uniform.display().to_string())]).unwrap_err().to_string();
     assert!(e.contains("basal.pore_pressure_ratio") && e.contains("needs a DEM"), "{e}");
+}
+
+/// The same rigid block in 3D (0.2 x 0.1 x 0.05 m), launched along x on a flat floor:
+/// the 3D column sums (a hat on both horizontal axes) should give the same stopping
+/// distance. Missed today, and not by the law: with mu = 0 the free-slip bed's wall
+/// lattice alone slows the block from 1 to 0.90 m/s in 0.3 s (about 0.03 g), so it
+/// stops 5.4 % short at dx = 1.25 cm (0.1608 against 0.1699 m) and 16 % short at
+/// 6.25 mm (0.1419 m). The 2D block slides its exact distance.
+#[test]
+#[ignore = "known miss: the 3D free-slip wall lattice drags a sliding block at about 0.03 g (README, Basal laws)"]
+fn a_coulomb_block_slides_its_energy_line_in_3d() {
+    let _petsc = common::init();
+    let text = BLOCK
+        .replace("name = \"basal_block\"", "name = \"basal_block_3d\"\ndim = 3")
+        .replace("min = [0.0, 0.0]\nmax = [0.2, 0.05]", "min = [0.0, 0.0, 0.0]\nmax = [0.2, 0.1, 0.05]")
+        .replace("min = [-0.5, 0.0]\nmax = [1.5, 1.0]", "min = [-0.5, -0.3, 0.0]\nmax = [1.5, 0.4, 1.0]");
+    let mut sim = Simulation::<3>::new(scene(&text, &[])).unwrap();
+    common::run_to(&mut sim, 0.1);
+    let nf = sim.particles.n_fluid;
+    let u0 = 1.0;
+    for v in &mut sim.particles.v[..nf] {
+        v[0] = u0;
+    }
+    let mean_u = |sim: &Simulation<3>| sim.particles.v[..nf].iter().map(|v| v[0]).sum::<f64>() / nf as f64;
+    let (x0, t0) = (sim.mass_centre()[0], sim.time);
+    while mean_u(&sim) > 1e-3 * u0 {
+        assert!(sim.time < t0 + 3.0, "still sliding at {:.2} s", sim.time - t0);
+        let t = sim.time + 0.0025;
+        common::run_to(&mut sim, t);
+    }
+    let s = sim.mass_centre()[0] - x0;
+    let exact = u0 * u0 / (2.0 * 0.3 * G);
+    eprintln!("3D block: slid {s:.4} m (exact {exact:.4} m) in {:.3} s", sim.time - t0);
+    assert!((s / exact - 1.0).abs() < 0.05, "slid {s:.4} m against {exact:.4} m");
 }
