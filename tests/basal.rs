@@ -234,9 +234,10 @@ fn travel_angle(text: &str) -> (f64, Option<f64>) {
 
 /// Missed today: the block's centre stops at a travel angle of 30.5 degrees (35.2 with
 /// the rheology's no-slip wall coupling and no basal law, still sliding at 0.3 m/s at
-/// 6 s), and a jitter of about 0.05 m/s keeps the bulk above the rest criterion.
+/// 6 s), and clumps of particles left on the slope, each particle reading the whole
+/// clump's weight, hold there and hop at up to 0.07 m/s, above the rest criterion.
 #[test]
-#[ignore = "known miss: the cohesionless block on the arc stops 3.5 degrees above its energy line and does not settle (README, Basal laws)"]
+#[ignore = "known miss: the cohesionless block on the arc stops 3.5 degrees above its energy line, clumps left on the slope hop (README, Basal laws)"]
 fn a_coulomb_block_stops_on_its_energy_line() {
     let _petsc = common::init();
     let delta = 27.0;
