@@ -237,7 +237,7 @@ fn travel_angle(text: &str) -> (f64, Option<f64>) {
 /// 6 s), and clumps of particles left on the slope, each particle reading the whole
 /// clump's weight, hold there and hop at up to 0.07 m/s, above the rest criterion.
 #[test]
-#[ignore = "known miss: the cohesionless block on the arc stops 3.5 degrees above its energy line, clumps left on the slope hop (README, Basal laws)"]
+#[ignore = "known miss: the cohesionless block on the arc stops 3.5 degrees above its energy line, clumps left on the slope hop (docs/BASAL.md)"]
 fn a_coulomb_block_stops_on_its_energy_line() {
     let _petsc = common::init();
     let delta = 27.0;
@@ -320,7 +320,7 @@ fn a_pore_pressure_raster_over_a_dem_is_read_cell_by_cell() {
 /// stops 5.4 % short at dx = 1.25 cm (0.1608 against 0.1699 m) and 16 % short at
 /// 6.25 mm (0.1419 m). The 2D block slides its exact distance.
 #[test]
-#[ignore = "known miss: the 3D free-slip wall lattice drags a sliding block at about 0.03 g (README, Basal laws)"]
+#[ignore = "known miss: the 3D free-slip wall lattice drags a sliding block at about 0.03 g (docs/BASAL.md)"]
 fn a_coulomb_block_slides_its_energy_line_in_3d() {
     let _petsc = common::init();
     let text = BLOCK

@@ -24,6 +24,7 @@
 //! not the particle's: a Coulomb block held that way stops on slopes steeper than its
 //! friction angle.)
 
+use super::yield_pressure;
 use super::Effect;
 use crate::params::{p, Param, Range};
 use crate::sph::core::halo::Halo;
@@ -40,7 +41,7 @@ use crate::gis::Grid;
 /// The scene keys this module reads, declared once (`schema` gathers every module's).
 #[rustfmt::skip]
 pub const PARAMS: &[Param] = &[
-    p("basal.law", "coulomb | voellmy", "\"coulomb\"", None, "", "the bed's shear stress (off when [basal] is absent: the bed then holds the material through the rheology's no-slip wall coupling): coulomb tau_b = mu (1 - r_u) sigma_n, voellmy tau_b = mu (1 - r_u) sigma_n + rho g |u|^2 / xi (RAMMS::DF), sigma_n the bed's normal stress from the overburden; the bed is then free-slip for the viscous step. Mapping from RAMMS, r.avaflow, DAN3D and D-Claw: README, Basal laws"),
+    p("basal.law", "coulomb | voellmy", "\"coulomb\"", None, "", "the bed's shear stress (off when [basal] is absent: the bed then holds the material through the rheology's no-slip wall coupling): coulomb tau_b = mu (1 - r_u) sigma_n, voellmy tau_b = mu (1 - r_u) sigma_n + rho g |u|^2 / xi (RAMMS::DF), sigma_n the weight of the material over the bed; the bed is then free-slip for the viscous step. Mapping from RAMMS, r.avaflow, DAN3D and D-Claw: docs/BASAL.md"),
     p("basal.mu", "number", "", Some(Range::NonNegative), "1", "basal friction coefficient mu = tan(delta), delta the basal friction angle (RAMMS mu; DAN3D and AvaFrame tan(phi_b); r.avaflow tan(delta))"),
     p("basal.xi", "number", "-", Some(Range::Positive), "m/s^2", "Voellmy's turbulence coefficient xi (RAMMS::DF xi, about 100-1,000 m/s^2); required with law = voellmy, refused with coulomb"),
     p("basal.pore_pressure_ratio", "number | string", "0.0", Some(Range::Interval { lo: 0.0, lo_closed: true, hi: 1.0, hi_closed: false }), "1", "r_u: the pore pressure at the bed over the bed's normal stress, which the friction does not carry (sigma' = (1 - r_u) sigma_n; DAN3D's r_u, D-Claw's p_b / rho g h); over a DEM it may be a string naming a raster of r_u in the DEM's CRS, relative to the scene file, on its own grid (a particle reads the cell under it; nodata cells and the ground outside the raster: 0)"),
@@ -172,7 +173,7 @@ impl BasalLaw {
         dt: f64,
         halo: &Halo,
     ) -> f64 {
-        let beds = bed_under(p, nl);
+        let beds: Vec<_> = (0..p.n_fluid).into_par_iter().map(|i| yield_pressure::bed_under(p, nl, i)).collect();
         let columns = columns(p, &beds, gravity, rho0);
         let g = gravity.norm();
         let dx = p.spacing;
@@ -291,28 +292,6 @@ fn columns<const D: usize>(p: &Particles<D>, beds: &[Option<(Vector<D>, f64)>], 
 /// (a lattice across a slope) one layer on average: its integral is 1.
 fn layer_weight(d: f64) -> f64 {
     ((1.25 - d) / 0.5).clamp(0.0, 1.0)
-}
-
-/// The bed under each fluid particle: the normal of the nearest upward-facing wall
-/// surface among its neighbours, and the particle's height above it; None where it has
-/// no such wall neighbour.
-fn bed_under<const D: usize>(p: &Particles<D>, nl: &NeighbourList) -> Vec<Option<(Vector<D>, f64)>> {
-    let nf = p.n_fluid;
-    let up = D - 1;
-    (0..nf)
-        .into_par_iter()
-        .map(|i| {
-            nl.of(i)
-                .iter()
-                .map(|&j| j as usize)
-                .filter(|&j| j >= nf && p.wall_surface[j - nf].normal[up] > 0.0)
-                .map(|j| {
-                    let s = &p.wall_surface[j - nf];
-                    (s.normal, (p.sep(i, j) + (p.x[j] - s.point)).dot(&s.normal))
-                })
-                .min_by(|a, b| a.1.total_cmp(&b.1))
-        })
-        .collect()
 }
 
 #[cfg(test)]

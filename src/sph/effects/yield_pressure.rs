@@ -90,27 +90,29 @@ pub fn overburden<const D: usize>(p: &Particles<D>, gravity: &Vector<D>, rho0: f
 /// sheet n particles thick meets the bed's whole Coulomb friction, not the
 /// (n - 1/2)/n of it its bottom particle reads at its centre.
 pub fn bed_pressure<const D: usize>(p: &Particles<D>, nl: &NeighbourList, gravity: &Vector<D>, rho0: f64, py: &[f64]) -> Vec<f64> {
-    let nf = p.n_fluid;
-    let up = D - 1;
-    (0..nf)
+    (0..p.n_fluid)
         .into_par_iter()
-        .map(|i| {
-            let nearest = nl
-                .of(i)
-                .iter()
-                .map(|&j| j as usize)
-                .filter(|&j| j >= nf && p.wall_surface[j - nf].normal[up] > 0.0)
-                .map(|j| {
-                    let s = &p.wall_surface[j - nf];
-                    ((p.sep(i, j) + (p.x[j] - s.point)).dot(&s.normal), (-gravity.dot(&s.normal)).max(0.0))
-                })
-                .min_by(|a, b| a.0.total_cmp(&b.0));
-            match nearest {
-                Some((d, g_n)) => py[i] + rho0 * g_n * d.max(0.0),
-                None => py[i],
-            }
+        .map(|i| match bed_under(p, nl, i) {
+            Some((normal, d)) => py[i] + rho0 * (-gravity.dot(&normal)).max(0.0) * d.max(0.0),
+            None => py[i],
         })
         .collect()
+}
+
+/// The bed under fluid particle i: the normal of the nearest upward-facing wall surface
+/// among its neighbours, and the particle's height above that surface; None where it has
+/// no such wall neighbour.
+pub fn bed_under<const D: usize>(p: &Particles<D>, nl: &NeighbourList, i: usize) -> Option<(Vector<D>, f64)> {
+    let nf = p.n_fluid;
+    nl.of(i)
+        .iter()
+        .map(|&j| j as usize)
+        .filter(|&j| j >= nf && p.wall_surface[j - nf].normal[D - 1] > 0.0)
+        .map(|j| {
+            let s = &p.wall_surface[j - nf];
+            (s.normal, (p.sep(i, j) + (p.x[j] - s.point)).dot(&s.normal))
+        })
+        .min_by(|a, b| a.1.total_cmp(&b.1))
 }
 
 #[cfg(test)]
