@@ -4,13 +4,13 @@
 //!   coulomb:  tau_b = mu (1 - r_u) sigma_n
 //!   voellmy:  tau_b = mu (1 - r_u) sigma_n + rho g |u|^2 / xi   (RAMMS::DF)
 //!
-//! sigma_n is the bed's normal stress under the particle (`columns`): the weight of
-//! the material above its patch of bed, rho g_n h as DAN3D, RAMMS and D-Claw take it
-//! (no centripetal term where the path bends); r_u is the pore-pressure ratio (DAN3D's
-//! r_u, D-Claw's p_b / rho g h). The stress acts on the particles of the bed's first layer,
-//! each standing for dx^(D-1) of bed: a deceleration tau_b / (rho0 dx) along the bed,
-//! against the sliding velocity of the material over it (`columns`), which it takes
-//! down by dt tau_b / (rho0 dx) and at most to rest: friction stops a column but never
+//! sigma_n is the bed's normal stress (`columns`): the weight of the material above it,
+//! rho g_n h as DAN3D, RAMMS and D-Claw take it (no centripetal term where the path
+//! bends); r_u is the pore-pressure ratio (DAN3D's r_u, D-Claw's p_b / rho g h). The
+//! stress acts on the particles of the bed's first layer, each carrying a share of the
+//! weight of the particles over it: a deceleration tau_b A / (rho0 dx^D), A the patch of
+//! bed the carried mass covers, against the carried material's sliding velocity, which
+//! it takes down by dt times that and at most to rest: friction stops a column but never
 //! turns it back, and holds it exactly while the driving force is below it. It acts
 //! before the implicit viscous step, which carries it into the material in the same
 //! step. (A drag lagged on the step's speed, u_t / (1 + dt tau_b / (rho0 dx |u_t^n|)),
@@ -174,25 +174,27 @@ impl BasalLaw {
         halo: &Halo,
     ) -> f64 {
         let beds: Vec<_> = (0..p.n_fluid).into_par_iter().map(|i| yield_pressure::bed_under(p, nl, i)).collect();
-        let columns = columns(p, &beds, gravity, rho0);
+        let columns = columns(p, &beds);
         let g = gravity.norm();
-        let dx = p.spacing;
         let owned = halo.n_owned;
         let p_x = &p.x;
         p.v[..owned]
             .par_iter_mut()
             .enumerate()
             .map(|(i, v)| {
-                let (Some((normal, d)), Some(c)) = (beds[i], columns[i]) else { return 0.0 };
-                let w = layer_weight(d / dx);
-                // The column's sliding velocity along the bed, and its momentum per
-                // rho0 dx^D: the most one step's friction may take.
+                let (Some((normal, _)), Some(c)) = (beds[i], columns[i]) else { return 0.0 };
+                // The carried material's sliding velocity along the bed: friction takes
+                // it down, at most to rest, so one step may take all of its momentum.
                 let along = c.velocity - normal * c.velocity.dot(&normal);
                 let speed = along.norm();
                 let ru = self.pore_pressure_ratio.at(&p_x[i]);
-                let decel = w * self.shear_stress(c.sigma, ru, rho0, g, speed) / (rho0 * dx);
+                let g_n = (-gravity.dot(&normal)).max(0.0);
+                // tau_b on the patch of bed the carried mass covers, A = carried dx^D / t,
+                // over the particle's mass rho0 dx^D.
+                let sigma = rho0 * g_n * c.thickness;
+                let decel = self.shear_stress(sigma, ru, rho0, g, speed) * c.carried / (rho0 * c.thickness);
                 if speed > 0.0 {
-                    *v -= along * (dt * decel / speed).min(w * c.rows);
+                    *v -= along * (dt * decel / speed).min(c.carried);
                 }
                 decel
             })
@@ -200,35 +202,39 @@ impl BasalLaw {
     }
 }
 
-/// What the bed's first-layer particle reads of the material over its patch of bed.
+/// What a particle of the bed's first layer carries.
 #[derive(Debug, Clone, Copy)]
 struct Column<const D: usize> {
-    /// The bed's normal stress, Pa.
-    sigma: f64,
-    /// The material's thickness over the patch in particles (t / dx).
-    rows: f64,
-    /// Its mean velocity, m/s.
+    /// The fluid particles whose weight it carries (a sum of shares, each particle's
+    /// shares summing to 1).
+    carried: f64,
+    /// The material's thickness over it along the bed normal, m.
+    thickness: f64,
+    /// The carried material's mean velocity, m/s.
     velocity: Vector<D>,
 }
 
-/// The column over each fluid particle of the bed's first layer (None elsewhere). Its
-/// thickness t = sum_j dx^D K(x_j - x_i) over every fluid particle j, K the product over
-/// the horizontal axes of the hat (1 - |s| / dx) / dx, and its velocity the same
-/// weights' mean. The bed's normal stress is its weight, rho0 g_n n_z t. (Taking the
-/// PPE's pressure carried down to the bed where that is larger would add the
-/// centripetal load of a bending path, but the max of it and the weight is biased by
-/// the pressure's noise: a Voellmy layer ran 1.0 % and 1.6 % slow at dx = 1 cm and 5 mm,
-/// against 0.3 % and 0.15 % on the weight alone.)
+/// The product over the horizontal axes of the hat 1 - |s| / dx between fluid particles
+/// i and j (0 from dx apart).
+fn hat<const D: usize>(p: &Particles<D>, i: usize, j: usize) -> f64 {
+    let s = p.sep(i, j);
+    (0..D - 1).map(|a| (1.0 - s[a].abs() / p.spacing).max(0.0)).product()
+}
+
+/// What each fluid particle of the bed's first layer carries (None elsewhere).
 ///
-/// The hat sums to exactly 1 / dx over any row of particles dx apart, wherever the row
-/// stands: layers that slide over each other keep their load. (The overburden's
-/// highest-particle-in-a-bin column top reads a layer short wherever a row's jitter
-/// leaves a bin without its top particle, always low: a sliding block's friction fell
-/// to 87 % of mu g.) The friction acts on the column's velocity, as the depth-averaged
-/// laws take it, and may take the whole column's momentum through the bed particle in
-/// one step (the viscous step then spreads it): clamped at the particle's own velocity,
-/// a block on a slope below its friction angle crept at its layer count times g dt.
-fn columns<const D: usize>(p: &Particles<D>, beds: &[Option<(Vector<D>, f64)>], gravity: &Vector<D>, rho0: f64) -> Vec<Option<Column<D>>> {
+/// Every fluid particle's weight goes to the first-layer particles within dx of it on
+/// the horizontal axes, in shares w_i K_ij / sum_k w_k K_kj (K the hat, w the
+/// first-layer weight): the bed carries every particle that has a first layer under
+/// it once, whatever the packing. (Each first-layer particle standing for dx^(D-1) of
+/// bed and reading the column over it, as the weight of material t / dx particles
+/// thick, counts the packing instead: the first layer's weight averages 1 only over
+/// heights spread evenly from the bed up, and a block on a 35 degree slope carried
+/// 1.15 times its weight, a spread liquid 0.72 times, which moved its energy line by
+/// 3.5 degrees.) The thickness over the particle, t = sum_j dx^D K_ij / dx^(D-1) n_z
+/// over every fluid particle j, is exact for a layer of any packing and sets the patch
+/// of bed the carried mass covers.
+fn columns<const D: usize>(p: &Particles<D>, beds: &[Option<(Vector<D>, f64)>]) -> Vec<Option<Column<D>>> {
     let nf = p.n_fluid;
     let dx = p.spacing;
     let up = D - 1;
@@ -243,53 +249,81 @@ fn columns<const D: usize>(p: &Particles<D>, beds: &[Option<(Vector<D>, f64)>], 
         }
         b
     };
-    let mut bins: HashMap<[i64; 2], Vec<usize>> = HashMap::with_capacity(nf / 4 + 1);
+    // The bins within dx of particle i along each horizontal axis.
+    let near = |i: usize| -> Vec<[i64; 2]> {
+        let mut near: Vec<[i64; 2]> = Vec::with_capacity(9);
+        for o in crate::sph::core::space::lattice::<2>(1) {
+            if (up..2).any(|a| o[a] != 0) {
+                continue;
+            }
+            let mut probe = p.x[i];
+            for a in 0..up {
+                probe[a] += o[a] as f64 * dx;
+            }
+            let b = bin(&probe);
+            if !near.contains(&b) {
+                near.push(b);
+            }
+        }
+        near
+    };
+    let mut all: HashMap<[i64; 2], Vec<usize>> = HashMap::with_capacity(nf / 4 + 1);
     for (j, x) in p.x[..nf].iter().enumerate() {
-        bins.entry(bin(x)).or_default().push(j);
+        all.entry(bin(x)).or_default().push(j);
     }
+    let in_bins = |map: &HashMap<[i64; 2], Vec<usize>>, i: usize| -> Vec<usize> {
+        near(i).iter().flat_map(|b| map.get(b).map(|v| v.as_slice()).unwrap_or(&[])).copied().collect()
+    };
+    // The first layer is measured from the bed, or where the lowest particle within dx
+    // stands above the first layer's full weight (3/4 dx), from that particle: a flow
+    // that the PPE lifts a particle or two off the bed, still within the walls' reach,
+    // still presses on it. (From the bed alone, the block's front lifted off by up to
+    // 2.3 dx where the arc meets the floor, lost its friction for 0.3 s and stopped at
+    // 25.2 and 25.0 degrees at dx = 1 cm and 5 mm, below its energy line; from the
+    // lowest particle always, the Cartesian lattice across the slope put friction on
+    // particles above the first layer, and the block slid at 1.1-1.3 m/s^2 where
+    // the measure from the bed gives 1.5 and a sliding block 1.53.)
+    let weight: Vec<f64> = (0..nf)
+        .into_par_iter()
+        .map(|i| {
+            let Some((_, d)) = beds[i] else { return 0.0 };
+            let lowest =
+                in_bins(&all, i).into_iter().filter(|&j| hat(p, i, j) > 0.0).filter_map(|j| beds[j].map(|(_, d)| d)).fold(d, f64::min);
+            layer_weight((d - (lowest - 0.75 * dx).max(0.0)) / dx)
+        })
+        .collect();
+    let mut first: HashMap<[i64; 2], Vec<usize>> = HashMap::with_capacity(nf / 4 + 1);
+    for (j, x) in p.x[..nf].iter().enumerate() {
+        if weight[j] > 0.0 {
+            first.entry(bin(x)).or_default().push(j);
+        }
+    }
+    // sum_k w_k K_kj: how many first-layer particles share fluid particle j's weight.
+    let under: Vec<f64> = (0..nf).into_par_iter().map(|j| in_bins(&first, j).into_iter().map(|k| weight[k] * hat(p, k, j)).sum()).collect();
     (0..nf)
         .into_par_iter()
         .map(|i| {
-            let (normal, d) = beds[i]?;
-            if layer_weight(d / dx) == 0.0 {
+            let (normal, _) = beds[i]?;
+            if weight[i] == 0.0 || normal[up] <= 0.0 {
                 return None;
             }
-            // The bins within dx of the particle along each horizontal axis.
-            let mut near: Vec<[i64; 2]> = Vec::with_capacity(9);
-            for o in crate::sph::core::space::lattice::<2>(1) {
-                if (up..2).any(|a| o[a] != 0) {
-                    continue;
-                }
-                let mut probe = p.x[i];
-                for a in 0..up {
-                    probe[a] += o[a] as f64 * dx;
-                }
-                let b = bin(&probe);
-                if !near.contains(&b) {
-                    near.push(b);
+            let (mut carried, mut rows, mut momentum) = (0.0, 0.0, Vector::<D>::zeros());
+            for j in in_bins(&all, i) {
+                let k = hat(p, i, j);
+                rows += k;
+                if under[j] > 0.0 {
+                    let share = weight[i] * k / under[j];
+                    carried += share;
+                    momentum += p.v[j] * share;
                 }
             }
-            let mut rows = 0.0;
-            let mut momentum = Vector::<D>::zeros();
-            for b in &near {
-                for &j in bins.get(b).map(|v| v.as_slice()).unwrap_or(&[]) {
-                    let s = p.sep(i, j);
-                    let k = (0..up).map(|a| (1.0 - s[a].abs() / dx).max(0.0)).product::<f64>();
-                    rows += k;
-                    momentum += p.v[j] * k;
-                }
-            }
-            let g_n = (-gravity.dot(&normal)).max(0.0);
-            let weight = rho0 * g_n * normal[up] * rows * dx;
-            Some(Column { sigma: weight, rows, velocity: momentum / rows.max(f64::MIN_POSITIVE) })
+            (carried > 0.0).then(|| Column { carried, thickness: rows * dx * normal[up], velocity: momentum / carried })
         })
         .collect()
 }
 
 /// The share of a bed's first layer a particle at `d` (in dx) above the bed stands for:
-/// 1 up to 0.75, 0 from 1.25, linear between. A lattice parallel to the bed (centres at
-/// 1/2, 3/2, ...) puts one whole layer in it, and particles spread evenly in height
-/// (a lattice across a slope) one layer on average: its integral is 1.
+/// 1 up to 0.75, 0 from 1.25, linear between.
 fn layer_weight(d: f64) -> f64 {
     ((1.25 - d) / 0.5).clamp(0.0, 1.0)
 }
@@ -348,9 +382,8 @@ mod tests {
         p.v[0] = u0;
         let dt = 1e-3;
         let decel = law.apply(&mut p, &nl, &g, 1000.0, dt, &Halo::serial(1));
-        // sigma_n = rho g cos(theta) dx cos(theta): a vertical column dx high stands
-        // dx cos(theta) thick over the bed
-        let want = 0.5 * 9.81 * theta.cos().powi(2);
+        // A particle alone carries its own weight: mu g cos(theta).
+        let want = 0.5 * 9.81 * theta.cos();
         assert!((decel - want).abs() < 1e-9, "{decel} against {want}");
         let dv = u0 - p.v[0];
         assert!(dv.dot(&normal).abs() < 1e-12, "the normal velocity is kept");
