@@ -35,6 +35,13 @@ VARIANTS = {
         'fluid.rheology={model="bingham", viscosity=0.05, cohesion=0.0, friction_deg=20.9, yield_pressure="overburden"}'
     ],
     "Coulomb mu_s, solved": ['fluid.rheology={model="bingham", viscosity=0.05, cohesion=0.0, friction_deg=20.9}'],
+    # The floor as a basal Coulomb law at the material's own mu_s: the bed carries the
+    # whole weight of every particle over it, however thin the layer.
+    "mu(I), overburden, basal mu_s": ['basal={law="coulomb", mu=0.382}'],
+    "Coulomb mu_s, overburden, basal mu_s": [
+        'fluid.rheology={model="bingham", viscosity=0.05, cohesion=0.0, friction_deg=20.9, yield_pressure="overburden"}',
+        'basal={law="coulomb", mu=0.382}',
+    ],
 }
 
 
@@ -75,7 +82,7 @@ def thick_toe(r, z, dx, depth):
 def run(variant, a, res, work, axisymmetric=False, reuse=False):
     dx = H0 / res
     l0 = H0 / a
-    tag = variant.split(',')[0].replace('(', '').replace(')', '').replace(' ', '_') + "_" + variant.split(', ')[1]
+    tag = "_".join(part.replace('(', '').replace(')', '').replace(' ', '_') for part in variant.split(', '))
     name = f"{'axi_' if axisymmetric else ''}{tag}_a{a}_r{res}"
     out = work / f"{name}.nc"
     if axisymmetric:
