@@ -1,7 +1,8 @@
 //! The basal laws (`[basal]`) against their exact solutions.
 //!
 //! - Coulomb: a rigid block launched at U0 along a flat bed slides U0^2 / (2 mu' g)
-//!   before it stops, mu' = mu (1 - r_u).
+//!   before it stops, mu' = mu (1 - r_u), or U0^2 / (2 (mu' g + a_w)) with the drag a_w
+//!   the bed's wall lattice alone puts on it (measured with mu = 0).
 //! - Voellmy: a plug layer h deep on a slope theta reaches the terminal speed
 //!   u = sqrt(xi h (sin theta - mu cos theta)).
 //! - The energy line: a cohesionless block (phi = delta) released on a 35 degree slope
