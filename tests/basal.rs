@@ -21,11 +21,26 @@ fn scene(text: &str, sets: &[String]) -> Scene {
     Scene::from_file_with(&path, sets).expect("scene parses").0
 }
 
-fn mean_velocity(sim: &Simulation<2>) -> [f64; 2] {
+/// The fluid's mean velocity along x, m/s.
+fn mean_u<const D: usize>(sim: &Simulation<D>) -> f64 {
     let p = &sim.particles;
-    let n = p.n_fluid as f64;
-    let s = p.v[..p.n_fluid].iter().fold([0.0, 0.0], |a, v| [a[0] + v[0], a[1] + v[1]]);
-    [s[0] / n, s[1] / n]
+    p.v[..p.n_fluid].iter().map(|v| v[0]).sum::<f64>() / p.n_fluid as f64
+}
+
+/// The scene run for 0.1 s, the block settled on its bed: a launch then starts from a
+/// resting pressure field.
+fn settled<const D: usize>(text: &str, sets: &[String]) -> Simulation<D> {
+    let mut sim = Simulation::<D>::new(scene(text, sets)).unwrap();
+    common::run_to(&mut sim, 0.1);
+    sim
+}
+
+/// Every fluid particle launched at `u0` along x.
+fn launch<const D: usize>(sim: &mut Simulation<D>, u0: f64) {
+    let nf = sim.particles.n_fluid;
+    for v in &mut sim.particles.v[..nf] {
+        v[0] = u0;
+    }
 }
 
 /// A rigid (Bingham, tau_y far above its weight's shear) block 0.2 m x 0.05 m on a bed,
@@ -65,43 +80,33 @@ fn slide(u0: f64, theta_deg: f64, sets: &[String]) -> (f64, f64) {
     let theta = theta_deg.to_radians();
     let mut sets = sets.to_vec();
     sets.push(format!("gravity=[{}, {}]", G * theta.sin(), -G * theta.cos()));
-    let mut sim = Simulation::<2>::new(scene(BLOCK, &sets)).unwrap();
-    // Settle on the bed first, held by the friction: the launch then starts from a
-    // resting pressure field.
-    common::run_to(&mut sim, 0.1);
-    let nf = sim.particles.n_fluid;
-    // Held: a friction clamped at the bed particle's own velocity let it creep at
-    // 0.025 m/s here.
-    assert!(mean_velocity(&sim)[0].abs() < 5e-3 * u0, "the block holds on its bed before the launch: {:?}", mean_velocity(&sim));
-    for v in &mut sim.particles.v[..nf] {
-        v[0] = u0;
-    }
+    let mut sim = settled::<2>(BLOCK, &sets);
+    // Held by the friction: a friction clamped at the bed particle's own velocity let
+    // it creep at 0.025 m/s here.
+    assert!(mean_u(&sim).abs() < 5e-3 * u0, "the block holds on its bed before the launch: {}", mean_u(&sim));
+    launch(&mut sim, u0);
     let x0 = sim.mass_centre()[0];
     let t0 = sim.time;
     let mut slowed = None;
-    while mean_velocity(&sim)[0] > 1e-3 * u0 {
+    while mean_u(&sim) > 1e-3 * u0 {
         assert!(sim.time < t0 + 3.0, "still sliding at {:.2} s", sim.time - t0);
         let t = sim.time + 0.0025;
         common::run_to(&mut sim, t);
-        if slowed.is_none() && mean_velocity(&sim)[0] < 0.02 * u0 {
+        if slowed.is_none() && mean_u(&sim) < 0.02 * u0 {
             slowed = Some(sim.time - t0);
         }
     }
     (sim.mass_centre()[0] - x0, slowed.unwrap())
 }
 
-/// The deceleration the bed's wall lattice alone puts on the block (m/s^2): launched at
-/// U0 with mu = 0 on the flat, its mean speed's fall over 0.2 s.
-fn lattice_drag(u0: f64) -> f64 {
-    let mut sim = Simulation::<2>::new(scene(BLOCK, &["basal.mu=0.0".to_string()])).unwrap();
-    common::run_to(&mut sim, 0.1);
-    let nf = sim.particles.n_fluid;
-    for v in &mut sim.particles.v[..nf] {
-        v[0] = u0;
-    }
+/// The deceleration the bed's wall lattice alone puts on the block in `text` (m/s^2):
+/// launched at U0 with mu = 0 on the flat, its mean speed's fall over 0.2 s.
+fn lattice_drag<const D: usize>(text: &str, u0: f64) -> f64 {
+    let mut sim = settled::<D>(text, &["basal.mu=0.0".to_string()]);
+    launch(&mut sim, u0);
     let t0 = sim.time;
     common::run_to(&mut sim, t0 + 0.2);
-    (u0 - mean_velocity(&sim)[0]) / 0.2
+    (u0 - mean_u(&sim)) / 0.2
 }
 
 /// The law's friction is exact by construction (each particle's weight is carried once),
@@ -112,7 +117,7 @@ fn lattice_drag(u0: f64) -> f64 {
 fn a_coulomb_block_slides_the_distance_of_its_energy_line() {
     let _petsc = common::init();
     let u0 = 1.0;
-    let drag = lattice_drag(u0);
+    let drag = lattice_drag::<2>(BLOCK, u0);
     let mut rows = vec![format!("lattice drag with mu = 0: {drag:.4} m/s^2 ({:.4} g)", drag / G)];
     assert!(drag.abs() < 0.02 * G, "{rows:#?}");
     for (theta_deg, mu, ru) in [(0.0, 0.3, 0.0), (0.0, 0.3, 0.5), (10.0, 0.5, 0.0)] {
@@ -154,7 +159,7 @@ fn voellmy_speed(dx: f64, t_end: f64) -> f64 {
     assert!(s.basal.is_some(), "the scene takes a [basal] table from --set");
     let mut sim = Simulation::<2>::new(s).unwrap();
     common::run_to(&mut sim, t_end);
-    mean_velocity(&sim)[0]
+    mean_u(&sim)
 }
 
 #[test]
@@ -356,23 +361,10 @@ fn a_coulomb_block_slides_its_energy_line_in_3d() {
         .replace("min = [0.0, 0.0]\nmax = [0.2, 0.05]", "min = [0.0, 0.0, 0.0]\nmax = [0.2, 0.1, 0.05]")
         .replace("min = [-0.5, 0.0]\nmax = [1.5, 1.0]", "min = [-0.5, -0.3, 0.0]\nmax = [1.5, 0.4, 1.0]");
     let u0 = 1.0;
-    let launch = |sets: &[String]| {
-        let mut sim = Simulation::<3>::new(scene(&text, sets)).unwrap();
-        common::run_to(&mut sim, 0.1);
-        let nf = sim.particles.n_fluid;
-        for v in &mut sim.particles.v[..nf] {
-            v[0] = u0;
-        }
-        sim
-    };
-    let mean_u =
-        |sim: &Simulation<3>| sim.particles.v.iter().take(sim.particles.n_fluid).map(|v| v[0]).sum::<f64>() / sim.particles.n_fluid as f64;
-    let mut free = launch(&["basal.mu=0.0".to_string()]);
-    let t0 = free.time;
-    common::run_to(&mut free, t0 + 0.2);
-    let drag = (u0 - mean_u(&free)) / 0.2;
+    let drag = lattice_drag::<3>(&text, u0);
     assert!(drag.abs() < 0.05 * G, "3D lattice drag with mu = 0: {drag:.4} m/s^2");
-    let mut sim = launch(&[]);
+    let mut sim = settled::<3>(&text, &[]);
+    launch(&mut sim, u0);
     let (x0, t0) = (sim.mass_centre()[0], sim.time);
     while mean_u(&sim) > 1e-3 * u0 {
         assert!(sim.time < t0 + 3.0, "still sliding at {:.2} s", sim.time - t0);

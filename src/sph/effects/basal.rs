@@ -249,31 +249,37 @@ fn columns<const D: usize>(p: &Particles<D>, beds: &[Option<(Vector<D>, f64)>]) 
         }
         b
     };
-    // The bins within dx of particle i along each horizontal axis.
-    let near = |i: usize| -> Vec<[i64; 2]> {
-        let mut near: Vec<[i64; 2]> = Vec::with_capacity(9);
-        for o in crate::sph::core::space::lattice::<2>(1) {
-            if (up..2).any(|a| o[a] != 0) {
-                continue;
-            }
-            let mut probe = p.x[i];
-            for a in 0..up {
-                probe[a] += o[a] as f64 * dx;
-            }
-            let b = bin(&probe);
-            if !near.contains(&b) {
-                near.push(b);
-            }
-        }
-        near
-    };
-    let mut all: HashMap<[i64; 2], Vec<usize>> = HashMap::with_capacity(nf / 4 + 1);
+    let mut bins: HashMap<[i64; 2], Vec<usize>> = HashMap::with_capacity(nf / 4 + 1);
     for (j, x) in p.x[..nf].iter().enumerate() {
-        all.entry(bin(x)).or_default().push(j);
+        bins.entry(bin(x)).or_default().push(j);
     }
-    let in_bins = |map: &HashMap<[i64; 2], Vec<usize>>, i: usize| -> Vec<usize> {
-        near(i).iter().flat_map(|b| map.get(b).map(|v| v.as_slice()).unwrap_or(&[])).copied().collect()
-    };
+    // Each fluid particle's horizontal neighbours: the fluid particles within dx of it
+    // on every horizontal axis, with their hat K_ij (symmetric, so one list serves the
+    // first layer under a particle and the material over it).
+    let within_dx: Vec<Vec<(usize, f64)>> = (0..nf)
+        .into_par_iter()
+        .map(|i| {
+            let mut near: Vec<[i64; 2]> = Vec::with_capacity(9);
+            for o in crate::sph::core::space::lattice::<2>(1) {
+                if (up..2).any(|a| o[a] != 0) {
+                    continue;
+                }
+                let mut probe = p.x[i];
+                for a in 0..up {
+                    probe[a] += o[a] as f64 * dx;
+                }
+                let b = bin(&probe);
+                if !near.contains(&b) {
+                    near.push(b);
+                }
+            }
+            near.iter()
+                .flat_map(|b| bins.get(b).map(|v| v.as_slice()).unwrap_or(&[]))
+                .map(|&j| (j, hat(p, i, j)))
+                .filter(|&(_, k)| k > 0.0)
+                .collect()
+        })
+        .collect();
     // The first layer is measured from the bed, or where the lowest particle within dx
     // stands above the first layer's full weight (3/4 dx), from that particle: a flow
     // that the PPE lifts a particle or two off the bed, still within the walls' reach,
@@ -287,29 +293,24 @@ fn columns<const D: usize>(p: &Particles<D>, beds: &[Option<(Vector<D>, f64)>]) 
         .into_par_iter()
         .map(|i| {
             let Some((_, d)) = beds[i] else { return 0.0 };
-            let lowest =
-                in_bins(&all, i).into_iter().filter(|&j| hat(p, i, j) > 0.0).filter_map(|j| beds[j].map(|(_, d)| d)).fold(d, f64::min);
+            let lowest = within_dx[i].iter().filter_map(|&(j, _)| beds[j].map(|(_, d)| d)).fold(d, f64::min);
             layer_weight((d - (lowest - 0.75 * dx).max(0.0)) / dx)
         })
         .collect();
-    let mut first: HashMap<[i64; 2], Vec<usize>> = HashMap::with_capacity(nf / 4 + 1);
-    for (j, x) in p.x[..nf].iter().enumerate() {
-        if weight[j] > 0.0 {
-            first.entry(bin(x)).or_default().push(j);
-        }
-    }
     // sum_k w_k K_kj: how many first-layer particles share fluid particle j's weight.
-    let under: Vec<f64> = (0..nf).into_par_iter().map(|j| in_bins(&first, j).into_iter().map(|k| weight[k] * hat(p, k, j)).sum()).collect();
+    let under: Vec<f64> = (0..nf)
+        .into_par_iter()
+        .map(|j| within_dx[j].iter().filter(|&&(k, _)| weight[k] > 0.0).map(|&(k, h)| weight[k] * h).sum())
+        .collect();
     (0..nf)
         .into_par_iter()
         .map(|i| {
             let (normal, _) = beds[i]?;
-            if weight[i] == 0.0 || normal[up] <= 0.0 {
+            if weight[i] == 0.0 {
                 return None;
             }
             let (mut carried, mut rows, mut momentum) = (0.0, 0.0, Vector::<D>::zeros());
-            for j in in_bins(&all, i) {
-                let k = hat(p, i, j);
+            for &(j, k) in &within_dx[i] {
                 rows += k;
                 if under[j] > 0.0 {
                     let share = weight[i] * k / under[j];
