@@ -3,7 +3,7 @@
 //! a tank 4 m long, at each size; each run in its own process (`runout run --max-steps`,
 //! so the peak memory is the run's own) and read back from its summary: particles, PPE
 //! iterations, seconds per step by stage, particle-steps per second, peak memory.
-//! Then the targets: AMG iterations at the largest size within 1.5 x of the
+//! Then the scaling targets: AMG iterations at the largest size within 1.5 x of the
 //! smallest, seconds per particle-step at the largest within 1.5 x of the middle one,
 //! and under 2 KB of memory per particle at the largest.
 

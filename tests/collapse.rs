@@ -1,4 +1,4 @@
-//! Planar granular column collapse against the experiments (issue 25, part 2):
+//! Planar granular column collapse against the experiments:
 //! `cases/granular_collapse.toml` (dry glass beads, mu(I), the friction reading the
 //! overburden) at CI size, against the run-out laws Lube et al. (2005) fitted to their
 //! experiments (data/reference/granular_collapse_laws.csv). bench/collapse.py runs the

@@ -1,5 +1,5 @@
-//! A yield-stress material comes to rest and stays at rest (issue 25, part 1b), and a
-//! thin frictional sheet holds where its solved pressure vanishes (part 1).
+//! A yield-stress material comes to rest and stays at rest, and a thin frictional sheet
+//! holds where its solved pressure vanishes.
 //!
 //! The slump test (`cases/slump.toml`, run here at dx = 1 cm, H / dx = 20, with the
 //! case's held adaptive step): a planar
@@ -90,7 +90,7 @@ fn slumps_come_to_rest_at_the_theory_height_and_stay() {
     assert!((tops[1] / pashias(0.1) - 1.0).abs() < 0.1, "t = 0.1: {} against {}", tops[1], pashias(0.1));
     assert!((tops[1] / lubrication(0.1) - 1.0).abs() < 0.1, "t = 0.1: {} against {}", tops[1], lubrication(0.1));
     // The stiff column slumps 21 % below Pashias's static height (released at once, it
-    // overshoots: a target of issue 25 still missed); it must at least stand taller.
+    // overshoots: a target still missed); it must at least stand taller.
     assert!(tops[2] > tops[1] && tops[2] > 0.75 * pashias(0.25), "t = 0.25: {}", tops[2]);
 }
 
@@ -185,7 +185,7 @@ fn a_frictional_sheet_holds_below_its_friction_angle_and_its_surface_keeps_stren
     // normal stress); at 35 degrees they flow. With the solved pressure the two-particle
     // sheet slides at 25 degrees (0.39 m/s after 1 s): its bottom particle reads the
     // pressure at its centre, 3/4 of the bed's normal stress. One particle thick still
-    // slides with the overburden (0.11 m/s; 0.30 solved): a target of issue 25 missed.
+    // slides with the overburden (0.11 m/s; 0.30 solved): a target missed.
     let _petsc = common::init();
     let mut rows = Vec::new();
     for layers in [2, 4] {

@@ -2,8 +2,8 @@
 //! and surface elevation per frame, and over the run the maximum flow depth, speed and
 //! pressure (the basal load) and the final deposit. The bed is the terrain profile where the scene has one,
 //! else the lowest fluid particle's level at the start (a flat floor). In 3D the bins
-//! run along x and take the highest particle across y (a side view of a channel; the
-//! plan-view rasters over a DEM are issue 15's).
+//! run along x and take the highest particle across y (a side view of a channel; over a
+//! DEM the plan-view rasters are `output/maps`).
 
 use crate::petsc::mpi::Op;
 use crate::simulation::Simulation;

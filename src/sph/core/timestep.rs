@@ -15,7 +15,7 @@ pub const PARAMS: &[Param] = &[
 ];
 
 /// The CFL number a scene gets without `time.cfl`: Newtonian fluids take the larger step
-/// (the Martin & Moyce front and the compression hold at 0.25, issue 14); a yield-stress
+/// (the Martin & Moyce front and the compression hold at 0.25); a yield-stress
 /// flow is not converged in dt there (the Wenjia gully at 30 s: toe travel 1,956 m at
 /// 0.25 against 1,233 m at 0.1 and 1,230 m at 0.05).
 pub fn default_cfl(newtonian: bool) -> f64 {

@@ -128,7 +128,7 @@ impl DeficiencyTable {
 }
 
 /// Classifies every fluid particle from its raw density (`raw`, kg/m^3).
-// The step's state passed piecewise; it becomes one stage context with the named stages (issue 13).
+// The step's state is passed piecewise: the stages share no context struct.
 #[allow(clippy::too_many_arguments)]
 pub fn classify<const D: usize>(
     p: &Particles<D>,

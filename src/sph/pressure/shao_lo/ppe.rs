@@ -81,7 +81,7 @@ impl PpeSystem {
     /// The PPE of this rank's share (`Halo::serial` on one process): rows for the owned
     /// fluid particles, columns numbered over every rank (the ghosts' numbers and P = 0
     /// flags taken from their owners).
-    // The step's state passed piecewise; it becomes one stage context with the named stages (issue 13).
+    // The step's state is passed piecewise: the stages share no context struct.
     #[allow(clippy::too_many_arguments)]
     pub fn assemble<const D: usize>(
         p: &Particles<D>,

@@ -39,7 +39,7 @@ impl SourceTerm {
     /// `gravity` is needed because the walls' hydrostatic mirror in the PPE already
     /// carries gravity: the divergence sees the walls moving with the fluid's dt g, which
     /// removes gravity's part of u* at the walls (see `simulation`).
-    // The step's state passed piecewise; it becomes one stage context with the named stages (issue 13).
+    // The step's state is passed piecewise: the stages share no context struct.
     #[allow(clippy::too_many_arguments)]
     pub fn compute<const D: usize>(
         &self,
