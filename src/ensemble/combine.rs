@@ -9,7 +9,7 @@
 //! why, in `member_status` and `member_error`.
 
 use super::roc::{self, Roc};
-use super::{marked_done, member_path, read_manifest, unusable_output, Manifest};
+use super::{marked_done, member_path, member_values, read_manifest, unusable_output, Manifest};
 use crate::output::files::temp_beside;
 use anyhow::{bail, Context, Result};
 use std::path::Path;
@@ -104,8 +104,11 @@ pub fn combine(dir: &Path) -> Result<String> {
     for kind in [Footprint::Impact, Footprint::Deposit] {
         if let Some(file) = kind.file(&m) {
             let j = fields.iter().position(|(name, _)| name == kind.field()).expect("every field has thresholds");
-            let (observed, roc) = score(Path::new(file), &first_file, &values[j], fields[j].1[0])?;
-            scored.push(Scored { kind, file: file.clone(), of: format!("P({} > {})", fields[j].0, fields[j].1[0]), observed, roc });
+            let threshold = fields[j].1[0];
+            let (observed, roc) = score(Path::new(file), &first_file, &values[j], threshold)?;
+            let fits = values[j].iter().map(|member| fit(member, threshold, &observed)).collect();
+            let of = format!("P({} > {threshold})", fields[j].0);
+            scored.push(Scored { kind, file: file.clone(), of, observed, roc, fits });
         }
     }
     let out = dir.join("ensemble.nc");
@@ -137,6 +140,19 @@ pub fn combine(dir: &Path) -> Result<String> {
         let surveyed = s.observed.iter().filter(|o| o.is_some()).count();
         let of = if surveyed == grid.cells { String::new() } else { format!(" surveyed (of {})", grid.cells) };
         report.push_str(&format!("\n{label:<10} {} cells of {surveyed}{of}: AUROC {:.3} for {}", s.roc.observed_cells, s.roc.auroc, s.of));
+        let best = (0..done.len())
+            .filter(|&i| s.fits[i].critical_success_index.is_finite())
+            .max_by(|&a, &b| s.fits[a].critical_success_index.total_cmp(&s.fits[b].critical_success_index));
+        if let Some(i) = best {
+            let k = done[i];
+            let Fit { true_positive_rate, false_positive_rate, critical_success_index } = s.fits[i];
+            report.push_str(&format!(
+                "\nbest fit   member {k} (CSI {critical_success_index:.3}, hits {:.1} %, false alarms {:.1} %): {}",
+                100.0 * true_positive_rate,
+                100.0 * false_positive_rate,
+                member_values(&m, k)
+            ));
+        }
     }
     for (k, e) in errors.iter().enumerate().filter(|(k, _)| status[*k] == Status::Failed) {
         report.push_str(&format!("\nfailed     member {k}: {e}"));
@@ -270,6 +286,39 @@ struct Scored {
     /// Per cell: observed, not, or not surveyed (None: outside or under a raster's nodata).
     observed: Vec<Option<bool>>,
     roc: Roc,
+    /// Each finished member's own map against the footprint, in `done`'s order.
+    fits: Vec<Fit>,
+}
+
+/// One member's map against an observed footprint over the surveyed cells, the cell
+/// predicted where the member's field exceeds the threshold scored: the contingency
+/// scores a calibration reads (hits, false alarms and the critical success index,
+/// TP / (TP + FP + FN), which rewards neither over- nor under-prediction).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Fit {
+    pub true_positive_rate: f64,
+    pub false_positive_rate: f64,
+    pub critical_success_index: f64,
+}
+
+/// `member` against `observed` (None: not surveyed), cell by cell.
+pub fn fit(member: &[f64], threshold: f64, observed: &[Option<bool>]) -> Fit {
+    let (mut tp, mut fp, mut fneg, mut tn) = (0usize, 0usize, 0usize, 0usize);
+    for (&v, o) in member.iter().zip(observed) {
+        match (o, v > threshold) {
+            (Some(true), true) => tp += 1,
+            (Some(false), true) => fp += 1,
+            (Some(true), false) => fneg += 1,
+            (Some(false), false) => tn += 1,
+            (None, _) => {}
+        }
+    }
+    let ratio = |a: usize, b: usize| if b == 0 { f64::NAN } else { a as f64 / b as f64 };
+    Fit {
+        true_positive_rate: ratio(tp, tp + fneg),
+        false_positive_rate: ratio(fp, fp + tn),
+        critical_success_index: ratio(tp, tp + fp + fneg),
+    }
 }
 
 /// The observed footprint on the maps' cells and the ROC of P(`members` > `threshold`)
@@ -480,8 +529,31 @@ fn write(tmp: &Path, m: &Manifest, first: &Path, grid: &GridShape, stats: &Stats
         v.put_attribute("_FillValue", f64::NAN)?;
         v.put_values(&summaries.iter().map(|s| s.as_ref().and_then(pick).unwrap_or(f64::NAN)).collect::<Vec<_>>(), ..)?;
     }
-    for Scored { kind, file, of, observed, roc } in scored {
+    for Scored { kind, file, of, observed, roc, fits } in scored {
         let (name, prefix, _, what) = kind.names();
+        let done: Vec<usize> = (0..m.members).filter(|&k| status[k] == Status::Finished).collect();
+        for (var, long, pick) in [
+            (
+                "true_positive_rate",
+                "hits: the share of the observed cells the member reached",
+                (|f: &Fit| f.true_positive_rate) as fn(&Fit) -> f64,
+            ),
+            ("false_positive_rate", "false alarms: the share of the surveyed cells outside it the member reached", |f: &Fit| {
+                f.false_positive_rate
+            }),
+            ("critical_success_index", "TP / (TP + FP + FN) over the surveyed cells", |f: &Fit| f.critical_success_index),
+        ] {
+            let mut column = vec![f64::NAN; m.members];
+            for (i, &k) in done.iter().enumerate() {
+                column[k] = pick(&fits[i]);
+            }
+            let mut v =
+                f.add_variable::<f64>(&format!("member_{}{var}", if prefix.is_empty() { "impact_" } else { prefix }), &["member"])?;
+            v.put_attribute("long_name", format!("the member's own map against the observed {what}: {long}").as_str())?;
+            v.put_attribute("units", "1")?;
+            v.put_attribute("_FillValue", f64::NAN)?;
+            v.put_values(&column, ..)?;
+        }
         let mut v = f.add_variable::<i32>(name, &grid_dims)?;
         v.put_attribute(
             "long_name",
@@ -527,6 +599,19 @@ fn safe(key: &str) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_members_fit_counts_surveyed_cells_only() {
+        let observed = [Some(true), Some(true), Some(false), Some(false), None];
+        // Reaches one observed cell and one outside it; the unsurveyed cell is left out.
+        let f = fit(&[1.0, 0.0, 1.0, 0.0, 9.0], 0.1, &observed);
+        assert_eq!((f.true_positive_rate, f.false_positive_rate), (0.5, 0.5));
+        assert_eq!(f.critical_success_index, 1.0 / 3.0);
+        let exact = fit(&[1.0, 1.0, 0.0, 0.0, 0.0], 0.1, &observed);
+        assert_eq!((exact.true_positive_rate, exact.false_positive_rate, exact.critical_success_index), (1.0, 0.0, 1.0));
+        // At the threshold is not above it.
+        assert_eq!(fit(&[0.1, 0.1, 0.0, 0.0, 0.0], 0.1, &observed).critical_success_index, 0.0);
+    }
 
     #[test]
     fn quantiles_and_exceedance_of_a_column() {

@@ -428,7 +428,8 @@ pub fn member_scene(m: &Manifest, k: usize) -> Result<String> {
     Ok(format!("# member {k} of the ensemble of {}: {}\n{}", m.scene, member_values(m, k), toml::to_string(&doc)?))
 }
 
-fn member_values(m: &Manifest, k: usize) -> String {
+/// The member's drawn values, as `key = value, ...`.
+pub(crate) fn member_values(m: &Manifest, k: usize) -> String {
     m.varied.iter().zip(&m.values[k]).map(|(v, x)| format!("{} = {x}", v.key)).collect::<Vec<_>>().join(", ")
 }
 
