@@ -349,17 +349,17 @@ fn a_georeferenced_section_is_scored_on_the_map_bin_by_bin() {
     assert!(text.contains(&format!("AUROC {:.3} for P(deposit_thickness > 0.1)", attr("deposit_auroc"))), "{text}");
     // Each member's own deposit against the observed one, from its own file.
     let observed = within(300.0, 600.0);
-    let csi = get(&out, "member_deposit_critical_success_index");
+    let (csi, tpr) = (get(&out, "member_deposit_critical_success_index"), get(&out, "member_deposit_true_positive_rate"));
     let mut best = (0, f64::NEG_INFINITY);
-    for k in 0..3 {
+    for (k, (&csi, &tpr)) in csi.iter().zip(&tpr).enumerate() {
         let reached: Vec<bool> =
             get(&dir.join("members").join(format!("m{k:04}.nc")), "deposit_thickness").iter().map(|&t| t > 0.1).collect();
         let count = |o: f64, r: bool| observed.iter().zip(&reached).filter(|&(&x, &y)| x == o && y == r).count() as f64;
         let (tp, fp, fneg) = (count(1.0, true), count(0.0, true), count(1.0, false));
-        assert!((csi[k] - tp / (tp + fp + fneg)).abs() < 1e-12, "member {k}: CSI {} against {tp}/({tp}+{fp}+{fneg})", csi[k]);
-        assert!((get(&out, "member_deposit_true_positive_rate")[k] - tp / (tp + fneg)).abs() < 1e-12);
-        if csi[k] > best.1 {
-            best = (k, csi[k]);
+        assert!((csi - tp / (tp + fp + fneg)).abs() < 1e-12, "member {k}: CSI {csi} against {tp}/({tp}+{fp}+{fneg})");
+        assert!((tpr - tp / (tp + fneg)).abs() < 1e-12, "member {k}: hits {tpr}");
+        if csi > best.1 {
+            best = (k, csi);
         }
     }
     assert!(text.contains(&format!("best fit   member {} (CSI {:.3}", best.0, best.1)), "{text}");
