@@ -13,10 +13,14 @@ so the channel falls from 27 degrees at the top to 1 degree at the foot of the f
 of up to 36 degrees. Cells are 2 m, 100 x 30 of them. The release is a 24 x 14 m rectangle across the
 channel near the top; the thalweg follows v = 0. Both vector files are GeoJSON in
 WGS 84 longitude/latitude (RFC 7946), as a GIS user draws them, so runout reprojects
-them onto the DEM.
+them onto the DEM. observed_deposit.geojson is a polygon on the fan, in the DEM's UTM
+coordinates (its CRS declared in the file), drawn for docs/GUIDE.md's calibration step:
+the valley is synthetic, so this "observed" deposit is made up, not a survey and not a
+runout result.
 
 Needs GDAL's command-line tools (gdal-bin): gdal_translate and gdaltransform.
-Run from anywhere; writes valley.tif, release.geojson and thalweg.geojson beside itself.
+Run from anywhere; writes valley.tif, release.geojson, thalweg.geojson and
+observed_deposit.geojson beside itself.
 """
 import json
 import math
@@ -47,9 +51,11 @@ def to_lonlat(points):
     return [[round(lon, 9), round(lat, 9)] for lon, lat in pairs]
 
 
-def geojson(path, geometry, name):
+def geojson(path, geometry, name, crs=None):
     doc = {"type": "FeatureCollection", "name": name,
            "features": [{"type": "Feature", "properties": {"name": name}, "geometry": geometry}]}
+    if crs is not None:
+        doc["crs"] = {"type": "name", "properties": {"name": f"urn:ogc:def:crs:EPSG::{crs}"}}
     with open(path, "w") as f:
         json.dump(doc, f)
         f.write("\n")
@@ -74,6 +80,10 @@ def main():
     geojson(os.path.join(HERE, "release.geojson"), {"type": "Polygon", "coordinates": [to_lonlat(ring)]}, "release")
     line = [(X0 + 2 + k * 49.0, YC) for k in range(5)]
     geojson(os.path.join(HERE, "thalweg.geojson"), {"type": "LineString", "coordinates": to_lonlat(line)}, "thalweg")
+    fan = [(X0 + 52, YC - 10), (X0 + 98, YC - 8), (X0 + 102, YC), (X0 + 98, YC + 8), (X0 + 52, YC + 10), (X0 + 46, YC),
+           (X0 + 52, YC - 10)]
+    geojson(os.path.join(HERE, "observed_deposit.geojson"), {"type": "Polygon", "coordinates": [[list(p) for p in fan]]},
+            "observed_deposit", crs=EPSG)
 
 
 if __name__ == "__main__":
