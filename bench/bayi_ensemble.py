@@ -1,6 +1,6 @@
 """The field ensemble: members of the Bayi gully's 2D section
 (cases/bayi_3d_section.toml) over the ranges of the seed paper's sensitivity study,
-scored against the reconstructed event, at two resolutions (docs/BENCHMARKS.md).
+scored against the reconstructed event, at two resolutions (docs/VALIDATION.md).
 
 The seed (its Table 3 and the text around it) varied the viscosity fivefold up and down
 (eta = 112 Pa s: 22.4 to 560) and cohesion and friction twofold (c = 2 kPa: 1 to 4 kPa;

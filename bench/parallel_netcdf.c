@@ -1,4 +1,4 @@
-/* The cost of writing runout's particle frames under mpirun, two ways (issue 16):
+/* The cost of writing runout's particle frames under mpirun, two ways:
  *
  *   gathered  every rank sends its owned particles' records (global id + values) to
  *             rank 0 (MPI_Gatherv), which places them in global order and writes the

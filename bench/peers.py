@@ -12,9 +12,9 @@ density). Scenes:
   0.1 % density tolerance, with the particle radius set for the count (scene edits, not
   --param, which the 2D scene ignores for the radius);
 - PySPH: `pysph run dam_break_2d --openmp --scheme iisph` (a 1 m x 2 m column), --dx
-  set for the count (its IISPH diverged here at every spacing tried, see BENCHMARKS.md);
+  set for the count (its IISPH diverged here at every spacing tried, see docs/PERFORMANCE.md);
 - runout: the SPlisHSPlasH geometry with runout's defaults (`runout`), and with the
-  defaults before issue 14 (`runout_before`: CFL 0.1, mixed-source relaxation 0.05, PPE
+  defaults up to 9a9264e (`runout_before`: CFL 0.1, mixed-source relaxation 0.05, PPE
   to rtol 1e-8 with no compression target, BoomerAMG rebuilt every step with Falgout
   coarsening, classical interpolation and hybrid symmetric Gauss-Seidel sweeps), set
   through --set and PETSc options on the same binary, so one run compares them back to
@@ -136,7 +136,7 @@ def cubic(r, h, dim=2):
     return (15.0 / (7.0 * math.pi * h * h) if dim == 2 else 3.0 / (2.0 * math.pi * h ** 3)) * w
 
 
-# The defaults before issue 14, as scene keys and PETSc options.
+# The defaults up to 9a9264e, as scene keys and PETSc options.
 BEFORE_SETS = ["time.cfl=0.1", "pressure.relaxation=0.05", "solver.compression=0", "solver.rebuild_preconditioner_every=1"]
 BEFORE_PETSC = ["-pc_hypre_boomeramg_relax_type_down", "symmetric-SOR/Jacobi", "-pc_hypre_boomeramg_relax_type_up", "symmetric-SOR/Jacobi",
                 "-pc_hypre_boomeramg_coarsen_type", "Falgout", "-pc_hypre_boomeramg_interp_type", "classical",
@@ -245,7 +245,7 @@ def main():
             a.codes = "splishsplash,runout"
     else:
         runners = {"splishsplash": splash, "pysph": pysph, "runout": runout,
-                   "runout_before": lambda n, t, w: runout(n, t, w, BEFORE_SETS, BEFORE_PETSC, "defaults before issue 14")}
+                   "runout_before": lambda n, t, w: runout(n, t, w, BEFORE_SETS, BEFORE_PETSC, "defaults up to 9a9264e")}
     rows = []
     for n in map(int, a.sizes.split(",")):
         for code in a.codes.split(","):

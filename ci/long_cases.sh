@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The long hard cases (issue 7): the Wenjia gully for 20,000 steps with particle
+# The long hard cases: the Wenjia gully for 20,000 steps with particle
 # shifting on and off, each in its own process (PETSc is per process), in parallel, one
 # core each. Over an hour on 2 cores; not part of ci/test.sh.
 set -euo pipefail

@@ -1,6 +1,6 @@
 //! Constitutive models: the equivalent viscosity eta'(gammadot, p) of each material.
 //! This enum is the one place a model and its parameters are declared; the scene
-//! format (`[fluid.rheology]`, tagged by `model`), validation and the README table
+//! format (`[fluid.rheology]`, tagged by `model`), validation and the table in docs/METHOD.md
 //! come from it.
 //!
 //! Yield stress (Mohr-Coulomb, the paper's eq. 12): tau_y = c + max(p, 0) tan(phi), or a
@@ -21,7 +21,7 @@ use crate::params::{p, Param, Range::NonNegative};
 #[rustfmt::skip]
 pub const PARAMS: &[Param] = &[
     p("fluid.viscosity", "number", "0.0", Some(NonNegative), "Pa s", "Newtonian viscosity; 0 is inviscid (no viscous pass at all); give it inside [fluid.rheology] when a model is set"),
-    p("fluid.rheology.model", "newtonian | bingham | papanastasiou | herschel_bulkley | mu_i", "-", None, "", "constitutive model (its keys: README, Rheology); absent: Newtonian with fluid.viscosity"),
+    p("fluid.rheology.model", "newtonian | bingham | papanastasiou | herschel_bulkley | mu_i", "-", None, "", "constitutive model (its keys: docs/METHOD.md, Rheology); absent: Newtonian with fluid.viscosity"),
     p("fluid.rheology.yield_pressure", "solved | overburden", "\"solved\"", None, "", "the pressure the Mohr-Coulomb friction p tan(friction_deg) reads: solved (the PPE's, the paper's form; 0 on Dirichlet free-surface particles, which a thinning flow is made of) or overburden (max of the PPE's and rho g_n (d + dx/2), d the depth below the top of the particle's column along the bed normal; a particle's wall pairs then take the viscosity at the bed's normal stress, p_y + rho g_n times its height above the bed: basal Coulomb friction); only with friction_deg or mu_i; the default shown is the paper's form's: form = rest (the scene's default) sets overburden"),
 ];
 

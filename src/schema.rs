@@ -64,7 +64,7 @@ pub fn markdown() -> String {
         let cell = |s: &str| s.replace('|', "\\|");
         out.push_str(&format!("| `{}` | {} | {} | {} | {} | {} |\n", p.key, cell(p.kind), cell(p.default), range, p.unit, cell(p.doc)));
     }
-    out.push_str("\nRheology models and their keys (`[fluid.rheology]`): see the README's Rheology section and `src/rheology.rs`.\n");
+    out.push_str("\nRheology models and their keys (`[fluid.rheology]`): see docs/METHOD.md, Rheology, and `src/rheology.rs`.\n");
     out
 }
 

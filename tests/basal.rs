@@ -132,6 +132,13 @@ fn a_coulomb_block_slides_the_distance_of_its_energy_line() {
         rows.push(format!(
             "slope {theta_deg} deg, mu {mu}, r_u {ru}: slid {s:.4} m (exact {s_exact:.4} m with the drag, {s_law:.4} m without), below U0/50 at {t:.3} s (exact {t_exact:.3} s, {t_law:.3} s)"
         ));
+        common::record(
+            "Coulomb block",
+            &format!("stopping distance, slope {theta_deg} deg, mu {mu}, r_u {ru}"),
+            format!("{:+.1} %", 100.0 * (s / s_exact - 1.0)),
+            "exact, with the lattice drag",
+            "within 5 %",
+        );
         assert!((s / s_exact - 1.0).abs() < 0.05, "{rows:#?}");
         assert!((t / t_exact - 1.0).abs() < 0.05, "{rows:#?}");
     }
@@ -361,6 +368,13 @@ fn a_coulomb_block_stops_on_its_energy_line() {
     let delta = 27.0;
     let line = energy_line(&energy_line_scene(delta), 0.05);
     eprintln!("energy line: delta {delta} deg, travel angle {:.2} deg, at rest: {:?}", line.travel_deg, line.rest);
+    common::record(
+        "Energy line, 2D block",
+        "travel angle, delta = 27 deg, dx = 1 cm",
+        format!("{:.2} deg", line.travel_deg),
+        "27 deg",
+        "within 2 deg",
+    );
     assert!((line.travel_deg - delta).abs() < 2.0, "travel angle {:.2} deg against delta = {delta}", line.travel_deg);
 }
 

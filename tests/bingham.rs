@@ -38,6 +38,13 @@ fn bingham_poiseuille_plug() {
         plug.len(),
         100.0 * (plug_u - u_plug) / u_plug
     );
+    common::record(
+        "Bingham Poiseuille",
+        "plug velocity, L/40",
+        format!("{:+.2} %", 100.0 * (plug_u / u_plug - 1.0)),
+        "exact profile",
+        "within 3 %",
+    );
     assert!(!plug.is_empty(), "no unyielded plug");
     assert!((measured_half - half).abs() <= 1.5 * dx, "plug half-width {measured_half} vs {half}");
     assert!((plug_u - u_plug).abs() < 0.03 * u_plug, "plug velocity {plug_u} vs {u_plug}");
@@ -71,6 +78,13 @@ fn bingham_couette_wall_shear_stress() {
         100.0 * (tau_wall - exact) / exact,
         100.0 * u_err
     );
+    common::record(
+        "Bingham Couette",
+        "wall shear stress",
+        format!("{:+.2} %", 100.0 * (tau_wall / exact - 1.0)),
+        "tau_y + eta U / H",
+        "within 2 %",
+    );
     assert!((tau_wall - exact).abs() < 0.02 * exact, "wall shear stress {tau_wall} vs {exact}");
     assert!((tau_mean - exact).abs() < 0.02 * exact, "mean shear stress {tau_mean} vs {exact}");
 }
@@ -100,6 +114,13 @@ fn bingham_layer_on_a_slope_rests_below_the_yield_and_flows_above() {
         "bingham slope: rho g h sin(theta) / tau_y = {ratio_rest:.2}: max |u| {rest_half:.2e} -> {rest_end:.2e} m/s; ratio {ratio_flow:.2}: {flow_half:.3} -> {flow_end:.3} m/s"
     );
     assert!(ratio_rest < 1.0 && ratio_flow > 1.0);
+    common::record(
+        "Bingham layer on a 30 degree slope",
+        "largest speed below the yield, after 2 s",
+        format!("{rest_end:.1e} m/s"),
+        "0 (rest)",
+        "< 1e-3 m/s",
+    );
     assert!(rest_end < 1e-3, "below the yield the layer rests: max |u| = {rest_end} m/s");
     assert!(rest_end <= 1.5 * rest_half + 1e-5, "no creep that grows in time: {rest_half} -> {rest_end}");
     assert!(flow_end > 100.0 * rest_end.max(1e-4), "above the yield the layer flows: {flow_end} m/s");

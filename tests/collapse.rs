@@ -3,7 +3,7 @@
 //! overburden) at CI size, against the run-out laws Lube et al. (2005) fitted to their
 //! experiments (data/reference/granular_collapse_laws.csv). bench/collapse.py runs the
 //! whole study (six aspect ratios, H0/dx = 20 and 40, four yield-law variants) for
-//! docs/BENCHMARKS.md.
+//! docs/VALIDATION.md.
 mod common;
 
 use runout::output::summary::RestCriterion;
@@ -95,6 +95,13 @@ fn collapses_come_to_rest_on_the_published_run_out_law_in_both_regimes() {
         let (stopped, got, _) = run_out(a, 20.0, &[], 2.5);
         let want = law("planar", a);
         rows.push(format!("a = {a}: run-out {got:.2} (Lube et al. 2005: {want:.2}), at rest at {stopped:?} s"));
+        common::record(
+            "Planar granular collapse",
+            &format!("run-out (L - L0) / L0, a = {a}, H0/dx = 20"),
+            format!("{got:.2}"),
+            &format!("Lube et al. (2005): {want:.2}"),
+            &format!("{lo}-{hi} x the law"),
+        );
         assert!(stopped.is_some(), "a = {a}: not at rest by 2.5 s");
         assert!((lo..hi).contains(&(got / want)), "a = {a}: run-out {got:.3} against the law's {want:.3}");
     }
@@ -144,6 +151,13 @@ fn an_axisymmetric_collapse_in_3d_spreads_as_the_experiments_and_stays_round() {
     let (lo, hi) = sectors.iter().fold((f64::INFINITY, 0.0f64), |(a, b), &s| (a.min(s), b.max(s)));
     let want = law("axisymmetric", 1.0);
     println!("3D collapse, a = 1: run-out {got:.2} (Lube et al. 2004: {want:.2}), sectors {lo:.2}-{hi:.2}, at rest {stopped:?} s");
+    common::record(
+        "Axisymmetric granular collapse, 3D",
+        "run-out (R - R0) / R0, a = 1, H0/dx = 10",
+        format!("{got:.2}"),
+        &format!("Lube et al. (2004): {want:.2}"),
+        "within 15 %",
+    );
     assert!(stopped.is_some(), "not at rest by 2 s");
     assert!((got / want - 1.0).abs() < 0.15, "run-out {got:.3} against the law's {want:.3}");
     assert!(hi - lo < 0.05 * got, "the deposit is not round: sectors {lo:.3} to {hi:.3}");

@@ -24,6 +24,13 @@ fn front_follows_martin_moyce() {
     // at a/20 it moves with every detail of the toe (measured: 3.6 % worst with an
     // uncapped wall repulsion whose kicks dragged the toe, 10.9 % with the capped one).
     // SPH without the experiment's gate runs ahead; 12 % bounds that at this resolution.
+    common::record(
+        "Dam break",
+        "worst front error, 1 <= T <= 3, dx = a/20",
+        format!("{:.1} %", 100.0 * worst),
+        "Martin & Moyce (1952)",
+        "< 12 %",
+    );
     assert!(worst < 0.12, "front error {worst} for 1 <= T <= 3");
     // Walls never leak: no fluid below the floor or inside a side wall (a splash may
     // fly over the top of the tank).

@@ -90,6 +90,14 @@ fn a_dem_run_writes_maps_on_the_dems_grid_that_gdal_places_and_exports() {
     let v = &s["volume"];
     let released = v["released_m3"].as_f64().unwrap();
     assert_eq!(released, s["particles"]["fluid"].as_f64().unwrap(), "dx = 1 m: a particle is 1 m^3");
+    let balance = v["relative_error"].as_f64().unwrap();
+    common::record(
+        "DEM valley, 3D",
+        "volume balance (map + outflow against the release), dx = 1 m",
+        format!("{balance:.1e}"),
+        &format!("{released} m^3 released"),
+        "< 1e-9",
+    );
     assert!(v["relative_error"].as_f64().unwrap().abs() < 1e-9, "{v}");
     // The maps integrate to it too: the last frame's depth over the cells.
     let depth: Vec<f64> = f.variable("deposit_thickness").unwrap().get_values(..).unwrap();

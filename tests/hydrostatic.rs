@@ -56,6 +56,7 @@ fn hydrostatic_pressure_and_rest() {
         u_max / u_ref,
         it_mean
     );
+    common::record("Hydrostatic tank, 2D", "L2 pressure error at 1.5 s, dx = 1 cm", format!("{:.2} %", 100.0 * l2), "rho g depth", "< 1 %");
     assert!(u_max < 1e-3 * u_ref, "max |u| = {u_max} m/s vs sqrt(gH) = {u_ref}");
     assert!((-slope / (rho0 * g) - 1.0).abs() < 0.01, "dp/dz = {} vs rho g = {}", -slope, rho0 * g);
     assert!((surface - zero_level).abs() < 0.25 * dx, "p = 0 level {zero_level} m vs surface {surface} m");

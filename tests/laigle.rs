@@ -42,6 +42,13 @@ fn laigle_runs_at_the_papers_dt_and_comes_to_rest() {
     for i in 0..p.n_fluid {
         assert!(p.v[i][0].is_finite() && p.x[i][1] > 0.0, "particle {i}");
     }
+    common::record(
+        "Laigle 2007 dam break",
+        "front X at T = 20 (T = 15), dx = 5 mm, the paper's form",
+        format!("{front_t20:.3} ({front_t15:.3})"),
+        "no published numbers",
+        "1.5 < X < 3, creep < 0.1",
+    );
     assert!(ke_last < 0.01 * ke_peak, "comes to rest: KE {ke_last:.3e} vs peak {ke_peak:.3e}");
     assert!(front_t20 > 1.5 && front_t20 < 3.0, "deposit front X = {front_t20}");
     assert!(front_t20 - front_t15 < 0.1, "front creeps {front_t15} -> {front_t20} from T = 15 to 20");

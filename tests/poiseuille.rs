@@ -42,6 +42,14 @@ fn startup_profile_matches_the_series_solution() {
             "poiseuille {scheme:?} dx = L/40: {:?}",
             errs.iter().zip(times).map(|((m, l2), t)| format!("t={t}: max {:.2} % L2 {:.2} %", 100.0 * m, 100.0 * l2)).collect::<Vec<_>>()
         );
+        let worst = errs.iter().map(|e| e.0).fold(0.0, f64::max);
+        common::record(
+            "Newtonian Poiseuille start-up",
+            &format!("largest error over u_max, t = 0.05-1 s, L/40, {scheme:?}"),
+            format!("{:.2} %", 100.0 * worst),
+            "series solution",
+            "< 2 %",
+        );
         for ((emax, _), t) in errs.iter().zip(times) {
             assert!(*emax < 0.02, "{scheme:?}: max error {emax} of u_max at t = {t}");
         }

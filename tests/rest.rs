@@ -86,6 +86,18 @@ fn slumps_come_to_rest_at_the_theory_height_and_stay() {
     // t = 0.25 0.1335 (0.1318).
     // The thin deposit against the lubrication profile (Pashias is for a column that
     // stays tall: +29 % here), the intermediate one against both.
+    for (k, (t, reference, which)) in
+        [(0.05, lubrication(0.05), "lubrication profile"), (0.1, pashias(0.1), "Pashias et al. (1996)")].into_iter().enumerate()
+    {
+        let quantity = format!("height at rest, tau_y / rho g H = {t}, H/dx = 20");
+        common::record(
+            "Slump",
+            &quantity,
+            format!("{:.4} m ({:+.1} %)", tops[k], 100.0 * (tops[k] / reference - 1.0)),
+            &format!("{which}: {reference:.4} m"),
+            "within 10 %",
+        );
+    }
     assert!((tops[0] / lubrication(0.05) - 1.0).abs() < 0.1, "t = 0.05: {} against {}", tops[0], lubrication(0.05));
     assert!((tops[1] / pashias(0.1) - 1.0).abs() < 0.1, "t = 0.1: {} against {}", tops[1], pashias(0.1));
     assert!((tops[1] / lubrication(0.1) - 1.0).abs() < 0.1, "t = 0.1: {} against {}", tops[1], lubrication(0.1));

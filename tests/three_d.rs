@@ -47,6 +47,7 @@ fn hydrostatic_pressure_and_rest_in_3d() {
         u_max / u_ref,
         it_mean
     );
+    common::record("Hydrostatic tank, 3D", "L2 pressure error at 1.5 s, dx = 2 cm", format!("{:.2} %", 100.0 * l2), "rho g depth", "< 1 %");
     assert!(l2 < 0.01, "L2 pressure error {l2}");
     assert!(u_max < 1e-3 * u_ref, "max |u| = {u_max} m/s vs sqrt(gH) = {u_ref}");
     for i in 0..p.n_fluid {
@@ -120,6 +121,14 @@ fn channel_dam_break_reproduces_the_2d_front() {
         .map(|(t, (p, q))| format!("T={t:.1} Z2={p:.3} Z3={q:.3} ({:+.2} %)", 100.0 * (q - p) / p))
         .collect();
     println!("channel dam break ({nf3} fluid, {nw3} wall particles in 3D):\n  {}", rows.join("\n  "));
+    let worst = z2.iter().zip(&z3).map(|(p, q)| ((q - p) / p).abs()).fold(0.0, f64::max);
+    common::record(
+        "Dam break in a 3D channel",
+        "front against the 2D run, 1 <= T <= 3, dx = a/20",
+        format!("{:.2} %", 100.0 * worst),
+        "the 2D run",
+        "within 3 %",
+    );
     for ((t, p), q) in at.iter().zip(&z2).zip(&z3) {
         assert!((q - p).abs() < 0.03 * p, "T = {t}: 3D front {q} vs 2D {p}");
     }
@@ -175,7 +184,7 @@ fn output_has_three_coordinates_and_restarts() {
 /// volume over it per unit area (particle volumes spread with a 2 dx tent along x and y,
 /// as bench/spheric2.py takes it). Measured here: rms 0.0064 m at H4 (in the column) and
 /// 0.028 m at H3 (the front's first probe) against the experiment; the finer runs of
-/// bench/spheric2.py are in docs/BENCHMARKS.md.
+/// bench/spheric2.py are in docs/VALIDATION.md.
 #[test]
 fn spheric_test2_water_heights_in_the_collapse() {
     let _petsc = common::init();
@@ -211,6 +220,13 @@ fn spheric_test2_water_heights_in_the_collapse() {
     }
     let (rms3, rms4) = ((e3 / n).sqrt(), (e4 / n).sqrt());
     println!("SPHERIC test 2 at dx = {dx} m, 0..0.6 s: rms H3 {rms3:.4} m, H4 {rms4:.4} m");
+    common::record(
+        "SPHERIC test 2, 3D",
+        "rms water height H4 / H3 over 0-0.6 s, dx = 0.055 m",
+        format!("{rms4:.4} / {rms3:.4} m"),
+        "Kleefsman et al. (2005)",
+        "< 0.01 / 0.04 m",
+    );
     assert!(rms4 < 0.01, "H4 (in the column): rms {rms4} m against the experiment");
     assert!(rms3 < 0.04, "H3 (the front's first probe): rms {rms3} m against the experiment");
 }
@@ -257,7 +273,7 @@ fn slope(dim: usize, dx: f64, tau_y: f64, end: f64) -> (f64, f64) {
 /// At dx = 1 cm the sheared layer is 5 dx thick and the h = 2 dx kernel smooths the
 /// shear rate across the yield surface, thinning it: the plug runs 48 % slow in 3D and
 /// 47 % in 2D (measured at t = 1.5 s; 2D at t = 3 s: -47 % at dx = 1 cm, -15 % at 5 mm,
-/// -2.5 % at 2.5 mm, docs/BENCHMARKS.md). So the 3D run is held to the 2D one at its dx,
+/// -2.5 % at 2.5 mm, docs/VALIDATION.md). So the 3D run is held to the 2D one at its dx,
 /// and the 2D to a refinement that halves the error at least.
 #[test]
 fn a_bingham_layer_in_3d_rests_below_its_yield_and_flows_as_in_2d_above() {
@@ -277,6 +293,13 @@ fn a_bingham_layer_in_3d_rests_below_its_yield_and_flows_as_in_2d_above() {
         100.0 * err(plug_3d),
         100.0 * err(plug_2d),
         100.0 * err(plug_fine)
+    );
+    common::record(
+        "Bingham layer on a slope, 3D",
+        "3D plug speed against the 2D section, dx = 1 cm",
+        format!("{:+.1} %", 100.0 * (plug_3d / plug_2d - 1.0)),
+        "the 2D section",
+        "within 3 %",
     );
     assert!(rest_max < 1e-3, "below the yield the 3D layer rests: max |u| = {rest_max} m/s");
     assert!((plug_3d - plug_2d).abs() < 0.03 * plug_2d, "3D plug {plug_3d} m/s against the 2D section's {plug_2d} m/s");

@@ -64,3 +64,12 @@ pub fn geotiff(path: &std::path::Path, w: usize, h: usize, transform: [f64; 6], 
     band.set_no_data_value(Some(-9999.0)).unwrap();
     band.write((0, 0), (w, h), &mut gdal::raster::Buffer::new((w, h), values)).unwrap();
 }
+
+/// Prints one measured number for docs/VALIDATION.md, whose summary table
+/// `bench/validation.py` rewrites from these lines (the suite run with `--nocapture`):
+/// the case, what is measured at which resolution, the value, the reference value, and
+/// the bound the test holds it to. Called before the test's assertion, so a failing run
+/// still reports what it measured.
+pub fn record(case: &str, quantity: &str, measured: String, reference: &str, held: &str) {
+    println!("runout-validation\t{case}\t{quantity}\t{measured}\t{reference}\t{held}");
+}

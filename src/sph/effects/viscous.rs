@@ -32,7 +32,7 @@ use crate::params::{
 pub const PARAMS: &[Param] = &[
     p("viscous.scheme", "implicit | explicit", "-", None, "", "viscous step: implicit (backward Euler on PETSc, options prefix -visc_) or explicit; absent: explicit for Newtonian fluids, implicit for yield-stress models"),
     p("viscous.rtol", "number", "1e-8", Some(Positive), "1", "relative tolerance of the implicit viscous solve (overridden by -visc_ksp_rtol)"),
-    p("viscous.splitting", "plain | pressure_increment", "\"plain\"", None, "", "how the implicit viscous step and the pressure projection share a step: plain (the paper's: the viscous solve sees gravity and the forces, the projection then adds the whole pressure force, unresisted by the material for that step) or pressure_increment (the viscous solve also carries the last step's -grad P / rho, and the projection adds only its change: a yield-stress material at rest stays at rest; the adaptive step is then held on a ladder that divides output.interval, below 0.04 sqrt(h / g), and a fixed time.dt should be no larger; measured in docs/BENCHMARKS.md); the default shown is the paper's form's: form = rest (the scene's default) sets pressure_increment for a yield-stress or frictional material"),
+    p("viscous.splitting", "plain | pressure_increment", "\"plain\"", None, "", "how the implicit viscous step and the pressure projection share a step: plain (the paper's: the viscous solve sees gravity and the forces, the projection then adds the whole pressure force, unresisted by the material for that step) or pressure_increment (the viscous solve also carries the last step's -grad P / rho, and the projection adds only its change: a yield-stress material at rest stays at rest; the adaptive step is then held on a ladder that divides output.interval, below 0.04 sqrt(h / g), and a fixed time.dt should be no larger; measured in docs/VALIDATION.md); the default shown is the paper's form's: form = rest (the scene's default) sets pressure_increment for a yield-stress or frictional material"),
     p("viscous.rebuild_preconditioner_every", "integer", "1", Some(AtLeast(1)), "steps", "keep the velocity components' preconditioners for at most N steps, and rebuild them sooner once the extra iterations they have cost add up to their setup time (a solve that fails with a kept one is repeated with a fresh one); 10 against 1: the Wenjia gully's first 150 steps 4.55 -> 3.67 s, the Laigle case's first 300 steps 8.4 -> 11.4 s (20 -> 49 iterations, at most 198: one kept solve can cost ten setups)"),
 ];
 
@@ -63,7 +63,7 @@ pub enum ViscousSplitting {
 /// column with tau_y / rho g H = 0.61 at dx = 5 mm (2 ms = 0.0625 sqrt(h/g) holds it, 3 ms
 /// lets it creep, 4 ms bounces), 2.5 mm (1.4 ms holds, 2 ms creeps) and 1 cm (2.8 ms lets
 /// it sink 2 %, 2.2 ms 1.8 % in its first steps, 1.8 ms = 0.04 sqrt(h/g) 0.4 %; at
-/// tau_y / rho g H = 0.25, 2.2 ms leaves it ringing at 1 mm/s), docs/BENCHMARKS.md. A step that changes
+/// tau_y / rho g H = 0.25, 2.2 ms leaves it ringing at 1 mm/s), docs/VALIDATION.md. A step that changes
 /// from step to step leaves a resting column ringing at mm/s: the adaptive step is held
 /// (`timestep::held_step`).
 pub const PRESSURE_INCREMENT_FORCE: f64 = 0.04;
