@@ -44,7 +44,7 @@ fn laigle_runs_at_the_papers_dt_and_comes_to_rest() {
     }
     common::record(
         "Laigle 2007 dam break",
-        "front X at T = 20 (T = 15), dx = 5 mm, the paper's form",
+        "front X at T = 20 (T = 15), dx = 1 cm, the paper's form",
         format!("{front_t20:.3} ({front_t15:.3})"),
         "no published numbers",
         "1.5 < X < 3, creep < 0.1",
