@@ -2,7 +2,7 @@
 //! grid with its CRS, read from the NetCDF output alone.
 
 use crate::gis::{Crs, Grid};
-use crate::output::netcdf::variable_text_attribute;
+use crate::output::netcdf::{open_maps, variable_text_attribute};
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
 
@@ -59,30 +59,6 @@ pub fn command(args: ExportArgs) -> Result<std::process::ExitCode> {
         crate::outln!("wrote {}", path.display());
     }
     Ok(std::process::ExitCode::SUCCESS)
-}
-
-/// The maps' grid and CRS of a DEM run's output.
-pub fn open_maps(output: &Path) -> Result<(Grid, Crs, netcdf::File)> {
-    if !output.is_file() {
-        bail!("cannot open {}: not a file; give the NetCDF output of `runout run --out`", output.display());
-    }
-    let file = netcdf::open(output).with_context(|| format!("cannot open {} as NetCDF", output.display()))?;
-    let (Some(xs), Some(ys)) = (file.variable("easting"), file.variable("northing")) else {
-        bail!("{} holds no maps: only a run over a DEM (terrain.dem) writes them", output.display());
-    };
-    if xs.dimensions().len() != 1 || xs.dimensions()[0].name() != "easting" {
-        bail!(
-            "{} holds no maps: its `easting` is not the map axis (a 2D georeferenced profile?); only a run over a DEM writes maps",
-            output.display()
-        );
-    }
-    let (xs, ys): (Vec<f64>, Vec<f64>) = (xs.get_values(..)?, ys.get_values(..)?);
-    let transform = Grid::transform_of(&xs, &ys).with_context(|| format!("{}: the map axes are not evenly spaced", output.display()))?;
-    let text = |name: &str| file.variable("crs").and_then(|v| variable_text_attribute(&v, name));
-    let wkt = text("crs_wkt").with_context(|| format!("{}: its `crs` has no crs_wkt attribute", output.display()))?;
-    let name = text("long_name").unwrap_or_default();
-    let grid = Grid { width: xs.len(), height: ys.len(), transform, values: Vec::new() };
-    Ok((grid, Crs { wkt, epsg: None, name }, file))
 }
 
 /// Writes `values` on `grid` as `dir/STEM.tif`, whole or not at all.

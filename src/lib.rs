@@ -34,6 +34,7 @@ macro_rules! errln {
 
 pub mod bench;
 pub mod check;
+pub mod children;
 pub mod dem;
 pub mod ensemble;
 pub mod export;
@@ -42,6 +43,7 @@ pub mod layout;
 pub mod output;
 pub mod params;
 pub mod petsc;
+pub mod plot;
 pub mod profile;
 pub mod reference;
 pub mod rheology;

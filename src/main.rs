@@ -40,7 +40,7 @@ enum Command {
     /// Draw PNG pictures of a run from its NetCDF output: snapshots of the flow over the
     /// terrain coloured by speed, and the final deposit against the pre- and
     /// post-failure profiles.
-    Plot(runout::output::plot::PlotArgs),
+    Plot(runout::plot::PlotArgs),
     /// Write the maps of a run over a DEM (max flow depth, speed, pressure, arrival time,
     /// deposit, terrain) as GeoTIFFs with the DEM's grid and CRS, from its NetCDF output.
     Export(runout::export::ExportArgs),
@@ -112,7 +112,7 @@ fn real_main() -> Result<ExitCode> {
         Command::Solvers(args) => runout::solvers::command(args),
         Command::Bench(args) => runout::bench::command(args),
         Command::Study(args) => runout::study::command(args),
-        Command::Plot(args) => runout::output::plot::command(args),
+        Command::Plot(args) => runout::plot::command(args),
         Command::Export(args) => runout::export::command(args),
         Command::Profile(args) => runout::profile::command(args),
         Command::Check(args) => {

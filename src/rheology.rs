@@ -335,9 +335,11 @@ fn check_cap(viscosity: f64, eta_max: f64) -> Result<(), (String, String)> {
     Ok(())
 }
 
-/// Shear rate gammadot = sqrt(gammadot_ab gammadot_ab / 2) of the 2D velocity gradient
-/// (ux = du/dx, uz = du/dz, wx = dw/dx, wz = dw/dz), gammadot_ab = du_a/dx_b + du_b/dx_a.
-pub fn shear_rate<const D: usize>(grad_u: &crate::sph::core::space::Matrix<D>) -> f64 {
+/// Shear rate gammadot = sqrt(gammadot_ab gammadot_ab / 2) of the velocity gradient
+/// (in 2D ux = du/dx, uz = du/dz, wx = dw/dx, wz = dw/dz), gammadot_ab = du_a/dx_b +
+/// du_b/dx_a. The gradient is nalgebra's matrix (the numerics' `Matrix<D>`), so the
+/// constitutive models sit below the numerics that call them.
+pub fn shear_rate<const D: usize>(grad_u: &nalgebra::SMatrix<f64, D, D>) -> f64 {
     // 2 D:D with D = (L + L^T)/2: twice the squared diagonal, plus each off-diagonal
     // pair's (L_ab + L_ba)^2. In 2D, 2 ux^2 + 2 wz^2 + (uz + wx)^2.
     let l = grad_u;

@@ -2,9 +2,10 @@
 //! and interruption.
 
 use crate::output::maps::Maps;
-use crate::output::netcdf::{read_restart, rewrite, Format, FrameDiagnostics, FrameWriter, OutputMeta};
+use crate::output::netcdf::{read_restart, rewrite, Format, FrameWriter, OutputMeta};
 use crate::output::products::ProfileProducts;
 use crate::output::summary::{MapSummary, MpiSummary, ParticleCounts, PetscOptions, PpeSummary, RestCriterion, Summary, ViscousSummary};
+use crate::output::variables::FrameDiagnostics;
 use crate::petsc::mpi;
 use crate::scene::{Scene, DEFAULT_SCENE};
 use crate::simulation::{SimError, Simulation, StepReport};
@@ -107,6 +108,8 @@ pub fn command(args: RunArgs) -> Result<std::process::ExitCode> {
     }
     let command = std::env::args().collect::<Vec<_>>().join(" ");
     catch_interrupts()?;
+    // Started by a sweep or an ensemble: stop, as on Ctrl-C, once the driver is gone.
+    crate::children::watch_parent(|| INTERRUPTED.store(true, Ordering::SeqCst));
     let dump_ppe = dump_ppe.map(|d| (d, dump_steps.into_iter().collect()));
     let opts = RunOptions {
         out: out_claim.as_ref().map(|c| c.real.clone()),

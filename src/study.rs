@@ -285,7 +285,7 @@ pub fn write(study: &Study, dir: &Path) -> Result<Vec<PathBuf>> {
     }
     crate::output::files::write_atomic(&csv, text.as_bytes()).with_context(|| format!("cannot write {}", csv.display()))?;
     let png = dir.join("study.png");
-    crate::output::plot::register_font()?;
+    crate::plot::draw::register_font()?;
     crate::output::files::produce(&png, |tmp| draw(study, tmp))?;
     Ok(vec![csv, png])
 }

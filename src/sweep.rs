@@ -3,6 +3,7 @@
 //! processes (PETSc is one per process) up to `jobs` at a time, compared by run-out
 //! like the seed paper's Table 3.
 
+use crate::children::Ended;
 use crate::run::{child_run, read_summary};
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
@@ -121,48 +122,46 @@ pub fn run(scene: &Path, variations: &[Variation], jobs: usize, dx: Option<f64>,
     let dir = std::env::temp_dir().join(format!("runout-sweep-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
     let mut rows: Vec<Option<SweepRow>> = vec![None; variants.len()];
-    let mut pending: Vec<usize> = (0..variants.len()).rev().collect();
-    let mut running: Vec<(usize, std::process::Child, std::time::Instant)> = Vec::new();
-    while !pending.is_empty() || !running.is_empty() {
-        while running.len() < jobs.max(1) {
-            let Some(k) = pending.pop() else { break };
+    crate::children::run(
+        (0..variants.len()).collect(),
+        jobs,
+        |k| {
             let scene_path = dir.join(format!("variant{k}.toml"));
             std::fs::write(&scene_path, toml::to_string(&variants[k].1)?)?;
-            let child = child_run(&scene_path, &dir.join(format!("variant{k}.json")), &[], petsc)?
-                .stdout(std::process::Stdio::null())
-                .stderr(std::process::Stdio::piped())
-                .spawn()
-                .context("cannot start a sweep run")?;
-            running.push((k, child, std::time::Instant::now()));
-        }
-        std::thread::sleep(std::time::Duration::from_millis(50));
-        let mut still = Vec::new();
-        for (k, mut child, started) in running.drain(..) {
-            match child.try_wait()? {
-                None => still.push((k, child, started)),
-                Some(status) => {
-                    let wall_s = started.elapsed().as_secs_f64();
-                    let summary = read_summary(&dir.join(format!("variant{k}.json")));
-                    let mut error = summary.as_ref().and_then(|s| s["error"].as_str().map(String::from));
-                    if !status.success() && error.is_none() {
-                        let mut msg = String::new();
-                        if let Some(mut e) = child.stderr.take() {
-                            use std::io::Read;
-                            let _ = e.read_to_string(&mut msg);
-                        }
-                        error = Some(msg.trim().lines().last().unwrap_or("failed").to_string());
-                    }
-                    // Over a DEM: the farthest reach and the mass centre's travel.
-                    let figure = |flat: &str, map: &str| summary.as_ref().and_then(|s| s[flat].as_f64().or_else(|| s["map"][map].as_f64()));
-                    let runout_m = figure("runout_m", "farthest_reach_m");
-                    let travel_m = figure("toe_travel_m", "mass_centre_travel_m");
-                    let over_dem = summary.as_ref().is_some_and(|s| s.get("map").is_some());
-                    rows[k] = Some(SweepRow { label: variants[k].0.clone(), runout_m, travel_m, wall_s, error, over_dem });
+            let mut c = child_run(&scene_path, &dir.join(format!("variant{k}.json")), &[], petsc)?;
+            c.stdout(std::process::Stdio::null()).stderr(std::process::Stdio::piped());
+            Ok(c)
+        },
+        |k, ended| {
+            let label = variants[k].0.clone();
+            let Ended { status, wall_s, mut child } = match ended {
+                Ok(e) => e,
+                Err(e) => {
+                    let error = Some(format!("cannot start a sweep run: {e:#}"));
+                    rows[k] = Some(SweepRow { label, runout_m: None, travel_m: None, wall_s: 0.0, error, over_dem: false });
+                    return Ok(());
                 }
+            };
+            let summary = read_summary(&dir.join(format!("variant{k}.json")));
+            let mut error = summary.as_ref().and_then(|s| s["error"].as_str().map(String::from));
+            if !status.success() && error.is_none() {
+                let mut msg = String::new();
+                if let Some(mut e) = child.stderr.take() {
+                    use std::io::Read;
+                    let _ = e.read_to_string(&mut msg);
+                }
+                error = Some(msg.trim().lines().last().unwrap_or("failed").to_string());
             }
-        }
-        running = still;
-    }
+            // Over a DEM: the farthest reach and the mass centre's travel.
+            let figure = |flat: &str, map: &str| summary.as_ref().and_then(|s| s[flat].as_f64().or_else(|| s["map"][map].as_f64()));
+            let runout_m = figure("runout_m", "farthest_reach_m");
+            let travel_m = figure("toe_travel_m", "mass_centre_travel_m");
+            let over_dem = summary.as_ref().is_some_and(|s| s.get("map").is_some());
+            rows[k] = Some(SweepRow { label, runout_m, travel_m, wall_s, error, over_dem });
+            Ok(())
+        },
+        || false,
+    )?;
     let _ = std::fs::remove_dir_all(&dir);
     Ok(rows.into_iter().map(|r| r.unwrap()).collect())
 }

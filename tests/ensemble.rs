@@ -190,6 +190,57 @@ fn samples_are_fixed_by_the_seed_and_the_slurm_array_runs_each_member() {
     assert!(why.contains("did not converge") || why.contains("diverged") || why.contains("PPE"), "{why}");
 }
 
+/// The processes whose command line holds every word of `words`, by pid.
+fn processes_with(words: &[&str]) -> Vec<u32> {
+    let mut out = Vec::new();
+    for entry in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(pid) = entry.file_name().to_string_lossy().parse::<u32>() else { continue };
+        let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) else { continue };
+        let cmdline = String::from_utf8_lossy(&cmdline).replace('\0', " ");
+        if words.iter().all(|w| cmdline.contains(w)) {
+            out.push(pid);
+        }
+    }
+    out
+}
+
+/// kill -9 of the driver alone: its members, reparented, see their driver gone and stop
+/// on their own, as on Ctrl-C, and none is marked finished; the next run of the command
+/// runs them again.
+#[test]
+fn members_stop_when_their_driver_is_killed() {
+    let dir = folder("orphans");
+    let long = ["--samples", "2", "--jobs", "2", "--set", "time.end=600", "--set", "time.stop_at_rest=false"];
+    let mut driver = ensemble(&dir, &VARIED, &long).stdout(std::process::Stdio::null()).spawn().unwrap();
+    let words = ["ensemble", "--member", dir.to_str().unwrap()];
+    // Both members are running once each has written its first frame.
+    let started = std::time::Instant::now();
+    let frames = || (0..2).all(|k| dir.join(format!("members/m{k:04}.nc")).exists());
+    while !(frames() && processes_with(&words).len() == 2) && started.elapsed().as_secs() < 120 {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let members = processes_with(&words);
+    assert_eq!(members.len(), 2, "both members running");
+    // Another ensemble --force into the folder is refused while its members run.
+    let o = ensemble(&dir, &VARIED, &["--samples", "2", "--seed", "9", "--force"]).output().unwrap();
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && e.contains("still running") && e.contains("runout"), "{e}");
+    assert!(dir.join("members/m0000.toml").exists(), "the refusal removed nothing");
+    Command::new("kill").args(["-KILL", &driver.id().to_string()]).status().unwrap();
+    let _ = driver.wait();
+    // Stopping takes the watcher's half second and the step under way.
+    let killed = std::time::Instant::now();
+    while !processes_with(&words).is_empty() && killed.elapsed().as_secs() < 60 {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    assert!(processes_with(&words).is_empty(), "members outlived their driver: {:?}", processes_with(&words));
+    for k in 0..2 {
+        assert!(!dir.join(format!("members/m{k:04}.done")).exists(), "member {k} was marked finished");
+        let log = std::fs::read_to_string(dir.join(format!("members/m{k:04}.log"))).unwrap_or_default();
+        assert!(log.contains("interrupted"), "member {k} stopped as interrupted: {log}");
+    }
+}
+
 /// kill -9 in the middle (the driver and the member it runs), then the same command
 /// again: the finished members are not run again, and the ensemble output equals an
 /// uninterrupted ensemble's.
@@ -519,6 +570,30 @@ fn the_scenes_observed_deposit_raster_is_scored_over_its_surveyed_cells() {
         "{e}"
     );
     assert_eq!((0..4).map(stamp).collect::<Vec<_>>(), before, "nothing ran");
+}
+
+/// A folder named with a space, a quote, a `$` and a `%`: the SLURM script is valid bash,
+/// its task runs its member into that folder, and a task past the last member exits.
+#[test]
+fn the_slurm_script_quotes_any_folder_name() {
+    let d = common::tmp("ensemble", "sp ace'quo$HOME%x");
+    let _ = std::fs::remove_dir_all(&d);
+    let mut cmd = common::runout();
+    cmd.args(["ensemble", common::case("dem_valley.toml").to_str().unwrap(), "--emit-slurm"]).arg(&d).args(CI_SIZE);
+    cmd.args(["--vary", VARIED[0], "--samples", "2"]);
+    let text = ok(&mut cmd);
+    assert!(text.contains("sbatch '") && text.contains(r"'\''quo$HOME%x/ensemble.sbatch'"), "{text}");
+    let script = d.join("ensemble.sbatch");
+    let check = Command::new("bash").arg("-n").arg(&script).output().unwrap();
+    assert!(check.status.success(), "bash -n: {}", String::from_utf8_lossy(&check.stderr));
+    for task in ["0", "7"] {
+        let o = Command::new("bash").arg(&script).env("SLURM_ARRAY_TASK_ID", task).env("SLURM_ARRAY_JOB_ID", "42").output().unwrap();
+        assert!(o.status.success(), "task {task}: {}", String::from_utf8_lossy(&o.stderr));
+    }
+    assert!(d.join("members/m0000.done").exists(), "task 0 ran member 0 in the folder");
+    assert!(!d.join("members/m0001.done").exists());
+    let log = std::fs::read_to_string(d.join("members/slurm-42_7.log")).unwrap();
+    assert!(log.contains("no member 7"), "{log}");
 }
 
 /// `--force` over another ensemble removes only that ensemble's member files: a file of

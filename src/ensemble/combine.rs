@@ -354,7 +354,7 @@ fn score(file: &Path, first: &Path, members: &[Vec<f64>], threshold: f64) -> Res
 /// The map position of every cell of a member's grid, in the order of its values, and
 /// the map's CRS: the DEM's cell centres, or a georeferenced profile's bin points.
 fn map_points(output: &Path) -> Result<(Vec<(f64, f64)>, crate::gis::Crs)> {
-    if let Ok((grid, crs, _)) = crate::export::open_maps(output) {
+    if let Ok((grid, crs, _)) = crate::output::netcdf::open_maps(output) {
         let points = (0..grid.height).flat_map(|r| (0..grid.width).map(move |c| (r, c))).map(|(r, c)| grid.centre(c, r)).collect();
         return Ok((points, crs));
     }

@@ -186,7 +186,8 @@ pub fn command(args: EnsembleArgs) -> Result<ExitCode> {
         let script = slurm_script(&dir, &manifest)?;
         write_atomic(&dir.join("ensemble.sbatch"), script.as_bytes())
             .with_context(|| format!("cannot write {}", dir.join("ensemble.sbatch").display()))?;
-        crate::outln!("slurm      sbatch {}; then runout ensemble --combine {}", dir.join("ensemble.sbatch").display(), dir.display());
+        let submit = slurm_submissions(&dir.canonicalize()?.join("ensemble.sbatch"), manifest.members);
+        crate::outln!("slurm      {}; then runout ensemble --combine {}", submit.join("; "), shell_word(&dir.display().to_string()));
         return Ok(ExitCode::SUCCESS);
     }
     crate::run::catch_interrupts()?;
@@ -472,6 +473,19 @@ fn prepare(dir: &Path, manifest: &Manifest, force: bool) -> Result<OutputDir> {
     }
     // Checked before anything is claimed or written: a refusal leaves the folder as it was.
     let old_members = if same { Vec::new() } else { member_files(&dir.join("members"))? };
+    // A member still running (its driver killed, or another driver on the folder) would
+    // write its old results into the new ensemble.
+    for f in &old_members {
+        let name = f.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
+        if name.starts_with('.') && name.ends_with(".lock") {
+            if let Some(holder) = crate::output::files::lock_holder(f) {
+                bail!(
+                    "{} is held by {holder}, a member of the old ensemble still running; stop it (or let it end) before --force starts afresh",
+                    f.display()
+                );
+            }
+        }
+    }
     let claim = OutputDir::claim(
         dir,
         "ensemble folder",
@@ -659,63 +673,50 @@ fn run_member(dir: &Path, k: usize, petsc_extra: &[String]) -> Result<ExitCode> 
 /// whether a Ctrl-C or SIGTERM stopped it (the running members stop with it, and
 /// whatever finished stays finished).
 fn run_members(dir: &Path, m: &Manifest, jobs: usize) -> Result<bool> {
-    let mut pending: Vec<usize> = (0..m.members).rev().filter(|&k| !finished(dir, k)).collect();
+    let pending: Vec<usize> = (0..m.members).filter(|&k| !finished(dir, k)).collect();
     let skipped = m.members - pending.len();
     if skipped > 0 {
         crate::outln!("resumed    {skipped} members already finished");
     }
     let total = pending.len();
-    let mut running: Vec<(usize, std::process::Child, std::time::Instant)> = Vec::new();
     let mut ended = 0;
-    loop {
-        let stop = INTERRUPTED.load(Ordering::SeqCst);
-        while !stop && running.len() < jobs {
-            let Some(k) = pending.pop() else { break };
+    crate::children::run(
+        pending,
+        jobs,
+        |k| {
             let log = std::fs::File::create(member_path(dir, k, "log"))
                 .with_context(|| format!("cannot write {}", member_path(dir, k, "log").display()))?;
-            let started = member_command(dir, k, m.ranks)
-                .and_then(|mut c| c.stdout(std::process::Stdio::null()).stderr(log).spawn().context("cannot start it"));
-            match started {
-                Ok(child) => running.push((k, child, std::time::Instant::now())),
+            let mut c = member_command(dir, k, m.ranks)?;
+            c.stdout(std::process::Stdio::null()).stderr(log);
+            Ok(c)
+        },
+        |k, result| {
+            ended += 1;
+            match result {
                 // The binary rebuilt or moved since the ensemble started, say: this member
                 // fails (and is run by the next resume), the others go on.
                 Err(e) => {
-                    ended += 1;
                     let why = format!("{e:#} (the runout binary that started the ensemble is gone? run the command again to resume)");
                     let _ = write_atomic(&member_path(dir, k, "failed"), format!("{why}\n").as_bytes());
                     crate::outln!("member     {k} FAILED to start ({ended}/{total}): {why}");
                 }
-            }
-        }
-        if running.is_empty() {
-            return Ok(stop);
-        }
-        std::thread::sleep(std::time::Duration::from_millis(50));
-        let mut still = Vec::new();
-        for (k, mut child, started) in running.drain(..) {
-            match child.try_wait()? {
-                None => still.push((k, child, started)),
-                Some(_) => {
-                    ended += 1;
-                    let wall = started.elapsed().as_secs_f64();
-                    if finished(dir, k) {
-                        crate::outln!("member     {k} finished in {wall:.1} s ({ended}/{total})");
-                    } else {
-                        let why = std::fs::read_to_string(member_path(dir, k, "failed")).unwrap_or_else(|_| {
-                            std::fs::read_to_string(member_path(dir, k, "log"))
-                                .unwrap_or_default()
-                                .lines()
-                                .last()
-                                .unwrap_or("stopped")
-                                .to_string()
-                        });
-                        crate::outln!("member     {k} FAILED after {wall:.1} s ({ended}/{total}): {}", why.trim());
-                    }
+                Ok(e) if finished(dir, k) => crate::outln!("member     {k} finished in {:.1} s ({ended}/{total})", e.wall_s),
+                Ok(e) => {
+                    let why = std::fs::read_to_string(member_path(dir, k, "failed")).unwrap_or_else(|_| {
+                        std::fs::read_to_string(member_path(dir, k, "log"))
+                            .unwrap_or_default()
+                            .lines()
+                            .last()
+                            .unwrap_or("stopped")
+                            .to_string()
+                    });
+                    crate::outln!("member     {k} FAILED after {:.1} s ({ended}/{total}): {}", e.wall_s, why.trim());
                 }
             }
-        }
-        running = still;
-    }
+            Ok(())
+        },
+        || INTERRUPTED.load(Ordering::SeqCst),
+    )
 }
 
 /// The command one member runs: the same locally and in a SLURM array task.
@@ -725,32 +726,102 @@ fn member_command(dir: &Path, k: usize, ranks: usize) -> Result<std::process::Co
     Ok(c)
 }
 
+/// The most tasks one job array holds here: SLURM's default `MaxArraySize` (1001) allows
+/// indices 0 to 1000, so a larger ensemble is submitted as several arrays of this size,
+/// each shifted by `RUNOUT_ENSEMBLE_OFFSET`.
+const ARRAY_TASKS: usize = 1000;
+
+/// `s` as one bash word: single-quoted, with its own single quotes spelt `'\''`, so no
+/// space, quote, `$`, backtick or `%` in a path is read by the shell.
+fn shell_word(s: &str) -> String {
+    format!("'{}'", s.replace('\'', "'\\''"))
+}
+
+/// The `sbatch` commands that submit every member: one array, or several shifted ones.
+fn slurm_submissions(script: &Path, members: usize) -> Vec<String> {
+    let script = shell_word(&script.display().to_string());
+    if members <= ARRAY_TASKS {
+        return vec![format!("sbatch {script}")];
+    }
+    (0..members)
+        .step_by(ARRAY_TASKS)
+        .map(|offset| {
+            let last = (members - offset).min(ARRAY_TASKS) - 1;
+            format!("sbatch --array=0-{last} --export=ALL,RUNOUT_ENSEMBLE_OFFSET={offset} {script}")
+        })
+        .collect()
+}
+
 fn slurm_script(dir: &Path, m: &Manifest) -> Result<String> {
     let exe = std::env::current_exe()?;
     let dir = dir.canonicalize()?;
     let launch = if m.ranks > 1 { format!("mpirun -n {} ", m.ranks) } else { String::new() };
+    let submit = slurm_submissions(&dir.join("ensemble.sbatch"), m.members);
+    // The paths live in bash variables, single-quoted; the log is opened by the script
+    // itself, so no path goes through #SBATCH's own parsing (spaces) or its filename
+    // patterns (% is SLURM's escape there).
     Ok(format!(
         "#!/bin/bash\n\
-         # The ensemble in {dir}: {n} members of {scene}, one per array task.\n\
-         # Submit with `sbatch {dir}/ensemble.sbatch`; when the array has ended (or at any\n\
-         # time, from what has finished so far): `runout ensemble --combine {dir}`.\n\
-         # A task that fails or is cancelled is run again by resubmitting the script (or\n\
+         # The ensemble in {dir_text}: {n} members of {scene}, one per array task.\n\
+         # Submit with:\n\
+         {submit}\n\
+         # When the arrays have ended (or at any time, from what has finished so far):\n\
+         #   runout ensemble --combine {dir_word}\n\
+         # A task that fails or is cancelled is run again by submitting again (or\n\
          # `sbatch --array=K ...`): finished members stay finished.\n\
          #SBATCH --job-name=runout-ensemble\n\
          #SBATCH --array=0-{last}\n\
          #SBATCH --ntasks={ranks}\n\
-         #SBATCH --output={dir}/members/slurm-%A_%a.log\n\
+         #SBATCH --output=/dev/null\n\
          set -e\n\
-         K=$SLURM_ARRAY_TASK_ID\n\
-         if [ -f \"$(printf '{dir}/members/m%04d.done' \"$K\")\" ] && cmp -s \"$(printf '{dir}/members/m%04d.done' \"$K\")\" \"$(printf '{dir}/members/m%04d.toml' \"$K\")\"; then\n\
+         DIR={dir_word}\n\
+         EXE={exe_word}\n\
+         K=$(( SLURM_ARRAY_TASK_ID + ${{RUNOUT_ENSEMBLE_OFFSET:-0}} ))\n\
+         exec >>\"$DIR/members/slurm-${{SLURM_ARRAY_JOB_ID:-local}}_$K.log\" 2>&1\n\
+         if [ \"$K\" -ge {n} ]; then\n\
+         \x20 echo \"no member $K: the ensemble has {n}\"; exit 0\n\
+         fi\n\
+         DONE=$(printf '%s/members/m%04d.done' \"$DIR\" \"$K\")\n\
+         SCENE=$(printf '%s/members/m%04d.toml' \"$DIR\" \"$K\")\n\
+         if [ -f \"$DONE\" ] && cmp -s \"$DONE\" \"$SCENE\"; then\n\
          \x20 echo \"member $K already finished\"; exit 0\n\
          fi\n\
-         {launch}{exe} ensemble --member \"$K\" --out {dir}\n",
-        dir = dir.display(),
+         {launch}\"$EXE\" ensemble --member \"$K\" --out \"$DIR\"\n",
+        dir_text = dir.display(),
+        dir_word = shell_word(&dir.display().to_string()),
+        exe_word = shell_word(&exe.display().to_string()),
+        submit = submit.iter().map(|s| format!("#   {s}")).collect::<Vec<_>>().join("\n"),
         n = m.members,
         scene = m.scene,
-        last = m.members - 1,
+        last = m.members.min(ARRAY_TASKS) - 1,
         ranks = m.ranks,
-        exe = exe.display(),
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_large_ensemble_is_submitted_as_shifted_arrays() {
+        let script = Path::new("/scratch/a b/ensemble.sbatch");
+        assert_eq!(slurm_submissions(script, 1000), vec!["sbatch '/scratch/a b/ensemble.sbatch'"]);
+        let many = slurm_submissions(script, 2500);
+        assert_eq!(
+            many,
+            vec![
+                "sbatch --array=0-999 --export=ALL,RUNOUT_ENSEMBLE_OFFSET=0 '/scratch/a b/ensemble.sbatch'",
+                "sbatch --array=0-999 --export=ALL,RUNOUT_ENSEMBLE_OFFSET=1000 '/scratch/a b/ensemble.sbatch'",
+                "sbatch --array=0-499 --export=ALL,RUNOUT_ENSEMBLE_OFFSET=2000 '/scratch/a b/ensemble.sbatch'",
+            ]
+        );
+    }
+
+    #[test]
+    fn a_shell_word_keeps_quotes_dollars_and_percents() {
+        assert_eq!(shell_word("it's $HOME 100%"), r#"'it'\''s $HOME 100%'"#);
+        let out =
+            std::process::Command::new("bash").arg("-c").arg(format!("printf %s {}", shell_word("it's $HOME `x` 100%"))).output().unwrap();
+        assert_eq!(String::from_utf8_lossy(&out.stdout), "it's $HOME `x` 100%");
+    }
 }

@@ -418,6 +418,22 @@ pub fn read_input(path: &Path, what: &str, max_bytes: u64) -> std::result::Resul
     Ok(text.strip_prefix('\u{feff}').map(str::to_string).unwrap_or(text))
 }
 
+/// Who holds the lock file `lock_path` (`.NAME.lock`, as a running output holds it), in
+/// its own words; None when no live process holds it (no file, or a stale one a killed
+/// run left behind). Testing takes the lock for a moment and lets it go.
+pub fn lock_holder(lock_path: &Path) -> Option<String> {
+    let mut file = OpenOptions::new().read(true).write(true).open(lock_path).ok()?;
+    match file.try_lock() {
+        Err(std::fs::TryLockError::WouldBlock) => {
+            let mut holder = String::new();
+            let _ = file.read_to_string(&mut holder);
+            let holder = holder.trim();
+            Some(if holder.is_empty() { "another runout process".to_string() } else { holder.to_string() })
+        }
+        _ => None,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

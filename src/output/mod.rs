@@ -1,10 +1,7 @@
 pub mod files;
-pub mod map_plot;
 pub mod maps;
 pub mod netcdf;
-pub mod plot;
 pub mod products;
-pub mod profile_ensemble_plot;
 pub mod summary;
 pub mod variables;
 

@@ -27,7 +27,7 @@
 use crate::gis::GridMappingValue;
 use crate::output::maps::Maps;
 use crate::output::products::ProfileProducts;
-use crate::output::variables::{of_shape, written, FrameSource, OutputVar, Shape, Values};
+use crate::output::variables::{of_shape, written, FrameDiagnostics, FrameSource, OutputVar, Shape, Values};
 use crate::simulation::{SavedState, Simulation};
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
@@ -43,18 +43,6 @@ pub struct OutputMeta<'a> {
     pub command: &'a str,
     /// PETSc's options database: what the command line and PETSC_OPTIONS gave.
     pub petsc_options: &'a str,
-}
-
-/// Per-frame diagnostics, accumulated over the steps since the previous frame.
-#[derive(Debug, Clone, Default)]
-pub struct FrameDiagnostics {
-    pub steps: u64,
-    pub ppe_iterations_mean: f64,
-    pub ppe_residual_max: f64,
-    pub viscous_iterations_mean: f64,
-    pub viscous_residual_max: f64,
-    pub step_wall_time_s: f64,
-    pub dt_s: f64,
 }
 
 pub struct FrameWriter {
@@ -871,6 +859,31 @@ fn flatten(prefix: &str, v: &toml::Value, out: &mut Vec<(String, String)>) {
         toml::Value::Float(x) => out.push((prefix.to_string(), format!("{x}"))),
         other => out.push((prefix.to_string(), other.to_string())),
     }
+}
+
+/// The maps' grid and CRS of a DEM run's output.
+pub fn open_maps(output: &Path) -> Result<(crate::gis::Grid, crate::gis::Crs, netcdf::File)> {
+    if !output.is_file() {
+        bail!("cannot open {}: not a file; give the NetCDF output of `runout run --out`", output.display());
+    }
+    let file = netcdf::open(output).with_context(|| format!("cannot open {} as NetCDF", output.display()))?;
+    let (Some(xs), Some(ys)) = (file.variable("easting"), file.variable("northing")) else {
+        bail!("{} holds no maps: only a run over a DEM (terrain.dem) writes them", output.display());
+    };
+    if xs.dimensions().len() != 1 || xs.dimensions()[0].name() != "easting" {
+        bail!(
+            "{} holds no maps: its `easting` is not the map axis (a 2D georeferenced profile?); only a run over a DEM writes maps",
+            output.display()
+        );
+    }
+    let (xs, ys): (Vec<f64>, Vec<f64>) = (xs.get_values(..)?, ys.get_values(..)?);
+    let transform =
+        crate::gis::Grid::transform_of(&xs, &ys).with_context(|| format!("{}: the map axes are not evenly spaced", output.display()))?;
+    let text = |name: &str| file.variable("crs").and_then(|v| variable_text_attribute(&v, name));
+    let wkt = text("crs_wkt").with_context(|| format!("{}: its `crs` has no crs_wkt attribute", output.display()))?;
+    let name = text("long_name").unwrap_or_default();
+    let grid = crate::gis::Grid { width: xs.len(), height: ys.len(), transform, values: Vec::new() };
+    Ok((grid, crate::gis::Crs { wkt, epsg: None, name }, file))
 }
 
 #[cfg(test)]

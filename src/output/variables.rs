@@ -6,7 +6,6 @@
 //! which dimensions write it (y and v only in 3D; per-depth energies only in 2D).
 
 use crate::output::maps::Maps;
-use crate::output::netcdf::FrameDiagnostics;
 use crate::output::products::AlongProfile;
 use crate::rheology::YIELD_SHEAR_RATE;
 use crate::simulation::Simulation;
@@ -68,6 +67,18 @@ impl Dims {
             Dims::Only3 => d == 3,
         }
     }
+}
+
+/// Per-frame diagnostics, accumulated over the steps since the previous frame.
+#[derive(Debug, Clone, Default)]
+pub struct FrameDiagnostics {
+    pub steps: u64,
+    pub ppe_iterations_mean: f64,
+    pub ppe_residual_max: f64,
+    pub viscous_iterations_mean: f64,
+    pub viscous_residual_max: f64,
+    pub step_wall_time_s: f64,
+    pub dt_s: f64,
 }
 
 /// What a frame's values are read from.

@@ -1,26 +1,32 @@
-//! `runout plot OUT.nc`: PNG pictures of a run, drawn with plotters from the NetCDF
-//! frames alone (the terrain and pre-failure profiles travel in the file).
+//! `runout plot` for a 2D run: PNG pictures drawn from the NetCDF frames alone (the
+//! terrain and pre-failure profiles travel in the file).
 //!
 //! - `snapshots.png`: the flow over the terrain at several times, particles coloured by
 //!   speed on one shared scale (the seed's figures 6 and 8);
 //! - `deposit.png`: the final deposit surface against the pre- and post-failure
 //!   profiles (figures 7 and 9), with the initial surface for comparison.
-//!
-//! A run over a DEM gets plan views on the map under the same names (`map_plot`); a 2D
-//! ensemble output its probabilities along the profile (`profile_ensemble_plot`).
 
+use super::draw::colour_bar;
 use anyhow::{bail, Context, Result};
 use plotters::prelude::*;
 use plotters::style::colors::colormaps::ViridisRGB;
 use std::path::{Path, PathBuf};
 
-/// Where to find a TrueType font for the labels (plotters draws text with ab_glyph and
-/// needs the font's bytes). `RUNOUT_FONT` overrides the list.
-const FONT_PATHS: [&str; 3] = [
-    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
-    "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
-    "/usr/share/fonts/TTF/DejaVuSans.ttf",
-];
+/// Writes snapshots.png and deposit.png into `out_dir`; returns the paths written.
+pub fn plot(nc: &Path, out_dir: &Path, panels: usize) -> Result<Vec<PathBuf>> {
+    let run = Run::open(nc)?;
+    let n = run.times.len();
+    let panels = panels.clamp(1, n);
+    let picks: Vec<usize> = if panels == 1 { vec![n - 1] } else { (0..panels).map(|k| k * (n - 1) / (panels - 1)).collect() };
+    let frames = picks.iter().map(|&k| run.frame(k)).collect::<Result<Vec<_>>>()?;
+    let snapshots = out_dir.join("snapshots.png");
+    crate::output::files::produce(&snapshots, |tmp| draw_snapshots(&run, &frames, tmp))?;
+    let first = run.frame(0)?;
+    let last = run.frame(n - 1)?;
+    let deposit = out_dir.join("deposit.png");
+    crate::output::files::produce(&deposit, |tmp| draw_deposit(&run, &first, &last, tmp))?;
+    Ok(vec![snapshots, deposit])
+}
 
 /// One frame of fluid particles.
 struct Frame {
@@ -113,51 +119,6 @@ impl Run {
     }
 }
 
-pub(crate) fn register_font() -> Result<()> {
-    let candidates: Vec<PathBuf> = match std::env::var_os("RUNOUT_FONT") {
-        Some(p) => vec![PathBuf::from(p)],
-        None => FONT_PATHS.iter().map(PathBuf::from).collect(),
-    };
-    for path in &candidates {
-        if let Ok(bytes) = std::fs::read(path) {
-            // plotters keeps the font for the life of the process.
-            let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
-            if plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).is_ok() {
-                return Ok(());
-            }
-        }
-    }
-    bail!("no TrueType font found for plot labels (tried {:?}); install fonts-dejavu-core or set RUNOUT_FONT", candidates)
-}
-
-/// The files `plot` puts in its folder.
-pub const FILES: [&str; 4] = ["snapshots.png", "deposit.png", "probability.png", "roc.png"];
-
-/// Writes snapshots.png and deposit.png into `out_dir` (claimed by the caller), each
-/// whole; returns the paths written.
-pub fn plot(nc: &Path, out_dir: &Path, panels: usize) -> Result<Vec<PathBuf>> {
-    register_font()?;
-    std::fs::create_dir_all(out_dir).with_context(|| format!("cannot create {}", out_dir.display()))?;
-    if crate::output::map_plot::has_maps(nc) {
-        return crate::output::map_plot::plot(nc, out_dir, panels);
-    }
-    if crate::output::profile_ensemble_plot::is_profile_ensemble(nc) {
-        return crate::output::profile_ensemble_plot::plot(nc, out_dir);
-    }
-    let run = Run::open(nc)?;
-    let n = run.times.len();
-    let panels = panels.clamp(1, n);
-    let picks: Vec<usize> = if panels == 1 { vec![n - 1] } else { (0..panels).map(|k| k * (n - 1) / (panels - 1)).collect() };
-    let frames = picks.iter().map(|&k| run.frame(k)).collect::<Result<Vec<_>>>()?;
-    let snapshots = out_dir.join("snapshots.png");
-    crate::output::files::produce(&snapshots, |tmp| draw_snapshots(&run, &frames, tmp))?;
-    let first = run.frame(0)?;
-    let last = run.frame(n - 1)?;
-    let deposit = out_dir.join("deposit.png");
-    crate::output::files::produce(&deposit, |tmp| draw_deposit(&run, &first, &last, tmp))?;
-    Ok(vec![snapshots, deposit])
-}
-
 const WIDTH: u32 = 1400;
 
 /// Panel height for the extent at equal scale, kept readable for long, flat scenes.
@@ -196,28 +157,6 @@ fn draw_snapshots(run: &Run, frames: &[Frame], path: &Path) -> Result<(), Box<dy
     }
     colour_bar(&bar, vmax, "speed (m/s)")?;
     root.present()?;
-    Ok(())
-}
-
-/// A vertical viridis colour bar over [0, vmax] with its label.
-pub(crate) fn colour_bar(
-    area: &DrawingArea<BitMapBackend, plotters::coord::Shift>,
-    vmax: f64,
-    label: &str,
-) -> Result<(), Box<dyn std::error::Error>> {
-    let mut cb = ChartBuilder::on(area)
-        .margin_top(30)
-        .margin_bottom(30)
-        .margin_right(50)
-        .y_label_area_size(0)
-        .right_y_label_area_size(40)
-        .build_cartesian_2d(0.0..1.0, 0.0..vmax)?;
-    cb.configure_mesh().disable_x_mesh().disable_x_axis().disable_y_mesh().y_desc(label).label_style(("sans-serif", 12)).draw()?;
-    let steps = 100;
-    cb.draw_series((0..steps).map(|k| {
-        let (a, b) = (vmax * k as f64 / steps as f64, vmax * (k + 1) as f64 / steps as f64);
-        Rectangle::new([(0.0, a), (1.0, b)], ViridisRGB::get_color_normalized(0.5 * (a + b), 0.0, vmax).filled())
-    }))?;
     Ok(())
 }
 
@@ -324,39 +263,4 @@ fn draw_deposit(run: &Run, first: &Frame, last: &Frame, path: &Path) -> Result<(
         .draw()?;
     root.present()?;
     Ok(())
-}
-
-/// `runout plot`'s command line.
-#[derive(Debug, clap::Args)]
-pub struct PlotArgs {
-    /// NetCDF output of `runout run --out`.
-    pub output: PathBuf,
-    /// Folder for snapshots.png and deposit.png (default: beside OUT.nc, named after it).
-    #[arg(long, value_name = "DIR")]
-    pub dir: Option<PathBuf>,
-    /// Snapshot panels, evenly spaced frames from the first to the last.
-    #[arg(long, default_value_t = 6)]
-    pub panels: usize,
-    /// Overwrite snapshots.png and deposit.png when the folder holds them.
-    #[arg(long)]
-    pub force: bool,
-}
-
-/// `runout plot`: runs the command; the exit code says whether it succeeded.
-pub fn command(args: PlotArgs) -> anyhow::Result<std::process::ExitCode> {
-    use std::process::ExitCode;
-    let PlotArgs { output, dir, panels, force } = args;
-    match std::fs::metadata(&output) {
-        Ok(m) if m.is_file() => {}
-        Ok(_) => {
-            anyhow::bail!("cannot open {}: not a regular file; give the NetCDF output of `runout run --out`", output.display())
-        }
-        Err(e) => anyhow::bail!("cannot open {}: {}", output.display(), crate::output::files::io_text(&e)),
-    }
-    let dir = dir.unwrap_or_else(|| output.with_extension(""));
-    let claim = crate::output::files::OutputDir::claim(&dir, "plot folder", &FILES, &[], force)?;
-    for path in plot(&output, &claim.path, panels)? {
-        crate::outln!("wrote {}", path.display());
-    }
-    Ok(ExitCode::SUCCESS)
 }

@@ -6,8 +6,8 @@
 //!   impact area and deposit (when the ensemble was scored) shaded;
 //! - `roc.png` when it was scored (`map_plot::plot_roc`).
 
-use super::map_plot::CONTOURS;
-use super::netcdf::{text_attribute, variable_text_attribute};
+use super::draw::{members_finished, plot_roc, CONTOURS};
+use crate::output::netcdf::{text_attribute, variable_text_attribute};
 use anyhow::{Context, Result};
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -45,7 +45,7 @@ pub fn plot(nc: &Path, out_dir: &Path) -> Result<Vec<PathBuf>> {
         Ok(file.variable(name).map(|v| v.get_values::<i32, _>(..)).transpose()?.map(|v| v.iter().map(|&o| o == 1).collect()))
     };
     let observed = [("observed impact area", band("observed_footprint")?), ("observed deposit", band("observed_deposit")?)];
-    let members = super::map_plot::members_finished(&file);
+    let members = members_finished(&file);
     let title = format!(
         "{}: exceedance probability along the profile over {} members",
         text_attribute(&file, "title").unwrap_or_default().trim_start_matches("runout ensemble: "),
@@ -54,7 +54,7 @@ pub fn plot(nc: &Path, out_dir: &Path) -> Result<Vec<PathBuf>> {
     let path = out_dir.join("probability.png");
     crate::output::files::produce(&path, |tmp| draw(tmp, &title, &distance, &bed, &curves, &observed))?;
     let mut written = vec![path];
-    written.extend(super::map_plot::plot_roc(&file, out_dir)?);
+    written.extend(plot_roc(&file, out_dir)?);
     Ok(written)
 }
 
