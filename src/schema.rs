@@ -10,8 +10,8 @@ use crate::params::Param;
 /// Every declared key, owner by owner: each module declares the keys it reads (its
 /// `PARAMS`), and this list gathers them in the order docs/SCENE.md shows them.
 pub const GROUPS: &[&[Param]] = &[
-    crate::scene::PARAMS,
-    crate::output::maps::PARAMS,
+    crate::scene::keys::PARAMS,
+    crate::output::maps::keys::PARAMS,
     crate::rheology::PARAMS,
     crate::sph::effects::viscous::PARAMS,
     crate::sph::effects::basal::PARAMS,
@@ -23,8 +23,8 @@ pub const GROUPS: &[&[Param]] = &[
     crate::output::PARAMS,
     crate::sph::effects::wall_repulsion::PARAMS,
     crate::sph::effects::shifting::PARAMS,
-    crate::reference::PARAMS,
-    crate::layout::PARAMS,
+    crate::reference::keys::PARAMS,
+    crate::layout::keys::PARAMS,
     crate::terrain::PARAMS,
 ];
 

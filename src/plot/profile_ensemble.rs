@@ -4,7 +4,7 @@
 //! - `probability.png`: the bed elevation, then every P(field > threshold) against the
 //!   distance along the profile, with the 5, 50 and 95 % levels and the observed
 //!   impact area and deposit (when the ensemble was scored) shaded;
-//! - `roc.png` when it was scored (`map_plot::plot_roc`).
+//! - `roc.png` when it was scored (`draw::plot_roc`).
 
 use super::draw::{members_finished, plot_roc, CONTOURS};
 use crate::output::netcdf::{text_attribute, variable_text_attribute};

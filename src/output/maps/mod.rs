@@ -17,18 +17,12 @@
 //! the arrival time are taken every step; a cell has arrived once its depth reaches
 //! `output.arrival_depth`.
 
+pub mod keys;
+
 use crate::gis::Grid;
-use crate::params::{p, Param, Range::Positive};
 use crate::petsc::mpi::Op;
 use crate::simulation::Simulation;
 use crate::sph::core::kernel::CubicSpline;
-
-/// The scene keys this module reads, declared once (`schema` gathers every module's).
-#[rustfmt::skip]
-pub const PARAMS: &[Param] = &[
-    p("output.arrival_depth", "number", "dx / 2", Some(Positive), "m", "DEM runs: flow depth at which a cell counts as reached (arrival_time)"),
-    p("output.map_smoothing", "number", "h", Some(Positive), "m", "DEM runs: smoothing length of the plan-view kernel that spreads each particle's volume over the map (at least one cell)"),
-];
 
 pub struct Maps {
     /// The DEM's grid: its geometry, and the terrain elevation as its values.

@@ -8,20 +8,13 @@
 //! - `bingham_poiseuille`: the steady Bingham plane Poiseuille profile with its plug;
 //!   error = max |u - u_exact| / u_plug over the particles at the scene's end.
 
+pub mod keys;
+
 use crate::rheology::Rheology;
 use crate::scene::{ReferenceKind, Scene};
 use crate::simulation::{SimError, Simulation};
 use std::f64::consts::PI;
 use std::path::Path;
-
-use crate::params::{p, Param};
-
-/// The scene keys this module reads, declared once (`schema` gathers every module's).
-#[rustfmt::skip]
-pub const PARAMS: &[Param] = &[
-    p("reference.kind", "martin_moyce_front | poiseuille_startup | bingham_poiseuille", "", None, "", "what runout study measures the error against (the table is optional)"),
-    p("reference.data", "string", "-", None, "", "reference CSV relative to the scene file (martin_moyce_front needs it)"),
-];
 
 /// u(z, t) of plane Poiseuille start-up between plates at z = 0 and l, body force f,
 /// kinematic viscosity nu (Morris, Fox & Zhu 1997, eq. 21).
