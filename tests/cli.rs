@@ -696,3 +696,42 @@ fn bench_runs_each_size_at_each_h_factor() {
         walls(&rows[0])
     );
 }
+
+/// `--set` addresses an array of tables as `--vary` does (`release[0].depth`, and also
+/// `release.0.depth`), and takes a bare word as a string where TOML would need quotes.
+#[test]
+fn set_names_array_entries_and_takes_bare_words() {
+    let check = |sets: &[&str]| {
+        let mut c = runout();
+        c.args(["check", &case("dem_valley.toml"), "--set", "resolution.dx=2"]);
+        for s in sets {
+            c.args(["--set", s]);
+        }
+        let o = c.output().unwrap();
+        (o.status.success(), String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr))
+    };
+    let release = |text: &str| text.lines().find(|l| l.starts_with("release")).unwrap_or_default().to_string();
+    let (ok, base) = check(&[]);
+    assert!(ok, "{base}");
+    let (ok_a, a) = check(&["release[0].depth=1.5"]);
+    let (ok_b, b) = check(&["release.0.depth=1.5"]);
+    assert!(ok_a && ok_b, "{a}\n{b}");
+    assert_eq!(release(&a), release(&b), "two spellings, one key");
+    assert_ne!(release(&a), release(&base), "the depth changed: {}", release(&a));
+    let (ok, past) = check(&["release[3].depth=1.5"]);
+    assert!(!ok && past.contains("index 3 is past the array's end (1 entry)"), "{past}");
+    let (ok, word) = check(&["form=paper", "fluid.rheology.yield_pressure=overburden"]);
+    assert!(ok && word.contains("form       paper") && word.contains("overburden"), "{word}");
+    // A bare word where a number goes is the number key's error, not a TOML one.
+    let (ok, wrong) = check(&["time.end=soon"]);
+    assert!(!ok && wrong.contains("`time.end` is wrong") && !wrong.contains("not TOML"), "{wrong}");
+}
+
+/// `runout plot --panels 0` is refused by the command line, before the file is read.
+#[test]
+fn plot_needs_at_least_one_panel() {
+    let o = runout().args(["plot", "no_such.nc", "--panels", "0"]).output().unwrap();
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(e.contains("0 is not in 1..=100"), "{e}");
+}

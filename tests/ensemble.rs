@@ -629,3 +629,14 @@ fn force_removes_only_the_ensembles_own_member_files() {
     assert_ne!(std::fs::read(d.join("samples.csv")).unwrap(), samples, "the new ensemble's samples");
     assert!(!d.join("members/m0002.done").exists(), "the old members' marks are gone");
 }
+
+/// One member is "1 member".
+#[test]
+fn one_member_is_said_in_the_singular() {
+    let d = folder("singular");
+    let mut cmd = common::runout();
+    cmd.args(["ensemble", common::case("dem_valley.toml").to_str().unwrap(), "--emit-slurm"]).arg(&d).args(CI_SIZE);
+    cmd.args(["--vary", VARIED[0], "--samples", "1"]);
+    let text = ok(&mut cmd);
+    assert!(text.contains("ensemble   1 member (") && !text.contains("1 members"), "{text}");
+}

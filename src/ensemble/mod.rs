@@ -173,8 +173,8 @@ pub fn command(args: EnsembleArgs) -> Result<ExitCode> {
     let manifest = plan(&args)?;
     let _dir = prepare(&dir, &manifest, args.force)?;
     crate::outln!(
-        "ensemble   {} members ({:?}, N = {}, seed {}) of {} in {}; samples in {}",
-        manifest.members,
+        "ensemble   {} ({:?}, N = {}, seed {}) of {} in {}; samples in {}",
+        members_word(manifest.members),
         manifest.method,
         manifest.samples,
         manifest.seed,
@@ -427,6 +427,11 @@ pub fn member_scene(m: &Manifest, k: usize) -> Result<String> {
         set(&mut doc, &v.key, *x)?;
     }
     Ok(format!("# member {k} of the ensemble of {}: {}\n{}", m.scene, member_values(m, k), toml::to_string(&doc)?))
+}
+
+/// "1 member", "40 members".
+pub(crate) fn members_word(n: usize) -> String {
+    format!("{n} member{}", if n == 1 { "" } else { "s" })
 }
 
 /// The member's drawn values, as `key = value, ...`.

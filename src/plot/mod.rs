@@ -37,8 +37,8 @@ pub struct PlotArgs {
     /// Folder for snapshots.png and deposit.png (default: beside OUT.nc, named after it).
     #[arg(long, value_name = "DIR")]
     pub dir: Option<PathBuf>,
-    /// Snapshot panels, evenly spaced frames from the first to the last.
-    #[arg(long, default_value_t = 6)]
+    /// Snapshot panels, evenly spaced frames from the first to the last (at least 1).
+    #[arg(long, default_value_t = 6, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=100))]
     pub panels: usize,
     /// Overwrite snapshots.png and deposit.png when the folder holds them.
     #[arg(long)]

@@ -999,20 +999,28 @@ impl Scene {
                 return Err(invalid(o, o, "an override is KEY=VALUE, e.g. time.end=10".into()));
             };
             let key = key.trim();
-            let value: toml::Value = toml::from_str::<toml::Table>(&format!("v = {}", value.trim()))
-                .map_err(|e| {
-                    invalid(key, o, format!("value {:?} is not TOML: {}", crate::output::files::shorten(value, 80), e.message().trim()))
-                })?
-                .remove("v")
-                .expect("parsed above");
-            let parts: Vec<&str> = key.split('.').collect();
+            let value = override_value(value).map_err(|e| invalid(key, o, e))?;
+            // `release[0].depth` (as `--vary` names it) and `release.0.depth` both name the
+            // first release's depth.
+            let key_path = key.replace('[', ".").replace(']', "");
+            let parts: Vec<&str> = key_path.split('.').collect();
             if parts.iter().any(|k| k.is_empty()) {
                 return Err(invalid(key, o, "is not a dotted key path such as time.end".into()));
             }
             let mut node = &mut doc;
             for part in &parts[..parts.len() - 1] {
-                let table = node.as_table_mut().ok_or_else(|| invalid(key, o, format!("{part} is not a table")))?;
-                node = table.entry(part.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
+                node = match node {
+                    toml::Value::Array(items) => {
+                        let n = items.len();
+                        let k: usize =
+                            part.parse().map_err(|_| invalid(key, o, format!("{part} is not an index: this key is an array")))?;
+                        items.get_mut(k).ok_or_else(|| {
+                            invalid(key, o, format!("index {k} is past the array's end ({n} {})", if n == 1 { "entry" } else { "entries" }))
+                        })?
+                    }
+                    toml::Value::Table(table) => table.entry(part.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new())),
+                    _ => return Err(invalid(key, o, format!("{part} is not a table"))),
+                };
             }
             let table = node.as_table_mut().ok_or_else(|| invalid(key, o, "does not name a table key".into()))?;
             table.insert(parts[parts.len() - 1].to_string(), value);
@@ -1638,6 +1646,23 @@ pub fn absolute_paths(doc: &mut toml::Value, base: &Path) {
                 }
             }
         }
+    }
+}
+
+/// A `--set` value: TOML, or a bare word taken as a string (`overburden` for
+/// `"overburden"`, which the shell would otherwise need quoted twice).
+fn override_value(value: &str) -> Result<toml::Value, String> {
+    let value = value.trim();
+    match toml::from_str::<toml::Table>(&format!("v = {value}")) {
+        Ok(mut t) => Ok(t.remove("v").expect("parsed above")),
+        Err(_)
+            if !value.is_empty()
+                && value.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+                && !value.starts_with(|c: char| c.is_ascii_digit() || c == '-') =>
+        {
+            Ok(toml::Value::String(value.to_string()))
+        }
+        Err(e) => Err(format!("value {:?} is not TOML: {}", crate::output::files::shorten(value, 80), e.message().trim())),
     }
 }
 
