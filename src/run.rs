@@ -116,6 +116,7 @@ pub fn command(args: RunArgs) -> Result<std::process::ExitCode> {
         quiet,
         command,
         scene_text: text,
+        scene_dir: scene.as_deref().and_then(std::path::Path::parent).map_or_else(|| PathBuf::from("."), std::path::Path::to_path_buf),
         restart: restart_real.map(|(_, r)| r),
         max_steps,
         dump_ppe,
@@ -272,6 +273,9 @@ pub struct RunOptions {
     pub command: String,
     /// The scene text, recorded in the output.
     pub scene_text: String,
+    /// The folder the scene's relative paths are read from (a restart compares the files
+    /// they name, not their spelling).
+    pub scene_dir: PathBuf,
     /// Continue from the last frame of this output (into `out` when given and
     /// different, else into this file).
     pub restart: Option<PathBuf>,
@@ -316,7 +320,7 @@ fn run_in<const D: usize>(scene: Scene, opts: &RunOptions) -> Result<(Summary, O
         Some(from) => {
             let grid = products.current().x.clone();
             // Every check happens before any file is touched.
-            let r = read_restart(from, &sim, &opts.scene_text, &grid)?;
+            let r = read_restart(from, &sim, &opts.scene_text, &opts.scene_dir, &grid)?;
             if r.state.time >= end - 1e-9 * interval {
                 bail!("{} already reaches t = {} s, the scene's end; raise time.end to continue", from.display(), r.state.time);
             }

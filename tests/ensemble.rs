@@ -640,3 +640,29 @@ fn one_member_is_said_in_the_singular() {
     let text = ok(&mut cmd);
     assert!(text.contains("ensemble   1 member (") && !text.contains("1 members"), "{text}");
 }
+
+/// A PETSc option no solver read warns in each member's log; the driver says it once.
+#[test]
+fn a_petsc_option_no_member_read_is_reported_by_the_driver() {
+    let d = folder("unused_option");
+    let text = ok(&mut ensemble(&d, &VARIED[..1], &["--samples", "2", "--", "-ksp_monitr"]));
+    assert!(text.contains("warning    PETSc options no solver read in the members' runs: -ksp_monitr"), "{text}");
+}
+
+/// A member's output restarts from the scene the ensemble was made of: the member records
+/// its files by absolute path, the scene by a path relative to its folder, and the two
+/// name the same files.
+#[test]
+fn a_members_output_restarts_from_the_base_scene() {
+    let d = folder("restart_member");
+    ok(&mut ensemble(&d, &VARIED[..1], &["--samples", "1"]));
+    let member = std::fs::read_to_string(d.join("members/m0000.toml")).unwrap();
+    assert!(member.contains("polygon_file = \"/"), "the member's paths are absolute: {member}");
+    let out = common::tmp("ensemble", "restart_member.nc");
+    let mut c = common::runout();
+    c.args(["run", common::case("dem_valley.toml").to_str().unwrap(), "--set", "resolution.dx=2", "--set", "time.end=3", "--quiet"]);
+    c.arg("--restart").arg(d.join("members/m0000.nc")).arg("--out").arg(&out);
+    let text = ok(&mut c);
+    assert!(!text.contains("polygon_file") && !text.contains("terrain.dem"), "paths compared by the files they name: {text}");
+    assert!(get(&out, "time").last().is_some_and(|&t| (t - 3.0).abs() < 1e-9), "the restart ran on to t = 3 s");
+}

@@ -154,6 +154,17 @@ pub fn combine(dir: &Path) -> Result<String> {
             ));
         }
     }
+    // A mistyped PETSc option warns in each member's log only; say it here, once.
+    let unused: std::collections::BTreeSet<String> = done
+        .iter()
+        .filter_map(|&k| crate::run::read_summary(&member_path(dir, k, "json")))
+        .flat_map(|s| s["petsc_options"]["unused"].as_array().cloned().unwrap_or_default())
+        .filter_map(|o| o.as_str().map(String::from))
+        .collect();
+    if !unused.is_empty() {
+        let list: Vec<String> = unused.into_iter().collect();
+        report.push_str(&format!("\nwarning    PETSc options no solver read in the members' runs: {} (a typo?)", list.join(", ")));
+    }
     for (k, e) in errors.iter().enumerate().filter(|(k, _)| status[*k] == Status::Failed) {
         report.push_str(&format!("\nfailed     member {k}: {e}"));
     }

@@ -616,7 +616,13 @@ pub struct Restart<const D: usize> {
 /// an output of another layout: scene name, particle counts, wall positions, dx, h/dx,
 /// the geometry keys, or the products' grid. Changed physics (fluid, gravity, solver...)
 /// is accepted with a warning per key, returned in `warnings`.
-pub fn read_restart<const D: usize>(path: &Path, sim: &Simulation<D>, scene_text: &str, grid: &[f64]) -> Result<Restart<D>> {
+pub fn read_restart<const D: usize>(
+    path: &Path,
+    sim: &Simulation<D>,
+    scene_text: &str,
+    scene_dir: &Path,
+    grid: &[f64],
+) -> Result<Restart<D>> {
     let scene_name = sim.scene.name.as_str();
     let n_fluid = sim.particles.n_fluid;
     if !path.is_file() {
@@ -637,7 +643,7 @@ pub fn read_restart<const D: usize>(path: &Path, sim: &Simulation<D>, scene_text
         )
     };
     let warnings = match text_attribute(&f, "scene") {
-        Some(recorded) => compare_scenes(&recorded, scene_text).map_err(refuse)?,
+        Some(recorded) => compare_scenes(&recorded, scene_text, scene_dir).map_err(refuse)?,
         None => bail!("{} does not record its scene: not a runout output to restart from", path.display()),
     };
     let n_file = f.dimension("particle").map(|d| d.len()).unwrap_or(0);
@@ -812,7 +818,7 @@ const RESTART_LAYOUT: [&str; 9] =
 
 /// The differences between the scene a file records and the one given for its restart:
 /// an error naming the first layout key that differs, else a warning per changed key.
-pub fn compare_scenes(recorded: &str, given: &str) -> std::result::Result<Vec<String>, String> {
+pub fn compare_scenes(recorded: &str, given: &str, scene_dir: &Path) -> std::result::Result<Vec<String>, String> {
     let parse = |t: &str| -> std::result::Result<toml::Table, String> {
         toml::from_str(t).map_err(|e| format!("the recorded scene does not parse: {}", e.message()))
     };
@@ -828,7 +834,7 @@ pub fn compare_scenes(recorded: &str, given: &str) -> std::result::Result<Vec<St
     let mut warnings = Vec::new();
     for k in keys {
         let (x, y) = (get(&fa, &k), get(&fb, &k));
-        if x == y || RESTART_FREE.iter().any(|p| starts(&k, p)) {
+        if x == y || RESTART_FREE.iter().any(|p| starts(&k, p)) || same_path_key(&k, &x, &y, scene_dir) {
             continue;
         }
         let show = |v: &Option<String>| v.clone().unwrap_or_else(|| "(absent)".into());
@@ -838,6 +844,42 @@ pub fn compare_scenes(recorded: &str, given: &str) -> std::result::Result<Vec<St
         warnings.push(format!("`{k}` changed from {} to {}", show(&x), show(&y)));
     }
     Ok(warnings)
+}
+
+/// Whether `key` names a file (`release[0].polygon_file`...) and both values name the
+/// same one: an ensemble member records its paths absolute, the scene it came from
+/// relative to its folder.
+fn same_path_key(key: &str, a: &Option<String>, b: &Option<String>, scene_dir: &Path) -> bool {
+    let general: String = {
+        // release[3].polygon_file -> release[].polygon_file
+        let mut out = String::new();
+        let mut skipping = false;
+        for c in key.chars() {
+            match c {
+                '[' => {
+                    skipping = true;
+                    out.push('[');
+                }
+                ']' => {
+                    skipping = false;
+                    out.push(']');
+                }
+                _ if skipping => {}
+                _ => out.push(c),
+            }
+        }
+        out
+    };
+    if !crate::scene::PATH_KEYS.contains(&general.as_str()) {
+        return false;
+    }
+    let resolve = |v: &Option<String>| -> Option<PathBuf> {
+        let text: String = toml::from_str::<toml::Table>(&format!("v = {}", v.as_ref()?)).ok()?.get("v")?.as_str()?.to_string();
+        let p = Path::new(&text);
+        let p = if p.is_absolute() { p.to_path_buf() } else { scene_dir.join(p) };
+        Some(p.canonicalize().unwrap_or(p))
+    };
+    matches!((resolve(a), resolve(b)), (Some(x), Some(y)) if x == y)
 }
 
 /// Leaf values of a TOML tree as (dotted key, value text); arrays of tables indexed.
@@ -893,11 +935,11 @@ mod tests {
     #[test]
     fn restart_scene_comparison() {
         let a = "name = \"s\"\n[time]\nend = 1.0\n[fluid]\ndensity = 1000\n[resolution]\ndx = 0.01\n";
-        assert_eq!(compare_scenes(a, &a.replace("end = 1.0", "end = 2.0")).unwrap(), Vec::<String>::new());
-        assert_eq!(compare_scenes(a, &a.replace("1000", "1000.0")).unwrap(), Vec::<String>::new());
-        let w = compare_scenes(a, &a.replace("density = 1000", "density = 1200")).unwrap();
+        assert_eq!(compare_scenes(a, &a.replace("end = 1.0", "end = 2.0"), std::path::Path::new(".")).unwrap(), Vec::<String>::new());
+        assert_eq!(compare_scenes(a, &a.replace("1000", "1000.0"), std::path::Path::new(".")).unwrap(), Vec::<String>::new());
+        let w = compare_scenes(a, &a.replace("density = 1000", "density = 1200"), std::path::Path::new(".")).unwrap();
         assert!(w.len() == 1 && w[0].contains("fluid.density"), "{w:?}");
-        let e = compare_scenes(a, &a.replace("dx = 0.01", "dx = 0.02")).unwrap_err();
+        let e = compare_scenes(a, &a.replace("dx = 0.01", "dx = 0.02"), std::path::Path::new(".")).unwrap_err();
         assert!(e.contains("resolution.dx") && e.contains("0.01") && e.contains("0.02"), "{e}");
     }
 }
