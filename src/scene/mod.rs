@@ -1029,7 +1029,7 @@ impl Scene {
         // key path, and through it the file's line or the --set that gave it.
         let scene: Scene = serde_path_to_error::deserialize(doc.clone()).map_err(|e| {
             let key = e.path().to_string();
-            let message = e.inner().message().trim().replace('\n', " ");
+            let message = crate::output::files::shorten(&e.inner().message().trim().replace('\n', " "), 200);
             SceneError::Invalid {
                 path: p.clone(),
                 key: key.clone(),
