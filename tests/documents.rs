@@ -1,5 +1,6 @@
-//! The documents stay usable: no dead links, and no work history (issue numbers,
-//! "landings") in the documents or the code's comments; history goes to CHANGELOG.md.
+//! The documents stay usable: no dead links, and no work history (tracker numbers,
+//! which submission did what) in the documents or the code's comments; history goes to
+//! CHANGELOG.md.
 
 use std::path::{Path, PathBuf};
 
@@ -49,7 +50,7 @@ fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
     }
 }
 
-/// "issue 14", "issue #28", "the first landing": words about how the work went, which a
+/// A tracker number or a named submission: words about how the work went, which a
 /// user of the documents or a reader of the code cannot act on.
 #[test]
 fn no_work_history_in_the_documents_or_the_code() {

@@ -66,7 +66,7 @@ fn hydrostatic_pressure_and_rest() {
     }
 }
 
-/// Landing on the frame times takes no extra steps: at rest dt = dt_max divides the
+/// Ending steps exactly at the frame times takes no extra steps: at rest dt = dt_max divides the
 /// frame interval, and round-off in the summed time must not split a frame's last step
 /// in two (the halved step's 1/dt^2 density term kicked the fluid at every frame:
 /// 757 steps instead of 750 over this scene's 1.5 s).

@@ -117,7 +117,7 @@ impl TimeStepper {
 /// "pressure_increment"`, whose lagged pressure makes every change of dt a kick to a
 /// resting material): the current rung while it is within `limit`, the largest rung
 /// within it when not, and one rung up only when `limit` leaves half a rung to spare and
-/// `time` lies on the coarser rung's grid (so that steps keep landing on the output
+/// `time` lies on the coarser rung's grid (so that steps keep ending on the output
 /// times, which `top` divides).
 pub fn held_step(top: f64, current: Option<f64>, limit: f64, time: f64) -> f64 {
     let floor = top * 2f64.powi(-40);
