@@ -540,9 +540,10 @@ fn write(tmp: &Path, m: &Manifest, first: &Path, grid: &GridShape, stats: &Stats
         v.put_attribute("_FillValue", f64::NAN)?;
         v.put_values(&summaries.iter().map(|s| s.as_ref().and_then(pick).unwrap_or(f64::NAN)).collect::<Vec<_>>(), ..)?;
     }
+    // The members the fits are in the order of.
+    let done: Vec<usize> = (0..m.members).filter(|&k| status[k] == Status::Finished).collect();
     for Scored { kind, file, of, observed, roc, fits } in scored {
         let (name, prefix, _, what) = kind.names();
-        let done: Vec<usize> = (0..m.members).filter(|&k| status[k] == Status::Finished).collect();
         for (var, long, pick) in [
             (
                 "true_positive_rate",
